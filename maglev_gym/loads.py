@@ -1,0 +1,163 @@
+"""Disturbance loads f_d(t) [N], positive downward as in the paper (a positive load opens the gap).
+
+A load is a small frozen dataclass. Every parameter is either a number or a ``(low, high)``
+range; ranged parameters are drawn uniformly once per episode in ``draw(rng)`` from the env's
+``np_random`` (never re-drawn during an episode). ``force_n(t, p)`` is vectorized: ``t`` and the
+drawn parameters ``p`` may be floats or arrays of one shape (the batched env uses per-env arrays).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import ClassVar
+
+import numpy as np
+
+Param = float | tuple[float, float]
+
+
+def _check_param(cls_name: str, name: str, value: object) -> None:
+    if isinstance(value, (list, tuple)):
+        if len(value) != 2 or not all(isinstance(v, (int, float)) for v in value):
+            raise ValueError(f"{cls_name}.{name} range must be (low, high), got {value!r}")
+        lo, hi = value
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+            raise ValueError(f"{cls_name}.{name} range needs finite low <= high, got {value!r}")
+    elif isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{cls_name}.{name} must be a finite number or (low, high), got {value!r}")
+
+
+def _bounds(value: Param) -> tuple[float, float]:
+    if isinstance(value, (list, tuple)):
+        return float(value[0]), float(value[1])
+    return float(value), float(value)
+
+
+@dataclass(frozen=True)
+class Load:
+    """Base class: parameter validation, per-episode drawing and the capacity bound."""
+
+    name: ClassVar[str] = "base"
+    positive: ClassVar[tuple[str, ...]] = ()  # parameters that must be > 0
+
+    def __post_init__(self) -> None:
+        cls = type(self).__name__
+        for f in fields(self):
+            value = getattr(self, f.name)
+            _check_param(cls, f.name, value)
+            if isinstance(value, list):
+                object.__setattr__(self, f.name, tuple(value))
+            if f.name in self.positive and _bounds(value)[0] <= 0:
+                raise ValueError(f"{cls}.{f.name} must be > 0, got {value!r}")
+
+    def draw(self, rng: np.random.Generator) -> dict[str, float]:
+        """The episode's parameters: fixed ones as given, ranged ones drawn uniformly."""
+        out = {}
+        for f in fields(self):
+            lo, hi = _bounds(getattr(self, f.name))
+            out[f.name] = float(rng.uniform(lo, hi)) if hi > lo else lo
+        return out
+
+    def force_n(self, t_s, p: dict):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def max_abs_force_n(self) -> tuple[float, float]:
+        """(largest downward, largest upward) force magnitude over all parameter draws."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class NoLoad(Load):
+    """No disturbance: f_d = 0."""
+
+    name: ClassVar[str] = "none"
+
+    def force_n(self, t_s, p: dict):
+        return 0.0 * np.asarray(t_s, dtype=float)
+
+    def max_abs_force_n(self) -> tuple[float, float]:
+        return 0.0, 0.0
+
+
+@dataclass(frozen=True)
+class SteadyLoad(Load):
+    """The paper's steady load (Section 4): ramped linearly from 0 to ``magnitude_n`` over
+    ``ramp_time_s`` starting at ``start_time_s``, then held (defaults: 8 kN over 0-5 s)."""
+
+    name: ClassVar[str] = "steady"
+    positive: ClassVar[tuple[str, ...]] = ("ramp_time_s",)
+    magnitude_n: Param = 8000.0
+    ramp_time_s: Param = 5.0
+    start_time_s: Param = 0.0
+
+    def force_n(self, t_s, p: dict):
+        frac = np.clip((np.asarray(t_s) - p["start_time_s"]) / p["ramp_time_s"], 0.0, 1.0)
+        return p["magnitude_n"] * frac
+
+    def max_abs_force_n(self) -> tuple[float, float]:
+        lo, hi = _bounds(self.magnitude_n)
+        return max(hi, 0.0), max(-lo, 0.0)
+
+
+@dataclass(frozen=True)
+class HarmonicLoad(Load):
+    """Harmonic load mean + amplitude sin(2 pi f t + phase). The paper gives no numbers.
+
+    Defaults (maglev-gym's choice): amplitude 4 kN (half the paper's steady load), 1 Hz (the
+    vertical car-body mode on the secondary suspension of maglev vehicles lies near 1 Hz, the
+    band where the primary-suspension force on a magnet swings most), zero mean and phase, so
+    the force starts at 0 like the steady load.
+    """
+
+    name: ClassVar[str] = "harmonic"
+    positive: ClassVar[tuple[str, ...]] = ("frequency_hz",)
+    amplitude_n: Param = 4000.0
+    frequency_hz: Param = 1.0
+    phase_rad: Param = 0.0
+    mean_n: Param = 0.0
+
+    def force_n(self, t_s, p: dict):
+        omega = 2.0 * math.pi * np.asarray(p["frequency_hz"])
+        return p["mean_n"] + p["amplitude_n"] * np.sin(omega * np.asarray(t_s) + p["phase_rad"])
+
+    def max_abs_force_n(self) -> tuple[float, float]:
+        mlo, mhi = _bounds(self.mean_n)
+        alo, ahi = _bounds(self.amplitude_n)
+        amp = max(abs(alo), abs(ahi))
+        return max(mhi + amp, 0.0), max(-(mlo - amp), 0.0)
+
+
+@dataclass(frozen=True)
+class StepLoad(Load):
+    """A step of ``magnitude_n`` at ``time_s`` (defaults: 4 kN at 1 s)."""
+
+    name: ClassVar[str] = "step"
+    magnitude_n: Param = 4000.0
+    time_s: Param = 1.0
+
+    def force_n(self, t_s, p: dict):
+        return np.where(np.asarray(t_s) >= p["time_s"], p["magnitude_n"], 0.0)
+
+    def max_abs_force_n(self) -> tuple[float, float]:
+        lo, hi = _bounds(self.magnitude_n)
+        return max(hi, 0.0), max(-lo, 0.0)
+
+
+LOADS: dict[str, type[Load]] = {c.name: c for c in (NoLoad, SteadyLoad, HarmonicLoad, StepLoad)}
+
+
+def make_load(name: str | Load, **kwargs) -> Load:
+    """Build a load by name (``"steady"``, ``"harmonic"``, ``"step"``, ``"none"``)."""
+    if isinstance(name, Load):
+        if kwargs:
+            raise ValueError("load_kwargs cannot be given with a Load instance")
+        return name
+    if name not in LOADS:
+        raise ValueError(f"unknown load {name!r}; allowed: {sorted(LOADS)}")
+    cls = LOADS[name]
+    allowed = [f.name for f in fields(cls)]
+    unknown = sorted(set(kwargs) - set(allowed))
+    if unknown:
+        raise ValueError(f"unknown parameter(s) {unknown} for load {name!r}; allowed: {allowed}")
+    return cls(**kwargs)

@@ -1,0 +1,40 @@
+"""An rgb_array drawing of track, magnet and air gap (numpy only, no display needed)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+WIDTH, HEIGHT = 320, 240
+_TRACK, _MAGNET, _COIL, _OK, _BAD, _BG = (
+    (90, 90, 100), (40, 90, 190), (200, 120, 40), (60, 170, 80), (210, 50, 50), (245, 245, 245))
+
+
+def draw_magnet(gap_m: float, reference_gap_m: float, gap_max_m: float, band_m: float,
+                disturbance_n: float, load_scale_n: float = 10_000.0) -> np.ndarray:
+    """Return an (HEIGHT, WIDTH, 3) uint8 image; the gap is drawn to scale (1 px = 0.1 mm).
+
+    The track sits at the top; the magnet hangs below it at the current gap. A bar on the left
+    shows the gap against the reference (green inside the operational band, red outside), and
+    an arrow-shaped bar under the magnet shows the disturbance force (downward positive).
+    """
+    img = np.empty((HEIGHT, WIDTH, 3), dtype=np.uint8)
+    img[:] = _BG
+    px_per_m = 1e4
+    track_bottom = 40
+    img[10:track_bottom, 40:WIDTH - 20] = _TRACK
+    gap_px = int(np.clip(gap_m, 0.0, gap_max_m * 1.2) * px_per_m)
+    top = track_bottom + gap_px
+    img[top:top + 60, 80:WIDTH - 60] = _MAGNET
+    img[top + 15:top + 45, 100:WIDTH - 80] = _COIL
+    ref = track_bottom + int(reference_gap_m * px_per_m)
+    img[ref, 40:WIDTH - 20] = (0, 0, 0)
+    colour = _OK if abs(gap_m - reference_gap_m) <= band_m else _BAD
+    img[track_bottom:top, 20:32] = colour
+    load_px = int(np.clip(disturbance_n / load_scale_n, -1.0, 1.0) * 60)
+    mid = WIDTH // 2
+    y0 = min(HEIGHT - 1, top + 70)
+    if load_px > 0:
+        img[y0:min(HEIGHT, y0 + load_px), mid - 4:mid + 4] = _BAD
+    elif load_px < 0:
+        img[max(0, top - 2 + load_px):top - 2, mid - 4:mid + 4] = _OK
+    return img
