@@ -1,0 +1,60 @@
+"""``maglev-bench``: evaluate, reproduce, leaderboard, bench, train.
+
+Bad input (unknown agent, scenario, seed syntax, malformed config) prints one line
+``maglev-bench <command>: error: ...`` to stderr and exits with code 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from maglev_gym.config import ConfigError
+
+SUBCOMMANDS = {
+    "evaluate": "maglev_gym.commands.evaluate",
+    "reproduce": "maglev_gym.commands.reproduce",
+    "leaderboard": "maglev_gym.commands.leaderboard",
+    "bench": "maglev_gym.commands.bench",
+    "train": "maglev_gym.commands.train",
+}
+
+
+class UsageError(ValueError):
+    """Bad command-line input; reported as one line with exit code 2."""
+
+
+def build_parser() -> tuple[argparse.ArgumentParser, dict]:
+    parser = argparse.ArgumentParser(
+        prog="maglev-bench", description="The maglev-gym benchmark suite for MaglevEMS-v0.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    modules = {}
+    for name, module_name in SUBCOMMANDS.items():
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name == module_name:
+                continue  # subcommand not built yet
+            raise
+        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        module.configure(p)
+        modules[name] = module
+    return parser, modules
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser, modules = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(modules[args.command].run(args) or 0)
+    except (ConfigError, UsageError, ValueError, FileNotFoundError) as exc:
+        print(f"maglev-bench {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"maglev-bench {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
