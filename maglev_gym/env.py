@@ -102,7 +102,7 @@ class MaglevEMSEnv(gym.Env):
     initial_gap_offset_m=0.0005, reward_gap_scale_m=0.002, reward_effort_weight=0.1,
     render_mode=None)``
 
-    * ``load``: ``"steady"`` (0 -> 8 kN over 0-5 s, then held), ``"harmonic"`` (4 kN at 1 Hz),
+    * ``load``: ``"steady"`` (0 -> 8 kN over 0-5 s, then held), ``"harmonic"`` (3 kN at 1 Hz),
       ``"step"`` (4 kN at 1 s), ``"none"``, or a ``Load``; ``load_kwargs`` sets its parameters,
       each a number or a ``(low, high)`` range drawn per episode.
     * ``params``: a ``MagnetParams`` or a dict of overrides (``{"mass_kg": 300.0}``).

@@ -104,15 +104,16 @@ class SteadyLoad(Load):
 class HarmonicLoad(Load):
     """Harmonic load mean + amplitude sin(2 pi f t + phase). The paper gives no numbers.
 
-    Defaults (maglev-gym's choice): amplitude 4 kN (half the paper's steady load), 1 Hz (the
-    vertical car-body mode on the secondary suspension of maglev vehicles lies near 1 Hz, the
-    band where the primary-suspension force on a magnet swings most), zero mean and phase, so
-    the force starts at 0 like the steady load.
+    Defaults (maglev-gym's choice): amplitude 3 kN (about 37 % of the paper's 8 kN steady load,
+    and below the magnet's own weight of 3.24 kN, so that the nonlinear magnet can hold the
+    upward half-wave with a positive current), 1 Hz (the vertical car-body mode on the secondary
+    suspension of maglev vehicles lies near 1 Hz, the band where the primary-suspension force on
+    a magnet swings most), zero mean and phase, so the force starts at 0 like the steady load.
     """
 
     name: ClassVar[str] = "harmonic"
     positive: ClassVar[tuple[str, ...]] = ("frequency_hz",)
-    amplitude_n: Param = 4000.0
+    amplitude_n: Param = 3000.0
     frequency_hz: Param = 1.0
     phase_rad: Param = 0.0
     mean_n: Param = 0.0

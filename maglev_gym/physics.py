@@ -118,7 +118,10 @@ class LinearStep:
         w0 = dt_s / 6.0 * (ad @ g1)[:, 0]
         wm = 4.0 * dt_s / 6.0 * (half @ g1)[:, 0]
         w1 = dt_s / 6.0 * g1[:, 0]
-        return cls(tuple(ad.ravel()), tuple(bd), tuple(w0), tuple(wm), tuple(w1))
+        def floats(a: np.ndarray) -> tuple:  # plain floats keep the scalar hot path fast
+            return tuple(float(x) for x in a.ravel())
+
+        return cls(floats(ad), floats(bd), floats(w0), floats(wm), floats(w1))
 
 
 def linear_step(

@@ -1,0 +1,31 @@
+"""A short demo episode: ``python -m maglev_gym.demo`` (both plants, every load, a PID loop)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+import maglev_gym  # noqa: F401
+
+
+def run(plant: str, load: str, steps: int = 10_000) -> float:
+    """Peak |gap - 10 mm| in mm of one episode under the paper's PID gains (Fig. 3)."""
+    env = gym.make("MaglevEMS-v0", plant=plant, load=load, initial_gap_offset_m=0.0)
+    obs, info = env.reset(seed=0)
+    spec = env.unwrapped.control_spec
+    peak, integral_m_s = 0.0, 0.0
+    for _ in range(steps):
+        x = spec.observation.decode(obs)
+        integral_m_s += x["gap_error"] * spec.dt_s
+        current = (spec.operating_current_a + 7000.0 * x["gap_error"] + 1000.0 * integral_m_s
+                   + 800.0 * x["gap_rate"])
+        obs, _, terminated, truncated, info = env.step(spec.current_to_action(current))
+        peak = max(peak, abs(info["gap_m"] - spec.reference_gap_m) * 1e3)
+        if terminated or truncated:
+            break
+    return peak
+
+
+if __name__ == "__main__":
+    for plant in ("linear", "nonlinear"):
+        for load in ("steady", "harmonic", "step", "none"):
+            print(f"{plant:9s} {load:8s} peak |gap - 10 mm| under PID: {run(plant, load):.3f} mm")
