@@ -145,11 +145,43 @@ class StepLoad(Load):
         return max(hi, 0.0), max(-lo, 0.0)
 
 
-LOADS: dict[str, type[Load]] = {c.name: c for c in (NoLoad, SteadyLoad, HarmonicLoad, StepLoad)}
+@dataclass(frozen=True)
+class MixedLoad(Load):
+    """A ramp-and-hold plus a harmonic, for training on varied loads (not a paper scenario).
+
+    ``ramp_magnitude_n`` reached over ``ramp_time_s`` from t = 0, held, plus
+    ``amplitude_n sin(2 pi frequency_hz t + phase_rad)``. Give ranges to vary them per episode;
+    the defaults span the paper's steady load and most of maglev-gym's harmonic load (the
+    harmonic part is capped at 2.5 kN so that 8 kN + 2.5 kN stays within the linear plant's
+    10.9 kN capacity).
+    """
+
+    name: ClassVar[str] = "mixed"
+    positive: ClassVar[tuple[str, ...]] = ("ramp_time_s", "frequency_hz")
+    ramp_magnitude_n: Param = (0.0, 8000.0)
+    ramp_time_s: Param = (0.5, 5.0)
+    amplitude_n: Param = (0.0, 2500.0)
+    frequency_hz: Param = (0.2, 5.0)
+    phase_rad: Param = (0.0, 2.0 * math.pi)
+
+    def force_n(self, t_s, p: dict):
+        t = np.asarray(t_s)
+        ramp = p["ramp_magnitude_n"] * np.clip(t / p["ramp_time_s"], 0.0, 1.0)
+        omega = 2.0 * math.pi * np.asarray(p["frequency_hz"])
+        return ramp + p["amplitude_n"] * np.sin(omega * t + p["phase_rad"])
+
+    def max_abs_force_n(self) -> tuple[float, float]:
+        rlo, rhi = _bounds(self.ramp_magnitude_n)
+        amp = max(abs(a) for a in _bounds(self.amplitude_n))
+        return max(rhi, 0.0) + amp, max(-rlo, 0.0) + amp
+
+
+LOADS: dict[str, type[Load]] = {
+    c.name: c for c in (NoLoad, SteadyLoad, HarmonicLoad, StepLoad, MixedLoad)}
 
 
 def make_load(name: str | Load, **kwargs) -> Load:
-    """Build a load by name (``"steady"``, ``"harmonic"``, ``"step"``, ``"none"``)."""
+    """Build a load by name (``"steady"``, ``"harmonic"``, ``"step"``, ``"mixed"``, ``"none"``)."""
     if isinstance(name, Load):
         if kwargs:
             raise ValueError("load_kwargs cannot be given with a Load instance")

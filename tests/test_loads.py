@@ -10,7 +10,17 @@ from maglev_gym.loads import LOADS, HarmonicLoad, SteadyLoad, StepLoad, make_loa
 
 
 def test_registry_names():
-    assert sorted(LOADS) == ["harmonic", "none", "steady", "step"]
+    assert sorted(LOADS) == ["harmonic", "mixed", "none", "steady", "step"]
+
+
+def test_mixed_load_is_ramp_plus_harmonic():
+    load = make_load("mixed", ramp_magnitude_n=5000.0, ramp_time_s=2.0, amplitude_n=1000.0,
+                     frequency_hz=3.0, phase_rad=0.25)
+    p = load.draw(np.random.default_rng(0))
+    t = np.linspace(0, 4, 41)
+    expected = 5000.0 * np.clip(t / 2.0, 0, 1) + 1000.0 * np.sin(6 * math.pi * t + 0.25)
+    np.testing.assert_allclose(load.force_n(t, p), expected)
+    assert load.max_abs_force_n() == (6000.0, 1000.0)
 
 
 def test_steady_load_is_the_papers_ramp():

@@ -1,0 +1,129 @@
+"""maglev-bench train: a tiny training run through the CLI, resume, reload, bad configs."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("stable_baselines3")
+
+import maglev_gym  # noqa: E402,F401
+from maglev_gym.config import ConfigError  # noqa: E402
+from maglev_gym.training import load_train_config  # noqa: E402
+
+TINY = {
+    "algo": "ppo", "n_timesteps": 256, "n_envs": 2, "policy": "MlpPolicy",
+    "hyperparams": {"n_steps": 64, "batch_size": 64, "n_epochs": 1},
+    "policy_kwargs": {"net_arch": [8, 8], "activation_fn": "tanh"},
+    "env_kwargs": {"plant": "linear", "load": "mixed", "observe_disturbance": True,
+                   "observe_integral": True},
+    "max_episode_steps": 100, "eval_max_episode_steps": 50, "eval_freq": 128,
+    "n_eval_episodes": 1, "checkpoint_freq": 128, "seed": 3,
+}
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "maglev_gym.cli", "train", *args],
+                          capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("train")
+    cfg = tmp / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump(TINY))
+    out = tmp / "run"
+    res = _cli("--algo", "ppo", "--config", str(cfg), "--out", str(out), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    return out, cfg
+
+
+def test_training_run_writes_policy_and_record(run_dir):
+    out, _ = run_dir
+    for name in ("policy.zip", "obs_normalization.json", "training.json", "run.json", "config.yaml"):
+        assert (out / name).is_file(), name
+    assert list((out / "checkpoints").glob("rl_model_*_steps.zip"))
+    assert list((out / "tb").iterdir())  # TensorBoard logs
+    record = json.loads((out / "training.json").read_text())
+    assert record["algo"] == "ppo" and record["seed"] == 3 and record["timesteps"] >= 256
+    assert record["env_steps_per_s"] > 0 and record["wall_time_s"] > 0
+    assert record["observation_names"] == ["gap_error", "gap_rate", "disturbance",
+                                           "gap_error_integral"]
+    run = json.loads((out / "run.json").read_text())
+    assert run["config"]["n_envs"] == 2 and "train" in run["command"]
+
+
+def test_resume_continues_from_checkpoint(run_dir, tmp_path):
+    out, cfg = run_dir
+    res = _cli("--algo", "ppo", "--config", str(cfg), "--out", str(out), "--resume",
+               "--timesteps", "512", "--no-progress")
+    assert res.returncode == 0, res.stderr
+    record = json.loads((out / "training.json").read_text())
+    assert record["resumed_from"] >= 128 and record["timesteps"] >= 512
+
+
+def test_save_reload_gives_same_actions_and_matches_the_model(run_dir):
+    from stable_baselines3 import PPO
+
+    from agents.sb3_policy import SB3Policy, SB3PolicySettings
+
+    out, _ = run_dir
+    env = gym.make("MaglevEMS-v0", plant="linear", load="steady")
+    a = SB3Policy(env, SB3PolicySettings(path=str(out)))
+    b = SB3Policy(env, SB3PolicySettings(path=str(out / "policy.zip")))
+    assert a.information == "measured"  # it observes the disturbance force
+    model = PPO.load(str(out / "policy.zip"), device="cpu")
+    norm = json.loads((out / "obs_normalization.json").read_text())
+    obs, info = env.reset(seed=0)
+    integral = 0.0
+    for _ in range(50):
+        act_a, act_b = a.act(obs, info), b.act(obs, info)
+        np.testing.assert_array_equal(act_a, act_b)
+        # independent reconstruction of the policy input from the env's truth
+        x = np.array([(info["gap_m"] - 0.01) / 1e-3, info["velocity_m_s"] / 1e-2,
+                      info["disturbance_n"] / 1e3, integral / 1e-3], dtype=np.float32)
+        xn = np.clip((x - norm["mean"]) / np.sqrt(np.array(norm["var"]) + norm["epsilon"]), -10, 10)
+        expected, _ = model.predict(xn.astype(np.float32), deterministic=True)
+        np.testing.assert_allclose(act_a, expected, atol=1e-5)
+        e_prev = info["gap_m"] - 0.01
+        obs, _, term, _, info = env.step(act_a)
+        integral += 0.5 * (e_prev + info["gap_m"] - 0.01) * 1e-3
+        if term:
+            break
+
+
+@pytest.mark.parametrize("change,match", [
+    ({"n_envs": "four"}, "field 'n_envs'"),
+    ({"bogus": 1}, "unknown field"),
+    ({"hyperparams": {"n_stepz": 3}}, "unknown ppo hyperparameter"),
+    ({"env_kwargs": {"plant": "warp"}}, "unknown plant"),
+    ({"n_timesteps": 0}, "n_timesteps"),
+])
+def test_bad_training_config_is_rejected(tmp_path, change, match):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(yaml.safe_dump({**TINY, **change}))
+    with pytest.raises(ConfigError, match=match):
+        load_train_config(cfg, "ppo")
+
+
+def test_cli_bad_input_one_line_exit_2(tmp_path):
+    res = _cli("--algo", "a2c", "--out", str(tmp_path / "x"))
+    assert res.returncode == 2 and "unknown algorithm 'a2c'" in res.stderr
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    bad = tmp_path / "broken.yaml"
+    bad.write_text("algo: ppo\nn_envs: [1,\n")
+    res = _cli("--algo", "ppo", "--config", str(bad), "--out", str(tmp_path / "y"))
+    assert res.returncode == 2 and "malformed YAML" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "y").exists()
+
+
+def test_committed_configs_validate():
+    root = Path(__file__).resolve().parents[1] / "configs" / "train"
+    for path in sorted(root.glob("*.yaml")):
+        config = load_train_config(path)
+        assert config.n_timesteps >= 1
