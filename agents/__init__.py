@@ -1,0 +1,13 @@
+"""Controllers for MaglevEMS-v0 behind one small protocol (``agents.base.Agent``).
+
+>>> import gymnasium as gym, maglev_gym, agents
+>>> env = gym.make("MaglevEMS-v0", plant="linear", load="steady")
+>>> agent = agents.make("mpc-fd", env)            # or "pid", "mpc", "lqr", "lqr-fd"
+>>> obs, info = env.reset(seed=0); agent.reset(seed=0)
+>>> obs, reward, terminated, truncated, info = env.step(agent.act(obs, info))
+"""
+
+from agents.base import Agent, Information, control_spec_of
+from agents.registry import agent_names, load_entry_point, make
+
+__all__ = ["Agent", "Information", "agent_names", "control_spec_of", "load_entry_point", "make"]

@@ -44,8 +44,10 @@ class SB3Policy:
     """Runs a saved PPO/SAC/TD3 policy with its saved observation normalization."""
 
     information = "none"
+    settings_type = SB3PolicySettings
 
     def __init__(self, env: Any, settings: SB3PolicySettings) -> None:
+        """``env``: a MaglevEMS env (wrapped or not) or its ``ControlSpec``."""
         import stable_baselines3 as sb3
 
         from maglev_gym.training import ALGOS

@@ -127,3 +127,15 @@ def test_committed_configs_validate():
     for path in sorted(root.glob("*.yaml")):
         config = load_train_config(path)
         assert config.n_timesteps >= 1
+
+
+def test_rl_zoo3_trains_without_glue(tmp_path):
+    pytest.importorskip("rl_zoo3")
+    conf = Path(__file__).resolve().parents[1] / "configs" / "rl_zoo3" / "ppo.yml"
+    res = subprocess.run(
+        [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "MaglevEMS-v0",
+         "--gym-packages", "maglev_gym", "-conf", str(conf), "-f", str(tmp_path),
+         "--eval-freq", "-1", "-n", "4096", "--seed", "0"],
+        capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert list(tmp_path.glob("ppo/MaglevEMS-v0_*/MaglevEMS-v0.zip"))

@@ -1,0 +1,100 @@
+"""The agent protocol shared by every controller, and what all agents read from the env.
+
+An agent is built from the env's ``ControlSpec`` (``env.unwrapped.control_spec``) and a typed,
+frozen settings dataclass. It reads the measured state from the observation; only privileged
+agents (``information == "measured"``) also read the measured disturbance, from
+``info["disturbance_n"]``, so they work whatever the env's observation settings are.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal, Protocol, runtime_checkable
+
+import numpy as np
+
+from maglev_gym.spec import OBSERVATION_FIELDS, ControlSpec
+
+Information = Literal["none", "estimated", "measured"]
+"""What an agent knows about the disturbance force: nothing, an estimate of its own, or the
+measured force (privileged information; results must say which agents use it)."""
+
+INFORMATION_LEVELS: tuple[str, ...] = ("none", "estimated", "measured")
+
+
+@runtime_checkable
+class Agent(Protocol):
+    """A controller: ``reset`` at the start of each episode, ``act`` once per control period."""
+
+    information: Information
+
+    def reset(self, seed: int | None = None) -> None:
+        """Clear the episode state (integrators, previous predictions, diagnostics)."""
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """The action (float32, shape (1,), in the env's action space) for this period."""
+
+    def diagnostics(self) -> dict[str, float | int]:
+        """Counters since the last reset (QP solves, iterations, failures, fallbacks, ...)."""
+
+
+def control_spec_of(env: Any) -> ControlSpec:
+    """The ``ControlSpec`` of an env (wrapped or not), or ``env`` itself if it is one."""
+    if isinstance(env, ControlSpec):
+        return env
+    for obj in (env, getattr(env, "unwrapped", None)):
+        spec = getattr(obj, "control_spec", None)
+        if isinstance(spec, ControlSpec):
+            return spec
+    raise TypeError(f"{env!r} has no control_spec; agents need a MaglevEMS env or a ControlSpec")
+
+
+class StateReader:
+    """Reads the measured gap error [m] and gap rate [m/s] from an observation.
+
+    The same values as ``spec.observation.decode(obs)``, without building a dict of arrays on
+    every step (it sits in the 1 ms control loop).
+    """
+
+    def __init__(self, spec: ControlSpec) -> None:
+        layout = spec.observation
+        self._i_gap = layout.index("gap_error")
+        self._i_rate = layout.index("gap_rate")
+        self._s_gap = OBSERVATION_FIELDS["gap_error"][0]
+        self._s_rate = OBSERVATION_FIELDS["gap_rate"][0]
+
+    def __call__(self, obs: np.ndarray) -> tuple[float, float]:
+        return float(obs[self._i_gap]) * self._s_gap, float(obs[self._i_rate]) * self._s_rate
+
+
+class CurrentCommand:
+    """Maps a coil-current deviation from the operating current [A] to an env action."""
+
+    def __init__(self, spec: ControlSpec) -> None:
+        self.operating_current_a = spec.operating_current_a
+        self.min_a = spec.current_min_a - spec.operating_current_a
+        self.max_a = spec.current_max_a - spec.operating_current_a
+        self._inv_scale = 1.0 / spec.action_scale_a
+
+    def clip(self, du_a: float) -> float:
+        """The deviation limited to the env's current range [current_min_a, current_max_a]."""
+        return self.min_a if du_a < self.min_a else (self.max_a if du_a > self.max_a else du_a)
+
+    def action(self, du_a: float) -> np.ndarray:
+        """float32 (1,) action commanding i_op + du_a, clipped to the current range."""
+        a = self.clip(du_a) * self._inv_scale
+        return np.array([-1.0 if a < -1.0 else (1.0 if a > 1.0 else a)], dtype=np.float32)
+
+
+def measured_disturbance_n(info: dict[str, Any]) -> float:
+    """The measured disturbance force [N] a privileged agent reads from ``info``."""
+    try:
+        return float(info["disturbance_n"])
+    except (KeyError, TypeError):
+        raise KeyError("a privileged agent needs info['disturbance_n'] on every step "
+                       "(pass the env's info to act)") from None
+
+
+def integrator_held(du_a: float, limited_a: float, error: float) -> bool:
+    """Conditional-integration anti-windup: True if the output is saturated and integrating
+    ``error`` (with a positive integral gain) would drive it further out of range."""
+    return limited_a != du_a and (du_a - limited_a) * error > 0

@@ -1,0 +1,94 @@
+"""Make agents by name, by YAML file or by entry point: ``make(name, env, **overrides)``.
+
+* A name (``pid``, ``mpc``, ``mpc-fd``, ``lqr``, ``lqr-fd``) is a file
+  ``configs/agents/<name>.yaml`` holding ``entry_point: "package.module:Class"`` and the agent's
+  default ``settings``; a path to such a YAML file works the same way.
+* An entry point ``"package.module:Class"`` names any class directly.
+
+A class with a ``settings_type`` dataclass is built as ``Class(control_spec, settings)``, the
+settings validated by ``maglev_gym.config.from_dict`` (unknown keys and wrong types raise
+``ConfigError`` naming the file and the field); overrides are validated the same way. Any other
+class is built as ``Class(env, **overrides)``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from agents.base import INFORMATION_LEVELS, control_spec_of
+from maglev_gym.config import ConfigError, from_dict, load_yaml
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "agents"
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """One agent YAML file: the class to build and its settings."""
+
+    entry_point: str
+    settings: dict[str, Any] = field(default_factory=dict)
+    description: str = ""
+
+
+def agent_names() -> list[str]:
+    """Names with a config file under ``configs/agents/``."""
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+
+
+def load_entry_point(entry_point: str) -> type:
+    """The class named by ``"package.module:Class"``."""
+    module_name, sep, attr = entry_point.partition(":")
+    if not sep or not module_name or not attr:
+        raise ValueError(f"entry point must look like 'package.module:Class', got {entry_point!r}")
+    try:
+        obj = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"entry point {entry_point!r}: cannot import {module_name!r} ({exc})") \
+            from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"entry point {entry_point!r}: {module_name!r} has no {attr!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
+def resolve(name_or_entry_point: str) -> tuple[AgentConfig, str]:
+    """(config, source) for a name, a YAML path or an entry point."""
+    if not isinstance(name_or_entry_point, str):
+        raise ValueError(f"agent must be a name or an entry point string, got "
+                         f"{name_or_entry_point!r}")
+    spec = name_or_entry_point
+    if spec.endswith((".yaml", ".yml")):
+        path = Path(spec)
+    elif ":" in spec:
+        return AgentConfig(entry_point=spec), f"entry point {spec!r}"
+    elif spec in agent_names():
+        path = CONFIG_DIR / f"{spec}.yaml"
+    else:
+        raise ValueError(f"unknown agent {spec!r}; allowed names: {agent_names()}, a path to an "
+                         "agent YAML file, or an entry point 'package.module:Class'")
+    return from_dict(AgentConfig, load_yaml(path), str(path)), str(path)
+
+
+def make(name_or_entry_point: str, env: Any, **overrides: Any):
+    """Build an agent for ``env`` (a MaglevEMS env, wrapped or not, or its ControlSpec)."""
+    config, source = resolve(name_or_entry_point)
+    cls = load_entry_point(config.entry_point)
+    settings_type = getattr(cls, "settings_type", None)
+    if settings_type is None:
+        if config.settings:
+            raise ConfigError(f"{source}: {config.entry_point} has no settings_type, so "
+                              "'settings' cannot be given")
+        agent = cls(env, **overrides)
+    else:
+        where = source + (f" with overrides {sorted(overrides)}" if overrides else "")
+        settings = from_dict(settings_type, {**config.settings, **overrides}, where)
+        agent = cls(control_spec_of(env), settings)
+    info = getattr(agent, "information", None)
+    if info not in INFORMATION_LEVELS:
+        raise ValueError(f"{config.entry_point}: attribute 'information' must be one of "
+                         f"{list(INFORMATION_LEVELS)}, got {info!r}")
+    return agent

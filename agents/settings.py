@@ -1,0 +1,15 @@
+"""Validation helpers for the agents' settings dataclasses (errors name the field)."""
+
+from __future__ import annotations
+
+import math
+
+
+def check_positive(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"field '{name}' must be finite and > 0, got {value!r}")
+
+
+def check_nonnegative(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value >= 0):
+        raise ValueError(f"field '{name}' must be finite and >= 0, got {value!r}")

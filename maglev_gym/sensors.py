@@ -1,0 +1,138 @@
+"""Sensor models: additive Gaussian noise, quantization and a delay of whole control periods.
+
+The paper's controllers read the gap (and MPC-fd the load) exactly and at once. A real EMS gap
+sensor (an inductive or capacitive probe read by an ADC) is noisy, quantized and read with a
+latency. ``Sensor`` models one measured channel; ``gap_sensor`` and ``acceleration_sensor``
+build it with the units in the argument names.
+
+Pipeline per control period k (``measure``): the true value x_k enters a ring buffer; the
+reading is the value of d periods ago, x_{k-d}, plus noise n_k ~ N(0, std^2) drawn from the
+passed ``np.random.Generator``, then rounded to the nearest multiple of the quantization step:
+``y_k = q round((x_{k-d} + n_k) / q)`` (no rounding when q = 0). ``reset`` fills the buffer with
+the initial value (the sensor has been reading the resting magnet). A zero std draws nothing
+from the generator, so a noise-free sensor leaves the env's random stream untouched.
+
+Batched use: pass arrays of shape (N,) (one entry per env); ``noise_std`` may be a scalar or a
+per-env array of shape (N,). Floats in, floats out for the single env.
+
+Default values (maglev-gym's choice, not in the paper): ``gap_sensor`` 10 um noise std, 1 um
+quantization, no delay: the order of a 12-bit ADC over a 0-20 mm range (4.9 um) read with
+oversampling; scenarios set their own values.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+Array = np.ndarray | float
+
+
+def _check_nonneg_number(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or value < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+@dataclass
+class Sensor:
+    """One measured channel of a (possibly batched) env; stateful (the delay line).
+
+    Args:
+        noise_std: standard deviation of the additive Gaussian noise, in the channel's SI unit;
+            a number >= 0 or an array of per-env values (shape (N,)), all >= 0.
+        quantization_step: resolution in the channel's SI unit; 0 means none.
+        delay_steps: measurement delay in whole control periods (an integer >= 0).
+        name: the channel's name and unit for messages, e.g. ``"gap_m"``.
+    """
+
+    noise_std: float | np.ndarray = 0.0
+    quantization_step: float = 0.0
+    delay_steps: int = 0
+    name: str = "value"
+    _buffer: list = field(default_factory=list, init=False, repr=False)
+    _head: int = field(default=0, init=False, repr=False)
+    _shape: tuple | None = field(default=None, init=False, repr=False)
+    _noisy: bool = field(default=False, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        n = self.name
+        d = self.delay_steps
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
+            raise ValueError(f"delay of {n} must be a whole number of control periods >= 0 "
+                             f"(an int), got {d!r}")
+        self.delay_steps = int(d)
+        self.quantization_step = _check_nonneg_number(f"quantization step of {n}",
+                                                      self.quantization_step)
+        std = self.noise_std
+        if isinstance(std, bool):
+            raise ValueError(f"noise std of {n} must be a number >= 0 or an array of them, "
+                             f"got {std!r}")
+        arr = np.asarray(std, dtype=float) if not isinstance(std, (int, float)) else None
+        if arr is None:
+            self.noise_std = _check_nonneg_number(f"noise std of {n}", std)
+            self._noisy = self.noise_std > 0
+        else:
+            if arr.ndim > 1 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+                raise ValueError(f"noise std of {n} must be a number >= 0 or a 1-D array (one "
+                                 f"per env) of finite values >= 0, got an array of shape "
+                                 f"{arr.shape} with min {np.min(arr) if arr.size else None}")
+            self.noise_std = arr
+            self._noisy = bool(np.any(arr > 0))
+
+    def reset(self, initial_value: Array) -> Array:
+        """Fill the delay line with ``initial_value``; returns it (the noise-free first reading).
+
+        Raises ValueError when a per-env ``noise_std`` does not match the value's shape.
+        """
+        shape = np.shape(initial_value)
+        if isinstance(self.noise_std, np.ndarray) and self.noise_std.shape != shape:
+            raise ValueError(
+                f"noise std of {self.name} has shape {self.noise_std.shape}, but the measured "
+                f"value has shape {shape}: give a number or an array of shape {shape}")
+        self._shape = shape
+        value = initial_value if shape == () else np.array(initial_value, dtype=float)
+        self._buffer = [value] * (self.delay_steps + 1)
+        self._head = 0
+        return initial_value
+
+    def measure(self, true_value: Array, rng: np.random.Generator) -> Array:
+        """The reading of this period for ``true_value`` (the channel's value now)."""
+        if self._shape is None:
+            raise RuntimeError(f"sensor {self.name}: call reset() before measure()")
+        shape = np.shape(true_value)
+        if shape != self._shape:
+            raise ValueError(f"sensor {self.name} was reset with shape {self._shape}, "
+                             f"got a value of shape {shape}")
+        d = self.delay_steps
+        if d:
+            buf = self._buffer
+            buf[self._head] = true_value if shape == () else np.array(true_value, dtype=float)
+            self._head = (self._head + 1) % (d + 1)
+            value = buf[self._head]  # the oldest entry: x_{k-d}
+        else:
+            value = true_value
+        if self._noisy:
+            if shape == ():
+                value = value + self.noise_std * float(rng.standard_normal())
+            else:
+                value = value + self.noise_std * rng.standard_normal(shape)
+        q = self.quantization_step
+        if q > 0:
+            value = q * round(value / q) if shape == () else q * np.round(value / q)
+        return value
+
+
+def gap_sensor(noise_std_m: float | np.ndarray = 10e-6, quantization_m: float = 1e-6,
+               delay_steps: int = 0) -> Sensor:
+    """Gap sensor: noise std [m], quantization step [m], delay [control periods]."""
+    return Sensor(noise_std_m, quantization_m, delay_steps, name="gap_m")
+
+
+def acceleration_sensor(noise_std_m_s2: float | np.ndarray = 0.0, quantization_m_s2: float = 0.0,
+                        delay_steps: int = 0) -> Sensor:
+    """Acceleration sensor: noise std [m/s^2], quantization step [m/s^2], delay [periods]."""
+    return Sensor(noise_std_m_s2, quantization_m_s2, delay_steps, name="acceleration_m_s2")
