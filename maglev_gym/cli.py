@@ -1,13 +1,15 @@
 """``maglev-bench``: evaluate, reproduce, leaderboard, bench, train.
 
 Bad input (unknown agent, scenario, seed syntax, malformed config) prints one line
-``maglev-bench <command>: error: ...`` to stderr and exits with code 2, without a traceback.
+``maglev-bench <command>: error: ...`` to stderr and exits with code 2, without a traceback
+(set ``MAGLEV_BENCH_TRACEBACK=1`` to see one).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from maglev_gym.config import ConfigError
@@ -25,10 +27,18 @@ class UsageError(ValueError):
     """Bad command-line input; reported as one line with exit code 2."""
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line on stderr (exit code 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
 def build_parser() -> tuple[argparse.ArgumentParser, dict]:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="maglev-bench", description="The maglev-gym benchmark suite for MaglevEMS-v0.")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                parser_class=OneLineParser)
     modules = {}
     for name, module_name in SUBCOMMANDS.items():
         try:
@@ -37,7 +47,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
             if exc.name == module_name:
                 continue  # subcommand not built yet
             raise
-        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        p = sub.add_parser(name, help=module.HELP.replace("%", "%%"), description=module.HELP)
         module.configure(p)
         modules[name] = module
     return parser, modules
@@ -49,8 +59,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(modules[args.command].run(args) or 0)
     except (ConfigError, UsageError, ValueError, FileNotFoundError) as exc:
-        print(f"maglev-bench {args.command}: error: {exc}", file=sys.stderr)
+        if os.environ.get("MAGLEV_BENCH_TRACEBACK"):
+            raise
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"maglev-bench {args.command}: error: {message}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except KeyboardInterrupt:
         print(f"maglev-bench {args.command}: interrupted", file=sys.stderr)
         return 130

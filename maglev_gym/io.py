@@ -11,6 +11,9 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
 PACKAGES = ("maglev-gym", "gymnasium", "numpy", "scipy", "qpsolvers", "proxsuite", "daqp",
             "quadprog", "stable-baselines3", "torch")
 
@@ -21,6 +24,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give results normal permissions
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()

@@ -11,13 +11,16 @@ harness reports. Definitions where the paper or the issue leave room:
   before by more than ``LOAD_CHANGE_TOL_N``; the episode start if the load never changes) until
   |e| enters and stays inside +-``SETTLING_BAND_M`` (0.1 mm, 1 % of the nominal gap) for the rest
   of the episode. NaN when it does not apply (the load is still changing at the end, e.g. a
-  harmonic load) or when the gap has not settled by the end of the episode.
+  harmonic load, or the episode failed) or when the gap has not settled by the end of the
+  episode; ``settled`` says which (True, False, or None where it does not apply).
 * **coil energy** = R_coil * integral(i^2) dt with ``COIL_RESISTANCE_OHM`` (the paper gives no
   resistance; see that constant). The energy is proportional to R, so rankings do not depend on it.
 * **constraint violations**: the gap outside 10 +- 4 mm (``gap_constraint_violated``); the count
   is the number of separate violation intervals, the time is the total time spent outside.
 * **compute time**: wall time of ``agent.act`` per step; a "deadline miss" is a step whose act
-  took longer than the control period (1 ms).
+  took longer than the control period (1 ms). On a shared machine wall time includes the time
+  the OS gave to other processes, so the CPU time of the thread is reported beside it
+  (``compute_cpu_median_us``, ``deadline_misses_cpu``).
 * aggregates over seeds: mean and the half-width of the two-sided 95 % Student-t confidence
   interval of the mean, ``t_{0.975, n-1} * s / sqrt(n)`` (sample standard deviation s); NaN
   values (a metric that did not apply) are left out and the count n says how many remained.
@@ -64,6 +67,7 @@ class EpisodeArrays:
     gap_constraint_violated: np.ndarray
     current_saturated: np.ndarray
     compute_time_s: np.ndarray
+    compute_cpu_time_s: np.ndarray | None = None
     touchdown: bool = False
     levitation_lost: bool = False
 
@@ -146,12 +150,14 @@ def episode_metrics(ep: EpisodeArrays, *, reference_gap_m: float = REFERENCE_GAP
     violated = np.asarray(ep.gap_constraint_violated, dtype=bool)
     saturated = np.asarray(ep.current_saturated, dtype=bool)
     failed = bool(ep.touchdown or ep.levitation_lost)
+    settling = math.nan if failed else settling_time_s(t, e, ep.disturbance_n, settling_band_m)
+    applies = not failed and last_load_change_index(ep.disturbance_n) < len(t) - 1
     return {
         "peak_gap_deviation_mm": peak_abs(e) * 1e3,
         "rms_gap_error_mm": rms(e) * 1e3,
         "iae_gap_error_mm_s": integral_abs(t, e) * 1e3,
-        "settling_time_s": math.nan if failed else settling_time_s(
-            t, e, ep.disturbance_n, settling_band_m),
+        "settling_time_s": settling,
+        "settled": (not math.isnan(settling)) if applies else None,
         "peak_current_a": peak_abs(ep.current_a),
         "rms_current_a": rms(ep.current_a),
         "coil_energy_j": coil_energy_j(t, ep.current_a, coil_resistance_ohm),
@@ -164,7 +170,18 @@ def episode_metrics(ep: EpisodeArrays, *, reference_gap_m: float = REFERENCE_GAP
         "failure": "touchdown" if ep.touchdown else ("levitation_lost" if ep.levitation_lost else ""),
         "failure_time_s": float(t[-1]) if failed else math.nan,
         **compute_time_stats(ep.compute_time_s, period_s),
+        **cpu_time_stats(ep.compute_cpu_time_s, period_s),
     }
+
+
+def cpu_time_stats(compute_cpu_time_s: np.ndarray | None,
+                   period_s: float = CONTROL_PERIOD_S) -> dict[str, float | int]:
+    """Median act() CPU time [us] and the steps whose CPU time exceeded the period."""
+    if compute_cpu_time_s is None:
+        return {"compute_cpu_median_us": math.nan, "deadline_misses_cpu": 0}
+    stats_ = compute_time_stats(compute_cpu_time_s, period_s)
+    return {"compute_cpu_median_us": stats_["compute_median_us"],
+            "deadline_misses_cpu": stats_["deadline_misses"]}
 
 
 # -- aggregation over seeds -----------------------------------------------------------------
@@ -186,7 +203,7 @@ def mean_ci95(values: Iterable[float], confidence: float = 0.95) -> MeanCI:
 
     With one value the half-width is NaN (undefined); with none, both are NaN.
     """
-    x = np.asarray([float(v) for v in values], dtype=float)
+    x = np.asarray([math.nan if v is None else float(v) for v in values], dtype=float)
     x = x[~np.isnan(x)]
     n = int(x.size)
     if n == 0:
@@ -200,11 +217,21 @@ def mean_ci95(values: Iterable[float], confidence: float = 0.95) -> MeanCI:
 
 def numeric_fields(row: Mapping[str, Any]) -> list[str]:
     """The names of the numeric (and boolean) entries of a metric row."""
-    return [k for k, v in row.items() if isinstance(v, (int, float, np.number)) and k != "seed"]
+    return [k for k, v in row.items()
+            if (v is None or isinstance(v, (int, float, np.number))) and k != "seed"]
 
 
 def aggregate(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float | int]]:
     """Mean and 95 % CI of every numeric metric over the rows (booleans become rates)."""
     if not rows:
         return {}
-    return {k: mean_ci95(float(r[k]) for r in rows).as_dict() for k in numeric_fields(rows[0])}
+    names = dict.fromkeys(k for r in rows for k in numeric_fields(r))
+    return {k: mean_ci95(r.get(k) for r in rows).as_dict() for k in names}
+
+
+def metric_names() -> list[str]:
+    """The keys of ``episode_metrics`` (for validating configs that name a metric)."""
+    z = np.zeros(2)
+    ep = EpisodeArrays(np.array([0.0, CONTROL_PERIOD_S]), z + REFERENCE_GAP_M, z, z, z,
+                       z.astype(bool), z.astype(bool), np.zeros(1))
+    return list(episode_metrics(ep))

@@ -1,0 +1,122 @@
+"""Subprocess smoke runs of ``maglev-bench evaluate | reproduce | leaderboard`` and bad input."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+TESTS = Path(__file__).resolve().parent
+
+
+def bench(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(TESTS), os.environ.get("PYTHONPATH", "")]), "MPLBACKEND": "Agg"}
+    env.pop("MAGLEV_BENCH_TRACEBACK", None)
+    return subprocess.run([sys.executable, "-m", "maglev_gym.cli", *args], capture_output=True,
+                          text=True, env=env, cwd=cwd, timeout=120)
+
+
+def strict_json(path: Path):
+    def no_nan(name):
+        raise AssertionError(f"{path} holds {name}, which is not JSON")
+    return json.loads(path.read_text(), parse_constant=no_nan)
+
+
+def test_evaluate_smoke(tmp_path):
+    out, js = tmp_path / "out", tmp_path / "ev.json"
+    r = bench("evaluate", "--agent", "toy_agents:PID", "--scenario", "nonlinear-step",
+              "--seeds", "0-1,5", "--steps", "200", "--json", str(js), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    report = strict_json(js)
+    assert report["seeds"] == [0, 1, 5] and len(report["rows"]) == 3
+    assert report["aggregate"]["peak_gap_deviation_mm"]["n"] == 3
+    assert report["run"]["command"] and report["run"]["versions"]["numpy"]
+    assert strict_json(out / "evaluate.json")["rows"] == report["rows"]
+    run = strict_json(out / "run.json")
+    assert run["config"]["scenario"]["steps"] == 200 and "hardware" in run
+    assert "peak_gap_deviation_mm" in r.stdout
+
+
+def test_leaderboard_smoke(tmp_path):
+    r = bench("leaderboard", "--out", str(tmp_path), "--only", "--agent", "toy_agents:PID",
+              "--agent", "toy_agents:Measured", "--seeds", "0-1", "--steps", "150",
+              "--scenarios", "paper-steady,nonlinear-harmonic")
+    assert r.returncode == 0, r.stderr
+    board = strict_json(tmp_path / "leaderboard.json")
+    assert [e["rank"] for e in board["entries"]] == [1, 2]
+    assert {e["agent"]: e["privileged"] for e in board["entries"]} == \
+        {"toy_agents:PID": False, "toy_agents:Measured": True}
+    assert len(board["rows"]) == 2 * 2 * 2 and board["env"]["id"] == "MaglevEMS-v0"
+    md = (tmp_path / "leaderboard.md").read_text()
+    assert "Quick run" in md and "Ranking rule" in md and "toy_agents:Measured" in md
+    assert (tmp_path / "run.json").is_file()
+
+
+def test_reproduce_full_and_its_ordering(tmp_path):
+    """The full paper run (10 s episodes). The faithful controllers give the paper's ordering
+    PID > MPC > MPC-fd on both loads; the report must say what it finds."""
+    pytest.importorskip("agents")
+    r = bench("reproduce", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    for name in ("report.md", "reproduce.json", "fig4_steady.png", "fig5_harmonic.png",
+                 "run.json"):
+        assert (tmp_path / name).stat().st_size > 0
+    rep = strict_json(tmp_path / "reproduce.json")
+    report = (tmp_path / "report.md").read_text()
+    for load, peaks in rep["ours_peak_mm"].items():
+        ordered = peaks["pid"] > peaks["mpc"] > peaks["mpc-fd"]
+        assert ordered, f"{load}: {peaks}"
+        assert f"{load} load: the ordering matches the paper" in report
+        assert set(rep["traces"][load]["gap_mm"]) == {"pid", "mpc", "mpc-fd"}
+    assert rep["information"] == {"pid": "none", "mpc": "none", "mpc-fd": "measured"}
+    assert "| steady | MPC-fd | measured | 0.71 |" in report
+
+
+BAD = [
+    (["evaluate", "--agent", "no-such-agent", "--scenario", "paper-steady"], "no-such-agent"),
+    (["evaluate", "--agent", "toy_agents:PID", "--scenario", "no-such-scenario"],
+     "unknown scenario"),
+    (["evaluate", "--agent", "toy_agents:PID", "--scenario", "paper-steady", "--seeds", "1-x"],
+     "bad seed list"),
+    (["evaluate", "--agent", "toy_agents:PID", "--scenario", "paper-steady", "--seeds", "4-2"],
+     "end < start"),
+    (["evaluate", "--agent", "missing.zip", "--scenario", "paper-steady"], "SB3"),
+    (["leaderboard", "--only", "--agent", "nope:Nope"], "nope"),
+    (["reproduce", "--controller", "lqr=pid"], "--controller"),
+]
+
+
+@pytest.mark.parametrize("args, needle", BAD)
+def test_bad_input_one_line_exit_2(tmp_path, args, needle):
+    out = tmp_path / "out"
+    extra = [] if "--out" in args else ["--out", str(out)]
+    r = bench(*args, *extra)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert needle in lines[0] and lines[0].startswith("maglev-bench")
+    assert not out.exists()
+
+
+def test_malformed_yaml_files(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("plant: [linear\n")
+    for args in (["evaluate", "--agent", "toy_agents:PID", "--scenario", str(bad)],
+                 ["leaderboard", "--suite", str(bad)]):
+        r = bench(*args, "--out", str(tmp_path / "out"))
+        assert r.returncode == 2 and "Traceback" not in r.stderr
+        assert r.stderr.count("\n") == 1 and "malformed YAML" in r.stderr and str(bad) in r.stderr
+    suite = tmp_path / "suite.yaml"
+    suite.write_text("scenarios: [paper-steady]\nseeds: [0, 1]\n")
+    r = bench("leaderboard", "--suite", str(suite), "--out", str(tmp_path / "out"))
+    assert r.returncode == 2 and "field 'seeds'" in r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_help_of_every_command():
+    for args in ([], ["evaluate"], ["reproduce"], ["leaderboard"]):
+        r = bench(*args, "--help")
+        assert r.returncode == 0 and "usage" in r.stdout, r.stderr

@@ -1,0 +1,118 @@
+"""The evaluation harness: protocol, seeds, parallel = serial, failures, lazy agents import."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import toy_agents
+
+from maglev_gym.agent_spec import AgentSpec, AgentSpecError
+from maglev_gym.harness import EpisodeTask, evaluate, run_episodes
+from maglev_gym.scenarios import load_scenario
+
+TIMING = ("compute_median_us", "compute_p99_us", "compute_max_us", "deadline_misses",
+          "compute_cpu_median_us", "deadline_misses_cpu")
+
+
+def _quick(name: str, steps: int = 300):
+    return load_scenario(name).with_steps(steps)
+
+
+class Recorder(toy_agents.PID):
+    """Checks that act gets the env's info on every step."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.calls, self.seeds, self.episode_calls = 0, [], 0
+
+    def reset(self, seed=None):
+        super().reset(seed)
+        self.seeds.append(seed)
+        self.episode_calls = 0
+
+    def act(self, obs, info):
+        assert {"gap_m", "disturbance_n", "time_s", "current_a"} <= set(info)
+        assert info["time_s"] == pytest.approx(self.episode_calls * 1e-3)
+        self.calls += 1
+        self.episode_calls += 1
+        return super().act(obs, info)
+
+
+def test_evaluate_live_agent_rows_and_aggregate():
+    sc = _quick("nonlinear-steady")
+    agent = Recorder(sc.make_env())
+    rows, agg = evaluate(agent, sc, [0, 1, 2], label="rec")
+    assert agent.seeds == [0, 1, 2] and agent.calls == 3 * 300
+    assert [r["seed"] for r in rows] == [0, 1, 2]
+    assert all(r["agent"] == "rec" and r["scenario"] == "nonlinear-steady" and r["steps"] == 300
+               and r["information"] == "none" for r in rows)
+    assert agg["peak_gap_deviation_mm"]["n"] == 3
+    assert agg["peak_gap_deviation_mm"]["mean"] == pytest.approx(
+        np.mean([r["peak_gap_deviation_mm"] for r in rows]))
+    assert len({r["peak_gap_deviation_mm"] for r in rows}) == 3   # seeds differ here
+
+
+def test_same_seed_same_episode_and_parallel_equals_serial():
+    sc = _quick("nonlinear-harmonic", 200)
+    spec = AgentSpec("toy_agents:PID")
+    tasks = [EpisodeTask("pid", spec, sc, s) for s in (0, 1, 0)]
+    serial = run_episodes(tasks, workers=1)
+    parallel = run_episodes(tasks, workers=2)
+
+    def strip(r):  # NaN-safe comparable view, without the timing entries
+        return repr({k: v for k, v in r.row.items() if k not in TIMING})
+
+    assert [strip(r) for r in serial] == [strip(r) for r in parallel]
+    assert strip(serial[0]) == strip(serial[2])
+
+
+def test_parallel_needs_factories():
+    sc = _quick("paper-steady", 10)
+    agent = toy_agents.PID(sc.make_env())
+    with pytest.raises(ValueError, match="factories"):
+        evaluate(agent, sc, [0, 1], workers=2)
+
+
+def test_failure_is_reported():
+    rows, _ = evaluate(AgentSpec("toy_agents:Falls"), _quick("paper-steady", 500), [0])
+    r = rows[0]
+    assert r["failed"] and r["failure"] == "levitation_lost" and r["steps"] < 500
+    assert r["failure_time_s"] == pytest.approx(r["steps"] * 1e-3)
+
+
+def test_privileged_agent_tier_and_trace():
+    sc = _quick("paper-steady", 100)
+    (res,) = run_episodes([EpisodeTask("m", AgentSpec("toy_agents:Measured"), sc, 0, True)])
+    assert res.row["information"] == "measured" and res.diagnostics == {"kp": 7000.0}
+    assert res.trace.gap_m.shape == (101,) and res.trace.time_s[-1] == pytest.approx(0.1)
+
+
+def test_bad_agent_specs():
+    env = _quick("paper-steady", 10).make_env()
+    with pytest.raises(ValueError):
+        AgentSpec("toy_agents:Nope")(env)
+    with pytest.raises(ValueError):
+        AgentSpec("no_such_module_xyz:Agent")(env)
+    with pytest.raises(AgentSpecError, match="no SB3 model"):
+        AgentSpec("missing.zip")(env)
+
+
+def test_harness_does_not_import_agents():
+    code = ("import sys, maglev_gym.harness, maglev_gym.commands.evaluate, "
+            "maglev_gym.commands.leaderboard, maglev_gym.commands.reproduce; "
+            "sys.exit('agents' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_registered_baselines_run():
+    pytest.importorskip("agents")
+    from maglev_gym.agent_spec import registered_baselines
+
+    names = registered_baselines()
+    assert {"pid", "mpc", "mpc-fd"} <= set(names)
+    sc = _quick("paper-steady", 50)
+    tasks = [EpisodeTask(n, AgentSpec(n), sc, 0) for n in names]
+    for res in run_episodes(tasks, workers=1):
+        assert not res.row["failed"]
+        assert res.row["information"] in ("none", "estimated", "measured")

@@ -1,0 +1,56 @@
+"""Small agents for the harness and CLI tests (stand-ins for ``agents/``, importable as
+``toy_agents:PID`` with ``tests/`` on the path)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class PID:
+    """The paper's PID (KP = 7000 A/m, KI = 1000 A/(m s), KD = 800 A s/m) on the gap error."""
+
+    information = "none"
+
+    def __init__(self, env, kp: float = 7000.0, ki: float = 1000.0, kd: float = 800.0) -> None:
+        self.spec = env.unwrapped.control_spec
+        self.kp, self.ki, self.kd = kp, ki, kd
+        self.integral_m_s = 0.0
+
+    def reset(self, seed: int | None = None) -> None:
+        self.integral_m_s = 0.0
+
+    def act(self, obs, info) -> np.ndarray:
+        e, rate = float(obs[0]) * 1e-3, float(obs[1]) * 1e-2
+        self.integral_m_s += e * self.spec.dt_s
+        di = self.kp * e + self.ki * self.integral_m_s + self.kd * rate
+        return self.spec.current_to_action(self.spec.operating_current_a + di)
+
+    def diagnostics(self) -> dict:
+        return {"kp": self.kp}
+
+
+class Measured(PID):
+    """PID plus feed-forward of the measured disturbance (uses privileged info)."""
+
+    information = "measured"
+
+    def act(self, obs, info) -> np.ndarray:
+        a = super().act(obs, info)
+        m = self.spec.model
+        return np.clip(a + info["disturbance_n"] / m.ki_n_a / self.spec.action_scale_a,
+                       -1, 1).astype(np.float32)
+
+
+class Falls:
+    """Commands zero current: the magnet drops away (levitation lost)."""
+
+    information = "none"
+
+    def __init__(self, env) -> None:
+        pass
+
+    def reset(self, seed=None) -> None:
+        pass
+
+    def act(self, obs, info) -> np.ndarray:
+        return np.array([-1.0], dtype=np.float32)
