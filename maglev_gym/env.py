@@ -7,42 +7,14 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
-from maglev_gym.loads import Load, make_load
+from maglev_gym.core import CONTROL_PERIOD_S, EnvSetup, load_sample_times_s
+from maglev_gym.loads import Load
 from maglev_gym.params import MagnetParams
-from maglev_gym.plant import make_plant
 from maglev_gym.render import draw_magnet
-from maglev_gym.spec import ControlSpec, ObservationLayout
 
-CONTROL_PERIOD_S = 0.001
-"""The paper's control period T (Table 2)."""
-
-_CHUNK_STEPS = 1024
-
-
-def _check_range(name: str, value, allow_negative: bool = True) -> tuple[float, float]:
-    """A half-width ``w`` (-> (-w, w)) or an explicit ``(low, high)``, both finite."""
-    if isinstance(value, (list, tuple)):
-        if len(value) != 2:
-            raise ValueError(f"{name} must be a number or (low, high), got {value!r}")
-        lo, hi = (float(v) for v in value)
-    elif isinstance(value, (int, float)) and not isinstance(value, bool):
-        if value < 0:
-            raise ValueError(f"{name} half-width must be >= 0, got {value!r}")
-        lo, hi = -float(value), float(value)
-    else:
-        raise ValueError(f"{name} must be a number or (low, high), got {value!r}")
-    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
-        raise ValueError(f"{name} needs finite low <= high, got {value!r}")
-    return lo, hi
-
-
-def _check_positive(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
+_CHUNK_STEPS_MIN = 64
+_CHUNK_STEPS_MAX = 1024
 
 
 class MaglevEMSEnv(gym.Env):
@@ -137,61 +109,32 @@ class MaglevEMSEnv(gym.Env):
         reward_effort_weight: float = 0.1,
         render_mode: str | None = None,
     ) -> None:
-        if not isinstance(params, MagnetParams):
-            if params is not None and not isinstance(params, dict):
-                raise ValueError(f"params must be a MagnetParams or a dict, got {params!r}")
-            params = MagnetParams.from_overrides(params)
-        self.params = params
-        self.dt_s = _check_positive("dt_s", dt_s)
-        self.plant = make_plant(plant, params, self.dt_s, substeps)
-        if load_kwargs is not None and not isinstance(load_kwargs, dict):
-            raise ValueError(f"load_kwargs must be a dict, got {load_kwargs!r}")
-        self.load = make_load(load, **(load_kwargs or {}))
-        down, up = self.load.max_abs_force_n()
-        cap_down, cap_up = self.plant.load_capacity_n()
-        if down > cap_down or up > cap_up:
-            raise ValueError(
-                f"load {self.load!r} reaches {down:.0f} N down / {up:.0f} N up, but the "
-                f"{self.plant.name} magnet holds at most {cap_down:.0f} N down / {cap_up:.0f} N "
-                f"up at {params.nominal_gap_m} m with currents in [0, {params.current_max_a}] A")
-        for flag_name, flag in (("observe_disturbance", observe_disturbance),
-                                ("observe_integral", observe_integral)):
-            if not isinstance(flag, bool):
-                raise ValueError(f"{flag_name} must be True or False, got {flag!r}")
-        self.initial_gap_range_m = _check_range("initial_gap_offset_m", initial_gap_offset_m)
-        lo, hi = self.initial_gap_range_m
-        z0 = params.nominal_gap_m
-        if not (params.gap_min_m < z0 + lo and z0 + hi < params.gap_max_m):
-            raise ValueError("initial_gap_offset_m must keep the gap inside the mechanical limits")
-        self.reward_gap_scale_m = _check_positive("reward_gap_scale_m", reward_gap_scale_m)
-        if not (isinstance(reward_effort_weight, (int, float)) and 0 <= reward_effort_weight <= 1):
-            raise ValueError(f"reward_effort_weight must be in [0, 1], got {reward_effort_weight!r}")
-        self.reward_effort_weight = float(reward_effort_weight)
+        self.setup = setup = EnvSetup.build(
+            plant=plant, load=load, load_kwargs=load_kwargs,
+            observe_disturbance=observe_disturbance, observe_integral=observe_integral,
+            params=params, dt_s=dt_s, substeps=substeps,
+            initial_gap_offset_m=initial_gap_offset_m, reward_gap_scale_m=reward_gap_scale_m,
+            reward_effort_weight=reward_effort_weight)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
+        self.params = setup.params
+        self.dt_s = setup.dt_s
+        self.plant = setup.plant
+        self.load = setup.load
+        self.initial_gap_range_m = setup.initial_gap_range_m
+        self.reward_gap_scale_m = setup.reward_gap_scale_m
+        self.reward_effort_weight = setup.reward_effort_weight
+        self.control_spec = setup.control_spec
+        self.observation_space = setup.observation_space()
+        self.action_space = setup.action_space()
 
-        layout = ObservationLayout.build(observe_disturbance, observe_integral)
-        self.control_spec = ControlSpec(
-            dt_s=self.dt_s, model=self.plant.model,
-            operating_current_a=self.plant.operating_current_a,
-            action_scale_a=params.action_scale_a, current_max_a=params.current_max_a,
-            reference_gap_m=z0, gap_band_m=params.gap_band_m,
-            gap_min_m=params.gap_min_m, gap_max_m=params.gap_max_m, observation=layout)
-        bounds = layout.bounds
-        self.observation_space = spaces.Box(-bounds, bounds, dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
-
-        # Plain-float copies for the hot path.
-        self._inv_scales = [1.0 / s for s in layout.scales]
-        self._bounds = [float(b) for b in bounds]
-        self._obs_dist = observe_disturbance
-        self._obs_int = observe_integral
         self._n_forces = self.plant.n_force_samples
         self._load_params: dict[str, float] = {}
         self._forces: list[float] = []
         self._chunk_start = 0
-        self._gap_m = z0
+        self._chunk_steps = 0
+        self._gap_m = self.params.nominal_gap_m
         self._velocity_m_s = 0.0
         self._current_a = self.plant.operating_current_a
         self._disturbance_n = 0.0
@@ -200,17 +143,21 @@ class MaglevEMSEnv(gym.Env):
 
     # -- loads -------------------------------------------------------------------------------
     def _fill_forces(self, first_step: int) -> None:
-        """Sample the load at every time the integrator needs for _CHUNK_STEPS periods."""
-        per = self._n_forces - 1
-        j = np.arange(_CHUNK_STEPS * per + 1)
-        t = (first_step + j / per) * self.dt_s
+        """Sample the load at every time the integrator needs for the next chunk of periods.
+
+        Chunks grow from _CHUNK_STEPS_MIN to _CHUNK_STEPS_MAX periods, so a reset stays cheap
+        and long episodes rarely refill.
+        """
+        n_steps = min(_CHUNK_STEPS_MAX, max(_CHUNK_STEPS_MIN, first_step))
+        t = load_sample_times_s(first_step, n_steps, self._n_forces, self.dt_s)
         f = np.broadcast_to(self.load.force_n(t, self._load_params), t.shape)
         self._forces = np.asarray(f, dtype=float).tolist()
         self._chunk_start = first_step
+        self._chunk_steps = n_steps
 
     def _forces_for_step(self, k: int) -> list[float]:
         local = k - self._chunk_start
-        if local >= _CHUNK_STEPS:
+        if local >= self._chunk_steps:
             self._fill_forces(k)
             local = 0
         per = self._n_forces - 1
@@ -219,30 +166,16 @@ class MaglevEMSEnv(gym.Env):
     # -- API ---------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        p = self.params
-        lo, hi = self.initial_gap_range_m
-        offset = float(self.np_random.uniform(lo, hi)) if hi > lo else lo
-        self._gap_m = p.nominal_gap_m + offset
-        self._velocity_m_s = 0.0
-        if options:
-            unknown = sorted(set(options) - {"gap_m", "velocity_m_s"})
-            if unknown:
-                raise ValueError(f"unknown reset option(s) {unknown}; allowed: "
-                                 "['gap_m', 'velocity_m_s']")
-            gap = float(options.get("gap_m", self._gap_m))
-            if not p.gap_min_m < gap < p.gap_max_m:
-                raise ValueError(f"options['gap_m'] must lie in ({p.gap_min_m}, {p.gap_max_m})")
-            vel = float(options.get("velocity_m_s", 0.0))
-            if not math.isfinite(vel):
-                raise ValueError("options['velocity_m_s'] must be finite")
-            self._gap_m, self._velocity_m_s = gap, vel
+        setup = self.setup
+        gap = setup.draw_initial_gap_m(self.np_random)
+        self._gap_m, self._velocity_m_s = setup.initial_state(gap, options)
         self._load_params = self.load.draw(self.np_random)
         self._fill_forces(0)
         self._current_a = self.plant.operating_current_a
         self._disturbance_n = self._forces[0]
         self._integral_m_s = 0.0
         self._steps = 0
-        return self._observation(), self._info(False, False)
+        return self._observation(), self._info(False, False, False)
 
     def step(self, action):
         if len(action) != 1:
@@ -250,59 +183,35 @@ class MaglevEMSEnv(gym.Env):
         a = float(action[0])
         if not math.isfinite(a):
             raise ValueError(f"action must be finite, got {a}")
-        a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
-        spec = self.control_spec
-        command = spec.operating_current_a + a * spec.action_scale_a
-        current = 0.0 if command < 0.0 else min(command, spec.current_max_a)
+        setup = self.setup
+        command, current = setup.coil_current_a(a)
         k = self._steps
         forces = self._forces_for_step(k)
-        e_prev = self._gap_m - spec.reference_gap_m
+        z0 = self.params.nominal_gap_m
+        e_prev = self._gap_m - z0
         gap, vel = self.plant.step(self._gap_m, self._velocity_m_s, current, forces)
-        p = self.params
         if not (math.isfinite(gap) and math.isfinite(vel)):  # guard: never leak NaN or inf
-            gap, vel = (p.gap_min_m if not gap > p.nominal_gap_m else p.gap_max_m), 0.0
+            gap, vel = (float(x) for x in setup.finite_state(gap, vel))
         self._gap_m, self._velocity_m_s = gap, vel
         self._current_a = current
         self._disturbance_n = forces[-1]
         self._steps = k + 1
-        e = gap - spec.reference_gap_m
+        e = gap - z0
         self._integral_m_s += 0.5 * (e_prev + e) * self.dt_s
-        touchdown = gap <= p.gap_min_m
-        lost = gap >= p.gap_max_m
-        effort = (current - spec.operating_current_a) / spec.action_scale_a
-        reward = (1.0 - (1.0 - self.reward_effort_weight) * min(abs(e) / self.reward_gap_scale_m, 1.0)
-                  - self.reward_effort_weight * min(effort * effort, 1.0))
-        info = self._info(touchdown, lost)
-        info["current_saturated"] = command != current
+        touchdown = gap <= self.params.gap_min_m
+        lost = gap >= self.params.gap_max_m
+        reward = setup.reward(e, current)
+        info = self._info(touchdown, lost, command != current)
         return self._observation(), reward, touchdown or lost, False, info
 
     def _observation(self) -> np.ndarray:
-        values = [self._gap_m - self.params.nominal_gap_m, self._velocity_m_s]
-        if self._obs_dist:
-            values.append(self._disturbance_n)
-        if self._obs_int:
-            values.append(self._integral_m_s)
-        out = []
-        for v, inv, b in zip(values, self._inv_scales, self._bounds):
-            x = v * inv
-            out.append(-b if x < -b else (b if x > b else x))
-        return np.array(out, dtype=np.float32)
+        return np.array(self.setup.observation_values(
+            self._gap_m, self._velocity_m_s, self._disturbance_n, self._integral_m_s),
+            dtype=np.float32)
 
-    def _info(self, touchdown: bool, lost: bool) -> dict[str, Any]:
-        gap = self._gap_m
-        return {
-            "gap_m": gap,
-            "velocity_m_s": self._velocity_m_s,
-            "acceleration_m_s2": float(self.plant.acceleration_m_s2(
-                gap, self._current_a, self._disturbance_n)),
-            "current_a": self._current_a,
-            "disturbance_n": self._disturbance_n,
-            "time_s": self._steps * self.dt_s,
-            "gap_constraint_violated": abs(gap - self.params.nominal_gap_m) > self.params.gap_band_m,
-            "current_saturated": False,
-            "touchdown": touchdown,
-            "levitation_lost": lost,
-        }
+    def _info(self, touchdown: bool, lost: bool, saturated: bool) -> dict[str, Any]:
+        return self.setup.info(self._gap_m, self._velocity_m_s, self._current_a,
+                               self._disturbance_n, self._steps, touchdown, lost, saturated)
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -1,0 +1,249 @@
+"""What the single env and the batched env share: validated options and the per-step rules.
+
+``EnvSetup.build`` validates the constructor options of ``MaglevEMS-v0`` once, for
+``MaglevEMSEnv`` and ``MaglevEMSVectorEnv`` alike. Its step rules (action -> coil current,
+reward, observation, info) are written with plain arithmetic plus a ``minimum`` / ``maximum``
+pair, so they take Python floats with the builtins ``min`` / ``max`` (the single env's fast path)
+and numpy arrays with ``np.minimum`` / ``np.maximum`` (the batched env), giving the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from maglev_gym.loads import Load, make_load
+from maglev_gym.params import MagnetParams
+from maglev_gym.plant import LinearPlant, NonlinearPlant, make_plant
+from maglev_gym.spec import ControlSpec, ObservationLayout
+
+CONTROL_PERIOD_S = 0.001
+"""The paper's control period T (Table 2)."""
+
+MAX_EPISODE_STEPS = 10_000
+"""The registered time limit of ``MaglevEMS-v0`` (10 s at 1 kHz)."""
+
+RESET_OPTIONS = ("gap_m", "velocity_m_s")
+"""Keys ``reset(options=...)`` accepts besides the batched env's ``reset_mask``."""
+
+INFO_KEYS = ("gap_m", "velocity_m_s", "acceleration_m_s2", "current_a", "disturbance_n", "time_s",
+             "gap_constraint_violated", "current_saturated", "touchdown", "levitation_lost")
+"""The keys of ``info`` on every reset and step (arrays of shape (N,) in the batched env)."""
+
+MinMax = Callable[[Any, Any], Any]
+
+
+def check_range(name: str, value) -> tuple[float, float]:
+    """A half-width ``w`` (-> (-w, w)) or an explicit ``(low, high)``, both finite."""
+    if isinstance(value, (list, tuple)):
+        if len(value) != 2:
+            raise ValueError(f"{name} must be a number or (low, high), got {value!r}")
+        lo, hi = (float(v) for v in value)
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        if value < 0:
+            raise ValueError(f"{name} half-width must be >= 0, got {value!r}")
+        lo, hi = -float(value), float(value)
+    else:
+        raise ValueError(f"{name} must be a number or (low, high), got {value!r}")
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+        raise ValueError(f"{name} needs finite low <= high, got {value!r}")
+    return lo, hi
+
+
+def check_positive(name: str, value) -> float:
+    """``value`` as a float, or a ValueError unless it is a finite number > 0."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def load_sample_times_s(first_step, n_periods: int, n_samples: int, dt_s: float,
+                        first_sample: int = 0) -> np.ndarray:
+    """Times [s] at which the integrator needs the load over ``n_periods`` control periods.
+
+    Period k needs ``n_samples`` evenly spaced times ``(k + s / (n_samples - 1)) dt``; neighbours
+    share their boundary, so periods ``first_step ...`` give ``n_periods (n_samples - 1) + 1``
+    times (from index ``first_sample`` on). ``first_step`` is an int, or an (N,) integer array
+    giving an (n_times, N) array, one column per env. Both envs use this, so their times agree
+    to the last bit whatever the chunking.
+    """
+    per = n_samples - 1
+    j = np.arange(first_sample, n_periods * per + 1)
+    if np.ndim(first_step):
+        j = j[:, None]
+    return (first_step + j // per + (j % per) / per) * dt_s
+
+
+@dataclass(frozen=True)
+class EnvSetup:
+    """The validated options of ``MaglevEMS-v0`` and the rules every step follows."""
+
+    params: MagnetParams
+    dt_s: float
+    plant: LinearPlant | NonlinearPlant
+    load: Load
+    observe_disturbance: bool
+    observe_integral: bool
+    initial_gap_range_m: tuple[float, float]
+    reward_gap_scale_m: float
+    reward_effort_weight: float
+    control_spec: ControlSpec
+    _inv_scales: tuple[float, ...] = field(init=False, repr=False)
+    _bounds: tuple[float, ...] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        layout = self.control_spec.observation  # plain floats for the hot path
+        object.__setattr__(self, "_inv_scales", tuple(1.0 / s for s in layout.scales))
+        object.__setattr__(self, "_bounds", tuple(float(b) for b in layout.bounds))
+
+    @classmethod
+    def build(
+        cls,
+        plant: str = "nonlinear",
+        load: str | Load = "steady",
+        load_kwargs: dict[str, Any] | None = None,
+        observe_disturbance: bool = False,
+        observe_integral: bool = False,
+        params: MagnetParams | dict | None = None,
+        dt_s: float = CONTROL_PERIOD_S,
+        substeps: int = 2,
+        initial_gap_offset_m: float | tuple[float, float] = 0.0005,
+        reward_gap_scale_m: float = 0.002,
+        reward_effort_weight: float = 0.1,
+    ) -> EnvSetup:
+        """Validate the env options (see ``MaglevEMSEnv``); a clear ValueError for bad ones."""
+        if not isinstance(params, MagnetParams):
+            if params is not None and not isinstance(params, dict):
+                raise ValueError(f"params must be a MagnetParams or a dict, got {params!r}")
+            params = MagnetParams.from_overrides(params)
+        dt_s = check_positive("dt_s", dt_s)
+        plant_obj = make_plant(plant, params, dt_s, substeps)
+        if load_kwargs is not None and not isinstance(load_kwargs, dict):
+            raise ValueError(f"load_kwargs must be a dict, got {load_kwargs!r}")
+        load_obj = make_load(load, **(load_kwargs or {}))
+        down, up = load_obj.max_abs_force_n()
+        cap_down, cap_up = plant_obj.load_capacity_n()
+        if down > cap_down or up > cap_up:
+            raise ValueError(
+                f"load {load_obj!r} reaches {down:.0f} N down / {up:.0f} N up, but the "
+                f"{plant_obj.name} magnet holds at most {cap_down:.0f} N down / {cap_up:.0f} N "
+                f"up at {params.nominal_gap_m} m with currents in [0, {params.current_max_a}] A")
+        for flag_name, flag in (("observe_disturbance", observe_disturbance),
+                                ("observe_integral", observe_integral)):
+            if not isinstance(flag, bool):
+                raise ValueError(f"{flag_name} must be True or False, got {flag!r}")
+        lo, hi = check_range("initial_gap_offset_m", initial_gap_offset_m)
+        z0 = params.nominal_gap_m
+        if not (params.gap_min_m < z0 + lo and z0 + hi < params.gap_max_m):
+            raise ValueError("initial_gap_offset_m must keep the gap inside the mechanical limits")
+        reward_gap_scale_m = check_positive("reward_gap_scale_m", reward_gap_scale_m)
+        w = reward_effort_weight
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0 <= w <= 1:
+            raise ValueError(f"reward_effort_weight must be in [0, 1], got {reward_effort_weight!r}")
+        spec = ControlSpec(
+            dt_s=dt_s, model=plant_obj.model,
+            operating_current_a=plant_obj.operating_current_a,
+            action_scale_a=params.action_scale_a, current_max_a=params.current_max_a,
+            reference_gap_m=z0, gap_band_m=params.gap_band_m,
+            gap_min_m=params.gap_min_m, gap_max_m=params.gap_max_m,
+            observation=ObservationLayout.build(observe_disturbance, observe_integral))
+        return cls(params, dt_s, plant_obj, load_obj, observe_disturbance, observe_integral,
+                   (lo, hi), reward_gap_scale_m, float(reward_effort_weight), spec)
+
+    # -- spaces ------------------------------------------------------------------------------
+    def observation_space(self) -> spaces.Box:
+        bounds = self.control_spec.observation.bounds
+        return spaces.Box(-bounds, bounds, dtype=np.float32)
+
+    def action_space(self) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+
+    # -- reset -------------------------------------------------------------------------------
+    def draw_initial_gap_m(self, rng: np.random.Generator) -> float:
+        """The episode's initial gap, from one uniform draw of ``rng`` (none if it is fixed)."""
+        lo, hi = self.initial_gap_range_m
+        return self.initial_gap_m(rng.random()) if hi > lo else self.params.nominal_gap_m + lo
+
+    def initial_gap_m(self, uniform):
+        """z0 plus the offset at quantile ``uniform`` in [0, 1) of ``initial_gap_offset_m``:
+        ``lo + (hi - lo) u`` is what ``rng.uniform(lo, hi)`` computes from ``u = rng.random()``.
+        Floats or arrays (the batched env draws its sub-envs' ``u`` ahead, in blocks)."""
+        lo, hi = self.initial_gap_range_m
+        return self.params.nominal_gap_m + (lo + (hi - lo) * uniform)
+
+    def initial_state(self, gap_m: float, options: dict | None) -> tuple[float, float]:
+        """(gap_m, velocity_m_s) at reset: the drawn gap at rest unless ``options`` set them."""
+        if not options:
+            return gap_m, 0.0
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; allowed: {list(RESET_OPTIONS)}")
+        p = self.params
+        gap = float(options.get("gap_m", gap_m))
+        if not p.gap_min_m < gap < p.gap_max_m:
+            raise ValueError(f"options['gap_m'] must lie in ({p.gap_min_m}, {p.gap_max_m})")
+        vel = float(options.get("velocity_m_s", 0.0))
+        if not math.isfinite(vel):
+            raise ValueError("options['velocity_m_s'] must be finite")
+        return gap, vel
+
+    def finite_state(self, gap_m, velocity_m_s):
+        """The state with any non-finite entry (a diverged integration) replaced by rest at the
+        limit it crossed: the loss-of-levitation gap if the gap ran off above z0, else the
+        touch-down gap. Floats or arrays in, arrays out (only called when something diverged)."""
+        p = self.params
+        ok = np.isfinite(gap_m) & np.isfinite(velocity_m_s)
+        limit = np.where(np.greater(gap_m, p.nominal_gap_m), p.gap_max_m, p.gap_min_m)
+        return np.where(ok, gap_m, limit), np.where(ok, velocity_m_s, 0.0)
+
+    # -- step rules (floats with min/max, arrays with np.minimum/np.maximum) -----------------
+    def coil_current_a(self, action, minimum: MinMax = min, maximum: MinMax = max):
+        """(commanded, applied) coil current [A] for a normalized action: the action is clipped
+        to [-1, 1], the command i_op + 40 A a to [current_min_a, current_max_a]."""
+        spec = self.control_spec
+        a = minimum(maximum(action, -1.0), 1.0)
+        command = spec.operating_current_a + a * spec.action_scale_a
+        return command, minimum(maximum(command, spec.current_min_a), spec.current_max_a)
+
+    def reward(self, gap_error_m, current_a, minimum: MinMax = min):
+        """1 - (1 - w) min(|e| / gap_scale, 1) - w min(((i - i_op) / 40 A)^2, 1), in [0, 1]."""
+        spec = self.control_spec
+        w = self.reward_effort_weight
+        effort = (current_a - spec.operating_current_a) / spec.action_scale_a
+        return (1.0 - (1.0 - w) * minimum(abs(gap_error_m) / self.reward_gap_scale_m, 1.0)
+                - w * minimum(effort * effort, 1.0))
+
+    def observation_values(self, gap_m, velocity_m_s, disturbance_n, integral_m_s,
+                           minimum: MinMax = min, maximum: MinMax = max) -> list:
+        """The observation entries in layout order: SI value / scale, clipped to the bound."""
+        values = [gap_m - self.params.nominal_gap_m, velocity_m_s]
+        if self.observe_disturbance:
+            values.append(disturbance_n)
+        if self.observe_integral:
+            values.append(integral_m_s)
+        return [minimum(maximum(v * inv, -b), b)
+                for v, inv, b in zip(values, self._inv_scales, self._bounds)]
+
+    def info(self, gap_m, velocity_m_s, current_a, disturbance_n, steps, touchdown, lost,
+             saturated) -> dict[str, Any]:
+        """The physical truth: ``INFO_KEYS`` in that order."""
+        p = self.params
+        return {
+            "gap_m": gap_m,
+            "velocity_m_s": velocity_m_s,
+            "acceleration_m_s2": self.plant.acceleration_m_s2(gap_m, current_a, disturbance_n),
+            "current_a": current_a,
+            "disturbance_n": disturbance_n,
+            "time_s": steps * self.dt_s,
+            "gap_constraint_violated": abs(gap_m - p.nominal_gap_m) > p.gap_band_m,
+            "current_saturated": saturated,
+            "touchdown": touchdown,
+            "levitation_lost": lost,
+        }
+
