@@ -153,20 +153,31 @@ def nonlinear_step(
     """Advance Eq. 1 by one control period with classical RK4 substeps, current held (ZOH).
 
     ``forces_n`` holds the disturbance at the 2 n + 1 times t + j dt / (2 n), j = 0..2n, for
-    n substeps (each substep needs its start, middle and end).
+    n substeps (each substep needs its start, middle and end). The acceleration of Eq. 1 with
+    Eq. 4 is inlined as ``g + f_d / m - c / z^2`` with ``c = k i^2 / m`` fixed over the period
+    (the current is held), which keeps both the float path and the array path short.
     """
     n = (len(forces_n) - 1) // 2
     h = dt_s / n
+    hh, h6 = 0.5 * h, h / 6.0
+    inv_m = 1.0 / params.mass_kg
+    g = params.gravity_m_s2
+    c = params.force_constant_n_m2_a2 * inv_m * (current_a * current_a)
     z, v = gap_m, velocity_m_s
     for s in range(n):
-        f0, fm, f1 = forces_n[2 * s], forces_n[2 * s + 1], forces_n[2 * s + 2]
-        k1z, k1v = v, nonlinear_acceleration_m_s2(z, current_a, f0, params)
-        z2, v2 = z + 0.5 * h * k1z, v + 0.5 * h * k1v
-        k2z, k2v = v2, nonlinear_acceleration_m_s2(z2, current_a, fm, params)
-        z3, v3 = z + 0.5 * h * k2z, v + 0.5 * h * k2v
-        k3z, k3v = v3, nonlinear_acceleration_m_s2(z3, current_a, fm, params)
-        z4, v4 = z + h * k3z, v + h * k3v
-        k4z, k4v = v4, nonlinear_acceleration_m_s2(z4, current_a, f1, params)
-        z = z + h / 6.0 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
-        v = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        a0 = g + forces_n[2 * s] * inv_m
+        am = g + forces_n[2 * s + 1] * inv_m
+        a1 = g + forces_n[2 * s + 2] * inv_m
+        k1 = a0 - c / (z * z)
+        z2 = z + hh * v
+        v2 = v + hh * k1
+        k2 = am - c / (z2 * z2)
+        z3 = z + hh * v2
+        v3 = v + hh * k2
+        k3 = am - c / (z3 * z3)
+        z4 = z + h * v3
+        v4 = v + h * k3
+        k4 = a1 - c / (z4 * z4)
+        z = z + h6 * (v + 2.0 * (v2 + v3) + v4)
+        v = v + h6 * (k1 + 2.0 * (k2 + k3) + k4)
     return z, v
