@@ -28,6 +28,53 @@ class SB3PolicySettings:
     deterministic: bool = True
 
 
+_ACTIVATIONS = {"Tanh": np.tanh, "ReLU": lambda x: np.maximum(x, 0.0), "Identity": lambda x: x}
+
+
+def _numpy_layers(modules) -> list | None:
+    """[(W, b) or activation, ...] of a chain of Linear/Tanh/ReLU torch modules, else None."""
+    import torch
+
+    layers: list = []
+    for m in modules:
+        if isinstance(m, torch.nn.Sequential):
+            inner = _numpy_layers(list(m))
+            if inner is None:
+                return None
+            layers.extend(inner)
+        elif isinstance(m, torch.nn.Linear):
+            layers.append((m.weight.detach().numpy().astype(np.float64).T.copy(),
+                           m.bias.detach().numpy().astype(np.float64).copy()))
+        elif type(m).__name__ in _ACTIVATIONS:
+            layers.append(_ACTIVATIONS[type(m).__name__])
+        else:
+            return None
+    return layers
+
+
+def deterministic_actor(model) -> list | None:
+    """The deterministic action of a PPO, SAC or TD3 MLP policy as numpy layers.
+
+    PPO: ``action_net(mlp_extractor.policy_net(x))`` (SB3 then clips to the Box); SAC:
+    ``tanh(mu(latent_pi(x)))``; TD3: ``mu(x)`` (ends in tanh). None for other structures
+    (then ``model.predict`` is used). Running it in numpy keeps ``act`` at a few microseconds.
+    """
+    import torch
+
+    policy = model.policy
+    if getattr(policy, "features_extractor", None) is not None and \
+            type(policy.features_extractor).__name__ != "FlattenExtractor":
+        return None
+    name = type(model).__name__
+    if name == "PPO":
+        return _numpy_layers([policy.mlp_extractor.policy_net, policy.action_net])
+    if name == "SAC":
+        return _numpy_layers([policy.actor.latent_pi, policy.actor.mu, torch.nn.Tanh()])
+    if name == "TD3":
+        return _numpy_layers([policy.actor.mu])
+    return None
+
+
 def _policy_files(path: str | Path) -> tuple[Path, Path, Path]:
     p = Path(path)
     folder = p.parent if p.suffix == ".zip" else p
@@ -62,6 +109,7 @@ class SB3Policy:
             raise ValueError(f"SB3 policy {settings.path}: unknown observation fields {unknown}")
         self.information = "measured" if "disturbance" in self.names else "none"
         self.model = getattr(sb3, ALGOS[self.record["algo"]]).load(str(model_path), device="cpu")
+        self._layers = deterministic_actor(self.model) if settings.deterministic else None
         spec = control_spec_of(env)
         self._read = StateReader(spec)
         self._dt_s = spec.dt_s
@@ -96,9 +144,14 @@ class SB3Policy:
         if self._norm is not None:
             c = self._norm["clip_obs"]
             x = np.clip((x - self._mean) / self._std, -c, c).astype(np.float32)
-        action, _ = self.model.predict(x, deterministic=self.settings.deterministic)
         self._steps += 1
-        return np.asarray(action, dtype=np.float32).reshape(1)
+        if self._layers is None:
+            action, _ = self.model.predict(x, deterministic=self.settings.deterministic)
+            return np.asarray(action, dtype=np.float32).reshape(1)
+        h = x.astype(np.float64)
+        for layer in self._layers:
+            h = h @ layer[0] + layer[1] if isinstance(layer, tuple) else layer(h)
+        return np.clip(h, -1.0, 1.0).astype(np.float32).reshape(1)
 
     def diagnostics(self) -> dict[str, float | int]:
         return {"steps": self._steps}

@@ -1,7 +1,8 @@
 """Agent specifications: the one place where a command-line agent SPEC becomes an agent.
 
 A SPEC is a registered agent name (``pid``, ``mpc``, ...), an entry point ``module:Class``, or
-the path to a saved Stable-Baselines3 model (``*.zip``). ``AgentSpec`` is a small picklable
+the path to a saved Stable-Baselines3 model (``*.zip``, or a policy folder written by
+``maglev-bench train`` holding ``policy.zip``). ``AgentSpec`` is a small picklable
 factory, so the harness can build the agent inside a worker process. ``agents`` is imported
 lazily, only when a spec is built: ``maglev_gym`` never imports it at module level.
 """
@@ -81,7 +82,7 @@ def _load_entry_point(text: str):
 
 
 def _kind(spec: str) -> str:
-    if spec.endswith(".zip"):
+    if spec.endswith(".zip") or (Path(spec) / "policy.zip").is_file():
         return "sb3"
     if ":" in spec:
         return "entry_point"
@@ -104,7 +105,13 @@ class AgentSpec:
         if not isinstance(self.spec, str) or not self.spec.strip():
             raise AgentSpecError(f"agent spec must be a non-empty string, got {self.spec!r}")
         if not self.label:
-            name = Path(self.spec).stem if _kind(self.spec) == "sb3" else self.spec
+            path = Path(self.spec)
+            if _kind(self.spec) != "sb3":
+                name = self.spec
+            elif path.suffix != ".zip" or path.stem == "policy":  # a policy folder: its name
+                name = (path if path.suffix != ".zip" else path.parent).resolve().name
+            else:
+                name = path.stem
             object.__setattr__(self, "label", name)
 
     @property
@@ -125,7 +132,7 @@ class AgentSpec:
             target = _load_entry_point(self.spec)
             return target(env, **overrides)
         if self.kind == "sb3":
-            if not Path(self.spec).is_file():
+            if not Path(self.spec).exists():
                 raise AgentSpecError(f"no SB3 model file {self.spec!r}")
             if SB3_NAME not in _registered(agents):
                 raise AgentSpecError(
