@@ -5,10 +5,16 @@
 reward, observation, info) are written with plain arithmetic plus a ``minimum`` / ``maximum``
 pair, so they take Python floats with the builtins ``min`` / ``max`` (the single env's fast path)
 and numpy arrays with ``np.minimum`` / ``np.maximum`` (the batched env), giving the same numbers.
+
+The realism options (``actuator``, ``sensor``, ``mismatch``, ``track``; all off by default) add
+the rules ``actuator_command``, ``advance``, ``gap_and_rate`` and ``sense``, and the per-episode
+draws ``draw_realism`` / ``episode_plant``; with none of them on, both envs run their unchanged
+default step.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -17,10 +23,19 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from maglev_gym.coil import CoilParams, CoilPlant, CurrentLoop
 from maglev_gym.loads import Load, make_load
+from maglev_gym.mismatch import Mismatch, apply
 from maglev_gym.params import MagnetParams
 from maglev_gym.plant import LinearPlant, NonlinearPlant, make_plant
+from maglev_gym.sensors import Sensor, SensorOptions, difference_rate_m_s
 from maglev_gym.spec import ControlSpec, ObservationLayout
+from maglev_gym.track import (
+    TrackIrregularity,
+    TrackProfile,
+    linear_equivalent_force_n,
+    nonlinear_track_step,
+)
 
 CONTROL_PERIOD_S = 0.001
 """The paper's control period T (Table 2)."""
@@ -35,7 +50,28 @@ INFO_KEYS = ("gap_m", "velocity_m_s", "acceleration_m_s2", "current_a", "disturb
              "gap_constraint_violated", "current_saturated", "touchdown", "levitation_lost")
 """The keys of ``info`` on every reset and step (arrays of shape (N,) in the batched env)."""
 
+ACTUATORS = ("current", "voltage", "voltage_loop")
+"""``actuator=``: the action commands the coil current (the paper's assumption), the coil
+voltage, or the current through an inner current loop of finite bandwidth."""
+
 MinMax = Callable[[Any, Any], Any]
+Plant = LinearPlant | NonlinearPlant | CoilPlant
+
+
+def _option_object(name: str, cls: type, value) -> Any:
+    """A dataclass option given as a dict (unknown keys: a ValueError naming the allowed ones)."""
+    if value is None or isinstance(value, cls):
+        return value
+    allowed = [f.name for f in dataclasses.fields(cls)]
+    if not isinstance(value, dict):
+        raise ValueError(f"{name} must be None or a dict with keys from {allowed}, got {value!r}")
+    unknown = sorted(set(value) - set(allowed))
+    if unknown:
+        raise ValueError(f"unknown {name} key(s) {unknown}; allowed: {allowed}")
+    try:
+        return cls(**value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: {exc}") from None
 
 
 def check_range(name: str, value) -> tuple[float, float]:
@@ -94,6 +130,10 @@ class EnvSetup:
     reward_gap_scale_m: float
     reward_effort_weight: float
     control_spec: ControlSpec
+    actuator: str = "current"
+    sensor: SensorOptions | None = None
+    mismatch: Mismatch | None = None
+    track: TrackIrregularity | None = None
     _inv_scales: tuple[float, ...] = field(init=False, repr=False)
     _bounds: tuple[float, ...] = field(init=False, repr=False)
 
@@ -101,6 +141,22 @@ class EnvSetup:
         layout = self.control_spec.observation  # plain floats for the hot path
         object.__setattr__(self, "_inv_scales", tuple(1.0 / s for s in layout.scales))
         object.__setattr__(self, "_bounds", tuple(float(b) for b in layout.bounds))
+
+    @property
+    def realistic(self) -> bool:
+        """True if a realism option is on (then the envs take their option-aware step)."""
+        return (self.actuator != "current" or self.sensor is not None
+                or self.mismatch is not None or self.track is not None)
+
+    @property
+    def info_keys(self) -> tuple[str, ...]:
+        """``INFO_KEYS`` plus the options' keys: ``coil_voltage_v`` (voltage actuators: the
+        mean applied coil voltage over the period), ``measured_gap_m`` (``sensor``: the reading
+        the observation shows), ``track_offset_m`` (``track``: the guideway offset w)."""
+        extra = (("coil_voltage_v",) if self.actuator != "current" else ()) \
+            + (("measured_gap_m",) if self.sensor is not None else ()) \
+            + (("track_offset_m",) if self.track is not None else ())
+        return INFO_KEYS + extra
 
     @classmethod
     def build(
@@ -116,6 +172,12 @@ class EnvSetup:
         initial_gap_offset_m: float | tuple[float, float] = 0.0005,
         reward_gap_scale_m: float = 0.002,
         reward_effort_weight: float = 0.1,
+        actuator: str = "current",
+        current_loop_bandwidth_hz: float = 200.0,
+        voltage_max_v: float = 440.0,
+        sensor: dict | SensorOptions | None = None,
+        mismatch: dict | Mismatch | None = None,
+        track: dict | TrackIrregularity | None = None,
     ) -> EnvSetup:
         """Validate the env options (see ``MaglevEMSEnv``); a clear ValueError for bad ones."""
         if not isinstance(params, MagnetParams):
@@ -123,7 +185,20 @@ class EnvSetup:
                 raise ValueError(f"params must be a MagnetParams or a dict, got {params!r}")
             params = MagnetParams.from_overrides(params)
         dt_s = check_positive("dt_s", dt_s)
-        plant_obj = make_plant(plant, params, dt_s, substeps)
+        if not isinstance(actuator, str) or actuator not in ACTUATORS:
+            raise ValueError(f"actuator must be one of {list(ACTUATORS)}, got {actuator!r}")
+        bandwidth = check_positive("current_loop_bandwidth_hz", current_loop_bandwidth_hz)
+        coil = CoilParams(check_positive("voltage_max_v", voltage_max_v))
+        sensor_obj = None if sensor is None else SensorOptions.from_dict(sensor)
+        mismatch_obj = _option_object("mismatch", Mismatch, mismatch)
+        if mismatch_obj is not None and mismatch_obj.is_identity:
+            mismatch_obj = None  # no mismatch: the default path, bit for bit
+        track_obj = _option_object("track", TrackIrregularity, track)
+        if actuator == "current":
+            plant_obj = make_plant(plant, params, dt_s, substeps)
+        else:
+            loop = CurrentLoop(bandwidth) if actuator == "voltage_loop" else None
+            plant_obj = make_plant(plant, params, dt_s, substeps, coil, loop, nominal=params)
         if load_kwargs is not None and not isinstance(load_kwargs, dict):
             raise ValueError(f"load_kwargs must be a dict, got {load_kwargs!r}")
         load_obj = make_load(load, **(load_kwargs or {}))
@@ -154,7 +229,8 @@ class EnvSetup:
             gap_min_m=params.gap_min_m, gap_max_m=params.gap_max_m,
             observation=ObservationLayout.build(observe_disturbance, observe_integral))
         return cls(params, dt_s, plant_obj, load_obj, observe_disturbance, observe_integral,
-                   (lo, hi), reward_gap_scale_m, float(reward_effort_weight), spec)
+                   (lo, hi), reward_gap_scale_m, float(reward_effort_weight), spec,
+                   actuator, sensor_obj, mismatch_obj, track_obj)
 
     # -- spaces ------------------------------------------------------------------------------
     def observation_space(self) -> spaces.Box:
@@ -216,8 +292,9 @@ class EnvSetup:
         spec = self.control_spec
         w = self.reward_effort_weight
         effort = (current_a - spec.operating_current_a) / spec.action_scale_a
-        return (1.0 - (1.0 - w) * minimum(abs(gap_error_m) / self.reward_gap_scale_m, 1.0)
-                - w * minimum(effort * effort, 1.0))
+        # Written as a weighted sum of two terms in [0, 1], so rounding never leaves [0, 1].
+        return ((1.0 - w) * (1.0 - minimum(abs(gap_error_m) / self.reward_gap_scale_m, 1.0))
+                + w * (1.0 - minimum(effort * effort, 1.0)))
 
     def observation_values(self, gap_m, velocity_m_s, disturbance_n, integral_m_s,
                            minimum: MinMax = min, maximum: MinMax = max) -> list:
@@ -231,13 +308,15 @@ class EnvSetup:
                 for v, inv, b in zip(values, self._inv_scales, self._bounds)]
 
     def info(self, gap_m, velocity_m_s, current_a, disturbance_n, steps, touchdown, lost,
-             saturated) -> dict[str, Any]:
-        """The physical truth: ``INFO_KEYS`` in that order."""
+             saturated, acceleration_m_s2=None) -> dict[str, Any]:
+        """The physical truth: ``INFO_KEYS`` in that order (the acceleration computed by the
+        nominal plant unless given)."""
         p = self.params
         return {
             "gap_m": gap_m,
             "velocity_m_s": velocity_m_s,
-            "acceleration_m_s2": self.plant.acceleration_m_s2(gap_m, current_a, disturbance_n),
+            "acceleration_m_s2": self.plant.acceleration_m_s2(gap_m, current_a, disturbance_n)
+            if acceleration_m_s2 is None else acceleration_m_s2,
             "current_a": current_a,
             "disturbance_n": disturbance_n,
             "time_s": steps * self.dt_s,
@@ -247,3 +326,92 @@ class EnvSetup:
             "levitation_lost": lost,
         }
 
+
+    # -- realism options (shared by both envs; floats or (N,) arrays) ------------------------
+    def draw_realism(self, rng: np.random.Generator
+                     ) -> tuple[dict[str, float] | None, TrackProfile | None]:
+        """An episode's mismatch factors and track profile, drawn from ``rng`` after the
+        initial gap and the load (in this order; fixed values draw nothing)."""
+        factors = None if self.mismatch is None else self.mismatch.draw(rng)
+        profile = None if self.track is None else self.track.draw(rng)
+        return factors, profile
+
+    def episode_plant(self, factors: dict[str, float] | None) -> Plant:
+        """The plant of an episode: the nominal one, or the mismatched magnet of ``factors``
+        (scalar factors; the batched env stacks these, or passes ``BatchParams``)."""
+        if factors is None:
+            return self.plant
+        return dataclasses.replace(self.plant, params=apply(self.params, factors))
+
+    def make_sensor(self) -> Sensor | None:
+        return None if self.sensor is None else self.sensor.gap_sensor()
+
+    def actuator_command(self, action, minimum: MinMax = min, maximum: MinMax = max):
+        """(commanded, applied) actuator input for a normalized action.
+
+        ``"current"`` and ``"voltage_loop"``: the current command of ``coil_current_a`` [A]
+        (through the inner loop for the latter). ``"voltage"``: the coil voltage
+        ``u = R i_op + a V_max`` [V] (a in [-1, 1], so a = 0 holds the operating current and
+        a = +-1 reaches the chopper limit), clipped to [-V_max, V_max].
+        """
+        if self.actuator != "voltage":
+            return self.coil_current_a(action, minimum, maximum)
+        vmax = self.plant.coil.voltage_max_v
+        a = minimum(maximum(action, -1.0), 1.0)
+        command = self.plant.operating_voltage_v + a * vmax
+        return command, minimum(maximum(command, -vmax), vmax)
+
+    def advance(self, plant: Plant, position_m, velocity_m_s, current_a, integrator_v, applied,
+                forces_n, track_m, track_rate_m_s, load_share):
+        """One control period under the options: (position_m, velocity_m_s, current_a,
+        integrator_v, voltage_v). The position is the magnet's below the guideway's design line
+        (the gap itself on a flat guideway, ``track_m`` None); the plant feels
+        ``load_share * f_d`` (None: f_d). Without a coil the current is ``applied`` and the
+        voltage None."""
+        if load_share is not None:
+            forces_n = [load_share * f for f in forces_n]
+        if isinstance(plant, CoilPlant):
+            return plant.step(position_m, velocity_m_s, current_a, integrator_v, applied,
+                              forces_n, track_m, track_rate_m_s)
+        if track_m is None:
+            y, v = plant.step(position_m, velocity_m_s, applied, forces_n)
+        elif isinstance(plant, LinearPlant):
+            y, v = plant.step(position_m, velocity_m_s, applied,
+                              linear_equivalent_force_n(forces_n, track_m, plant.model.kz_n_m))
+        else:
+            y, v = nonlinear_track_step(position_m, velocity_m_s, applied, forces_n, track_m,
+                                        self.dt_s, plant.params)
+        return y, v, applied, integrator_v, None
+
+    def gap_and_rate(self, position_m, velocity_m_s, track_m, track_rate_m_s):
+        """(gap, gap rate) at the end of the period: position and velocity relative to the
+        guideway (its last sample), with a diverged state replaced as ``finite_state`` does."""
+        if track_m is None:
+            gap, rate = position_m, velocity_m_s
+        else:
+            gap, rate = position_m - track_m[-1], velocity_m_s - track_rate_m_s[-1]
+        if not math.isfinite(np.add.reduce(np.atleast_1d(gap + rate))):
+            gap, rate = self.finite_state(gap, rate)
+            if np.ndim(gap) == 0:
+                gap, rate = float(gap), float(rate)
+        return gap, rate
+
+    def sense(self, sensor: Sensor | None, gap_m, gap_rate_m_s, previous_reading_m,
+              previous_rate_m_s, standard_normal):
+        """(gap reading, observed gap rate): the truth without a sensor; else the sensor's
+        reading (noise from ``standard_normal``) and the low-passed difference rate."""
+        if sensor is None:
+            return gap_m, gap_rate_m_s
+        reading = sensor.read(gap_m, standard_normal)
+        return reading, difference_rate_m_s(previous_rate_m_s, previous_reading_m, reading,
+                                            self.dt_s, self.sensor.smoothing(self.dt_s))
+
+    def realism_info(self, info: dict[str, Any], voltage_v, reading_m, track_m) -> dict:
+        """Add the options' info keys (``info_keys``) to a step's info."""
+        if self.actuator != "current":
+            info["coil_voltage_v"] = voltage_v
+        if self.sensor is not None:
+            info["measured_gap_m"] = reading_m
+        if self.track is not None:
+            info["track_offset_m"] = track_m
+        return info

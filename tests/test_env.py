@@ -214,3 +214,17 @@ def test_random_actions_never_produce_non_finite_values(plant, load, actions, se
         assert terminated == (not 0.002 < info["gap_m"] < 0.020)
         if terminated:
             break
+
+
+def test_reward_bounds_are_exact_at_the_extremes():
+    env = MaglevEMSEnv(plant="linear", load="none")
+    env.reset(seed=0, options={"gap_m": 0.0135})  # 3.5 mm error: past the 2 mm reward scale
+    _, worst, _, _, _ = env.step(np.array([1.0], np.float32))  # full effort: (60 - 20) / 40 A
+    assert worst == 0.0
+    env.reset(seed=0, options={"gap_m": 0.01})
+    _, best, _, _, _ = env.step(spec_action(env, 20.0))
+    assert 0.99 < best <= 1.0
+
+
+def spec_action(env, current_a):
+    return env.control_spec.current_to_action(current_a)

@@ -1,5 +1,6 @@
 """maglev-bench train: a tiny training run through the CLI, resume, reload, bad configs."""
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -130,7 +131,9 @@ def test_committed_configs_validate():
 
 
 def test_rl_zoo3_trains_without_glue(tmp_path):
-    pytest.importorskip("rl_zoo3")
+    # find_spec, not import: importing rl_zoo3 patches gymnasium's TimeLimit for the process.
+    if importlib.util.find_spec("rl_zoo3") is None:
+        pytest.skip("rl_zoo3 is not installed")
     conf = Path(__file__).resolve().parents[1] / "configs" / "rl_zoo3" / "ppo.yml"
     res = subprocess.run(
         [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "MaglevEMS-v0",
