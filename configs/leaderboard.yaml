@@ -19,3 +19,23 @@ score:
   metric: peak_gap_deviation_mm
   failure_value: 10.0
   tie_break: rms_gap_error_mm
+# Robustness (beyond the paper): ranked by the same rule in a separate table of leaderboard.md, so
+# the main score above stays comparable with the paper's setting. Each is nonlinear-step under one
+# realism option (5 s episodes): sensor noise and delay, plant/model mismatch drawn per seed, the
+# voltage-driven coil under a 200 Hz current loop, and track irregularity at 300 km/h.
+robustness:
+  - robust-noise-delay
+  - robust-mismatch
+  - robust-voltage
+  - robust-track
+# The disturbance-rejection curve: peak gap deviation against the frequency of a 2 kN harmonic
+# load (rejection_curve.png / .json); deterministic scenarios, so one seed.
+rejection_curve:
+  scenarios:
+    - sweep-harmonic-0.5hz
+    - sweep-harmonic-1hz
+    - sweep-harmonic-2hz
+    - sweep-harmonic-5hz
+    - sweep-harmonic-10hz
+    - sweep-harmonic-20hz
+  seeds: [0]

@@ -15,9 +15,10 @@ current-commanding controllers run unchanged on the voltage-driven coil.
 
 Values (not in the paper; assumptions, documented):
 
-* ``resistance_ohm = 2.0``: gives the Table 1 magnet (L(z0) = 137 mH at 10 mm, Eq. 2) an
-  electrical time constant L/R = 68 ms, the tens-of-ms range of large EMS levitation magnets,
-  and 0.95 kW of copper loss at the 21.75 A balance current. No TR08 coil resistance is public.
+* the coil resistance R is ``MagnetParams.coil_resistance_ohm`` (1.0 ohm, derived there from the
+  Table 1 winding; the same value as the energy metric's): the Table 1 magnet (L(z0) = 137 mH
+  at 10 mm, Eq. 2) then has an electrical time constant L/R = 137 ms, and 0.47 kW of copper loss
+  at the 21.75 A balance current. No TR08 coil resistance is public.
 * ``voltage_max_v = 440.0``: a two-quadrant chopper that applies +-V_dc, with V_dc taken as the
   440 V DC on-board supply reported for Transrapid vehicles (not checked against a primary
   source). The slew rate is then V/L = 3.2 kA/s at z0.
@@ -70,22 +71,23 @@ def _check_positive(name: str, value: float) -> float:
 class CoilParams:
     """Electrical coil data (assumptions, see the module docstring).
 
+    The coil resistance is the magnet's ``MagnetParams.coil_resistance_ohm`` (one value for the
+    coil and the energy metric).
+
     Attributes:
-        resistance_ohm: coil resistance R.
         voltage_max_v: chopper voltage limit; the applied voltage lies in [-V, V].
     """
 
-    resistance_ohm: float = 2.0
     voltage_max_v: float = 440.0
 
     def __post_init__(self) -> None:
-        _check_positive("CoilParams.resistance_ohm", self.resistance_ohm)
         _check_positive("CoilParams.voltage_max_v", self.voltage_max_v)
 
-    def time_constant_s(self, params: MagnetParams, gap_m: float | None = None) -> float:
+    @staticmethod
+    def time_constant_s(params: MagnetParams, gap_m: float | None = None) -> float:
         """Electrical time constant L(z)/R [s] (Eq. 2), at z0 unless ``gap_m`` is given."""
         z = params.nominal_gap_m if gap_m is None else gap_m
-        return float(inductance_constant_h_m(params) / z / self.resistance_ohm)
+        return float(inductance_constant_h_m(params) / z / params.coil_resistance_ohm)
 
 
 @dataclass(frozen=True)
@@ -102,11 +104,12 @@ class CurrentLoop:
     def __post_init__(self) -> None:
         _check_positive("CurrentLoop.bandwidth_hz", self.bandwidth_hz)
 
-    def gains(self, coil: CoilParams, params) -> tuple[float, float]:
-        """(kp [V/A], ki [V/(A s)])."""
+    def gains(self, params: MagnetParams) -> tuple[float, float]:
+        """(kp [V/A], ki [V/(A s)]) for the coil of ``params`` (the nominal one: the loop is
+        tuned on the nominal coil, whatever the plant's mismatch)."""
         w = 2.0 * math.pi * self.bandwidth_hz
-        l0 = float(np.max(inductance_constant_h_m(params) / params.nominal_gap_m))
-        return w * l0, w * coil.resistance_ohm
+        l0 = float(inductance_constant_h_m(params) / params.nominal_gap_m)
+        return w * l0, w * params.coil_resistance_ohm
 
 
 def _clip(x, lo: float, hi: float):
@@ -152,7 +155,7 @@ def coil_step(
     n = (len(forces_n) - 1) // 2
     k = electrical_substeps
     h = dt_s / (n * k)
-    vmax, r = coil.voltage_max_v, coil.resistance_ohm
+    vmax, r = coil.voltage_max_v, params.coil_resistance_ohm
     c = inductance_constant_h_m(params)
     flat = track_m is None
     if loop_gains is None:
@@ -220,6 +223,10 @@ class CoilPlant:
     ``NonlinearPlant``); ``electrical_substeps`` (None: automatic, so that the fastest
     electrical rate times the RK4 step stays <= ``RK4_RATE_STEP`` up to ``gap_max_m``) splits
     each substep further.
+
+    ``nominal`` (default: ``params``) is the magnet the current loop is tuned on and the
+    automatic substep count is computed for; ``params`` may differ from it (``mismatch``) and
+    may be a ``mismatch.BatchParams`` of per-env arrays.
     """
 
     params: MagnetParams
@@ -228,6 +235,7 @@ class CoilPlant:
     current_loop: CurrentLoop | None = None
     substeps: int = 2
     electrical_substeps: int | None = None
+    nominal: MagnetParams | None = None
     name: str = "coil"
     model: LinearModel = field(init=False)
     loop_gains: tuple[float, float] | None = field(init=False)
@@ -241,26 +249,27 @@ class CoilPlant:
                 continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        p = self.params
+        p = self.params if self.nominal is None else self.nominal
         object.__setattr__(self, "model", LinearModel.at(p, p.balance_current_a, p.nominal_gap_m))
-        gains = None if self.current_loop is None else self.current_loop.gains(self.coil, p)
+        gains = None if self.current_loop is None else self.current_loop.gains(p)
         object.__setattr__(self, "loop_gains", gains)
         k = self.electrical_substeps
         if k is None:
             kp = 0.0 if gains is None else gains[0]
             l_min = float(inductance_constant_h_m(p)) / p.gap_max_m
-            rate = (self.coil.resistance_ohm + kp) / l_min
+            rate = (p.coil_resistance_ohm + kp) / l_min
             k = max(1, math.ceil(rate * self.dt_s / self.substeps / RK4_RATE_STEP))
         object.__setattr__(self, "resolved_electrical_substeps", k)
 
     @property
     def operating_current_a(self) -> float:
-        return self.params.balance_current_a
+        """The nominal magnet's balance current (what the env's action is centred on)."""
+        return self.model.operating_current_a
 
     @property
     def operating_voltage_v(self) -> float:
         """R i_op: the voltage that holds the operating current [V]."""
-        return self.coil.resistance_ohm * self.operating_current_a
+        return self.params.coil_resistance_ohm * self.operating_current_a
 
     @property
     def n_force_samples(self) -> int:
@@ -268,7 +277,7 @@ class CoilPlant:
 
     def initial_integrator_v(self, current_a: Array) -> Array:
         """The PI state at rest with ``current_a`` flowing: u_I = R i (0 without a loop)."""
-        return self.coil.resistance_ohm * current_a if self.loop_gains is not None \
+        return self.params.coil_resistance_ohm * current_a if self.loop_gains is not None \
             else 0.0 * current_a
 
     def step(self, position_m, velocity_m_s, current_a, integrator_v, command, forces_n,
@@ -280,3 +289,9 @@ class CoilPlant:
 
     def acceleration_m_s2(self, gap_m, current_a, disturbance_n):
         return nonlinear_acceleration_m_s2(gap_m, current_a, disturbance_n, self.params)
+
+    def load_capacity_n(self) -> tuple[float, float]:
+        """(downward, upward) static load held at z0 with currents in [0, current_max_a]."""
+        p = self.params
+        k = p.force_constant_n_m2_a2 / p.nominal_gap_m**2
+        return k * p.current_max_a**2 - p.weight_n, p.weight_n

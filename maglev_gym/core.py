@@ -308,15 +308,13 @@ class EnvSetup:
                 for v, inv, b in zip(values, self._inv_scales, self._bounds)]
 
     def info(self, gap_m, velocity_m_s, current_a, disturbance_n, steps, touchdown, lost,
-             saturated, acceleration_m_s2=None) -> dict[str, Any]:
-        """The physical truth: ``INFO_KEYS`` in that order (the acceleration computed by the
-        nominal plant unless given)."""
+             saturated) -> dict[str, Any]:
+        """The physical truth: ``INFO_KEYS`` in that order."""
         p = self.params
         return {
             "gap_m": gap_m,
             "velocity_m_s": velocity_m_s,
-            "acceleration_m_s2": self.plant.acceleration_m_s2(gap_m, current_a, disturbance_n)
-            if acceleration_m_s2 is None else acceleration_m_s2,
+            "acceleration_m_s2": self.plant.acceleration_m_s2(gap_m, current_a, disturbance_n),
             "current_a": current_a,
             "disturbance_n": disturbance_n,
             "time_s": steps * self.dt_s,
@@ -406,8 +404,11 @@ class EnvSetup:
         return reading, difference_rate_m_s(previous_rate_m_s, previous_reading_m, reading,
                                             self.dt_s, self.sensor.smoothing(self.dt_s))
 
-    def realism_info(self, info: dict[str, Any], voltage_v, reading_m, track_m) -> dict:
-        """Add the options' info keys (``info_keys``) to a step's info."""
+    def realism_info(self, info: dict[str, Any], acceleration_m_s2, voltage_v, reading_m,
+                     track_m) -> dict:
+        """A step's info under the options: the episode plant's acceleration (under the load it
+        feels) replaces the nominal one, and the options' keys (``info_keys``) are added."""
+        info["acceleration_m_s2"] = acceleration_m_s2
         if self.actuator != "current":
             info["coil_voltage_v"] = voltage_v
         if self.sensor is not None:

@@ -12,6 +12,7 @@ from maglev_gym.core import CONTROL_PERIOD_S, EnvSetup, load_sample_times_s
 from maglev_gym.loads import Load
 from maglev_gym.params import MagnetParams
 from maglev_gym.render import draw_magnet
+from maglev_gym.track import TrackProfile
 
 _CHUNK_STEPS_MIN = 64
 _CHUNK_STEPS_MAX = 1024
@@ -108,13 +109,21 @@ class MaglevEMSEnv(gym.Env):
         reward_gap_scale_m: float = 0.002,
         reward_effort_weight: float = 0.1,
         render_mode: str | None = None,
+        actuator: str = "current",
+        current_loop_bandwidth_hz: float = 200.0,
+        voltage_max_v: float = 440.0,
+        sensor: dict[str, Any] | None = None,
+        mismatch: dict[str, Any] | None = None,
+        track: dict[str, Any] | None = None,
     ) -> None:
         self.setup = setup = EnvSetup.build(
             plant=plant, load=load, load_kwargs=load_kwargs,
             observe_disturbance=observe_disturbance, observe_integral=observe_integral,
             params=params, dt_s=dt_s, substeps=substeps,
             initial_gap_offset_m=initial_gap_offset_m, reward_gap_scale_m=reward_gap_scale_m,
-            reward_effort_weight=reward_effort_weight)
+            reward_effort_weight=reward_effort_weight, actuator=actuator,
+            current_loop_bandwidth_hz=current_loop_bandwidth_hz, voltage_max_v=voltage_max_v,
+            sensor=sensor, mismatch=mismatch, track=track)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
@@ -140,6 +149,21 @@ class MaglevEMSEnv(gym.Env):
         self._disturbance_n = 0.0
         self._integral_m_s = 0.0
         self._steps = 0
+        # realism options (used only when setup.realistic)
+        self._realistic = setup.realistic
+        self._sensor = setup.make_sensor()
+        self._profile: TrackProfile | None = None
+        self._track: list[float] = []
+        self._track_rate: list[float] = []
+        self._load_share: float | None = None
+        self._position_m = self._gap_m
+        self._magnet_velocity_m_s = 0.0
+        self._integrator_v = 0.0
+        self._reading_m = self._gap_m
+        self._observed_rate_m_s = 0.0
+        self._voltage_v = 0.0
+        if self._realistic:  # the option-aware step replaces the default one (kept branch-free)
+            self.step = self._step_options
 
     # -- loads -------------------------------------------------------------------------------
     def _fill_forces(self, first_step: int) -> None:
@@ -152,6 +176,9 @@ class MaglevEMSEnv(gym.Env):
         t = load_sample_times_s(first_step, n_steps, self._n_forces, self.dt_s)
         f = np.broadcast_to(self.load.force_n(t, self._load_params), t.shape)
         self._forces = np.asarray(f, dtype=float).tolist()
+        if self._profile is not None:
+            self._track = np.asarray(self._profile.offset_m(t), dtype=float).tolist()
+            self._track_rate = np.asarray(self._profile.rate_m_s(t), dtype=float).tolist()
         self._chunk_start = first_step
         self._chunk_steps = n_steps
 
@@ -163,6 +190,14 @@ class MaglevEMSEnv(gym.Env):
         per = self._n_forces - 1
         return self._forces[local * per: local * per + self._n_forces]
 
+    def _track_for_step(self, k: int) -> tuple[list[float] | None, list[float] | None]:
+        """The guideway samples of period k (call after ``_forces_for_step(k)``)."""
+        if self._profile is None:
+            return None, None
+        per = self._n_forces - 1
+        j = (k - self._chunk_start) * per
+        return self._track[j: j + self._n_forces], self._track_rate[j: j + self._n_forces]
+
     # -- API ---------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -170,6 +205,8 @@ class MaglevEMSEnv(gym.Env):
         gap = setup.draw_initial_gap_m(self.np_random)
         self._gap_m, self._velocity_m_s = setup.initial_state(gap, options)
         self._load_params = self.load.draw(self.np_random)
+        if self._realistic:
+            return self._reset_options()
         self._fill_forces(0)
         self._current_a = self.plant.operating_current_a
         self._disturbance_n = self._forces[0]
@@ -203,6 +240,83 @@ class MaglevEMSEnv(gym.Env):
         reward = setup.reward(e, current)
         info = self._info(touchdown, lost, command != current)
         return self._observation(), reward, touchdown or lost, False, info
+
+    # -- the option-aware reset and step (actuator, sensor, mismatch, track) -------------------
+    def _reset_options(self):
+        setup = self.setup
+        factors, self._profile = setup.draw_realism(self.np_random)
+        self.plant = setup.episode_plant(factors)
+        self._load_share = None if factors is None else factors["load_share"]
+        self._fill_forces(0)
+        w, wd = self._track_for_step(0)
+        self._position_m = self._gap_m + (0.0 if w is None else w[0])
+        self._magnet_velocity_m_s = self._velocity_m_s + (0.0 if wd is None else wd[0])
+        i_op = self.control_spec.operating_current_a
+        self._current_a = i_op
+        self._integrator_v = float(self.plant.initial_integrator_v(i_op)) \
+            if setup.actuator != "current" else 0.0
+        self._voltage_v = self.plant.operating_voltage_v if setup.actuator != "current" else 0.0
+        self._reading_m = self._gap_m if self._sensor is None else self._sensor.reset(self._gap_m)
+        self._observed_rate_m_s = self._velocity_m_s
+        self._disturbance_n = self._forces[0]
+        self._integral_m_s = 0.0
+        self._steps = 0
+        return self._observation_options(), self._info_options(False, False, False)
+
+    def _step_options(self, action):
+        if len(action) != 1:
+            raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
+        a = float(action[0])
+        if not math.isfinite(a):
+            raise ValueError(f"action must be finite, got {a}")
+        setup = self.setup
+        command, applied = setup.actuator_command(a)
+        k = self._steps
+        forces = self._forces_for_step(k)
+        w, wd = self._track_for_step(k)
+        z0 = self.params.nominal_gap_m
+        e_prev = self._reading_m - z0
+        y, vy, i, ui, u = setup.advance(self.plant, self._position_m, self._magnet_velocity_m_s,
+                                        self._current_a, self._integrator_v, applied, forces,
+                                        w, wd, self._load_share)
+        gap, rate = setup.gap_and_rate(y, vy, w, wd)
+        if not math.isfinite(i):
+            i = 0.0
+        sensor = self._sensor
+        noise = float(self.np_random.standard_normal()) if sensor is not None and sensor.noisy \
+            else None
+        reading, observed_rate = setup.sense(sensor, gap, rate, self._reading_m,
+                                             self._observed_rate_m_s, noise)
+        self._position_m = gap + (0.0 if w is None else w[-1])
+        self._magnet_velocity_m_s = rate + (0.0 if wd is None else wd[-1])
+        self._gap_m, self._velocity_m_s = gap, rate
+        self._current_a, self._integrator_v = i, ui
+        self._voltage_v = u if u is not None else 0.0
+        self._reading_m, self._observed_rate_m_s = reading, observed_rate
+        self._disturbance_n = forces[-1]
+        self._steps = k + 1
+        self._integral_m_s += 0.5 * (e_prev + reading - z0) * self.dt_s
+        touchdown = gap <= self.params.gap_min_m
+        lost = gap >= self.params.gap_max_m
+        reward = setup.reward(gap - z0, i)
+        info = self._info_options(touchdown, lost, command != applied)
+        return self._observation_options(), reward, touchdown or lost, False, info
+
+    def _info_options(self, touchdown: bool, lost: bool, saturated: bool) -> dict[str, Any]:
+        felt = self._disturbance_n if self._load_share is None \
+            else self._load_share * self._disturbance_n
+        info = self.setup.info(self._gap_m, self._velocity_m_s, self._current_a,
+                               self._disturbance_n, self._steps, touchdown, lost, saturated)
+        w = None if self._profile is None else self._position_m - self._gap_m
+        return self.setup.realism_info(
+            info, self.plant.acceleration_m_s2(self._gap_m, self._current_a, felt),
+            self._voltage_v, self._reading_m, w)
+
+    def _observation_options(self) -> np.ndarray:
+        """The observation reads the sensor (its reading and the observed rate)."""
+        return np.array(self.setup.observation_values(
+            self._reading_m, self._observed_rate_m_s, self._disturbance_n, self._integral_m_s),
+            dtype=np.float32)
 
     def _observation(self) -> np.ndarray:
         return np.array(self.setup.observation_values(

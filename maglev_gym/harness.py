@@ -99,7 +99,8 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
             touchdown=bool(info["touchdown"]), levitation_lost=bool(info["levitation_lost"]))
         spec = env.unwrapped.control_spec
         metrics = episode_metrics(arrays, reference_gap_m=spec.reference_gap_m,
-                                  settling_band_m=scenario.settling_band_m, period_s=spec.dt_s)
+                                  settling_band_m=scenario.settling_band_m, period_s=spec.dt_s,
+                                  coil_resistance_ohm=env.unwrapped.params.coil_resistance_ohm)
         row: Row = {"agent": task.label, "scenario": scenario.name, "seed": task.seed,
                     "information": information_tier(agent), "steps": k,
                     "duration_s": float(arrays.time_s[-1]), **metrics}

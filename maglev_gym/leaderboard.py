@@ -6,6 +6,12 @@ episode that fails (touch-down or loss of levitation) scores ``failure_value`` =
 the episode scores are averaged over the suite's scenarios; an agent's score is the mean of
 these per-seed scores, with a 95 % Student-t CI over the seeds. Lower ranks first; ties go to the
 lower mean of ``tie_break`` (RMS gap error).
+
+Robustness (beyond the paper): the suite's ``robustness`` scenarios (sensor noise and delay,
+plant mismatch, voltage drive, track irregularity) are ranked in a separate table by the same
+rule, so the main score stays the paper-comparable one; the ``rejection_curve`` scenarios (one
+harmonic load frequency each) give each agent's peak gap deviation against load frequency, shown
+as a curve and not ranked.
 """
 
 from __future__ import annotations
@@ -58,14 +64,32 @@ class ScoreRule:
 
 
 @dataclass(frozen=True)
+class RejectionCurve:
+    """The disturbance-rejection curve: harmonic-load scenarios (the frequency is each one's
+    ``load_kwargs.frequency_hz``), run with ``seeds`` (deterministic scenarios need one)."""
+
+    scenarios: list[str]
+    seeds: list[int] = field(default_factory=lambda: [0])
+
+    def __post_init__(self) -> None:
+        if not self.scenarios:
+            raise ValueError("field 'rejection_curve.scenarios' must name at least one scenario")
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"field 'rejection_curve.seeds' must hold distinct seeds, "
+                             f"got {self.seeds}")
+
+
+@dataclass(frozen=True)
 class Suite:
-    """Scenarios x seeds x agents, and the score rule."""
+    """Scenarios x seeds x agents, the score rule, and the robustness part (module docstring)."""
 
     scenarios: list[str]
     seeds: list[int]
     agents: list[str] = field(default_factory=lambda: [BASELINES])
     score: ScoreRule = field(default_factory=ScoreRule)
     description: str = ""
+    robustness: list[str] = field(default_factory=list)
+    rejection_curve: RejectionCurve | None = None
 
     def __post_init__(self) -> None:
         if not self.scenarios:
@@ -77,6 +101,28 @@ class Suite:
                              f"got {self.seeds}")
         if not self.agents:
             raise ValueError("field 'agents' must name at least one agent (or 'baselines')")
+        if len(set(self.robustness)) != len(self.robustness):
+            raise ValueError(f"field 'robustness' repeats a name: {self.robustness}")
+
+
+def rejection_curve(rows: Sequence[Mapping[str, Any]], frequencies_hz: Mapping[str, float],
+                    rule: ScoreRule) -> dict[str, Any]:
+    """Per agent, the mean over seeds of the episode score (peak gap deviation [mm], failures
+    at ``failure_value``) at each frequency, ascending; and which frequencies had a failure."""
+    order = sorted(frequencies_hz, key=frequencies_hz.get)
+    agents = list(dict.fromkeys(r["agent"] for r in rows))
+    curves = {}
+    for a in agents:
+        mine = [r for r in rows if r["agent"] == a]
+        curves[a] = {
+            "information": mine[0]["information"],
+            "peak_gap_deviation_mm": [
+                float(np.mean([rule.episode_score(r) for r in mine if r["scenario"] == s]))
+                for s in order],
+            "failed": [any(r["failed"] for r in mine if r["scenario"] == s) for s in order],
+        }
+    return {"scenarios": order, "frequency_hz": [frequencies_hz[s] for s in order],
+            "metric": rule.metric, "failure_value": rule.failure_value, "agents": curves}
 
 
 def load_suite(path: str | Path | None = None) -> Suite:

@@ -36,6 +36,8 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from maglev_gym.params import MagnetParams
+
 REFERENCE_GAP_M = 0.010
 """The desired gap (paper Section 4)."""
 
@@ -45,11 +47,10 @@ SETTLING_BAND_M = 1.0e-4
 LOAD_CHANGE_TOL_N = 1.0e-3
 """A sample-to-sample change of f_d above this counts as a load change."""
 
-COIL_RESISTANCE_OHM = 1.0
-"""Coil resistance R_coil for the I^2 R energy (not in the paper). An estimate for the Table 1
-coil: 290 turns of 6 mm^2 copper (1.72e-8 ohm m) with a 1.2 m mean turn give
-1.72e-8 * 290 * 1.2 / 6e-6 = 1.0 ohm, at 20 A a current density of 3.3 A/mm^2, typical of a
-continuously rated air-cooled coil."""
+COIL_RESISTANCE_OHM = MagnetParams.coil_resistance_ohm
+"""Coil resistance R_coil for the I^2 R energy (not in the paper): the default
+``MagnetParams.coil_resistance_ohm`` (1.0 ohm, derived there), the same value that the
+voltage-driven coil uses."""
 
 CONTROL_PERIOD_S = 0.001
 

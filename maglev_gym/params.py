@@ -42,6 +42,12 @@ class MagnetParams:
         gap_min_m: touch-down limit: at or below it the magnet is in contact with the track.
         gap_max_m: loss-of-levitation limit: at or above it the magnet has dropped away.
         gap_band_m: operational band +-gap_band_m around z0 (the gap constraint of Eq. 17).
+        coil_resistance_ohm: coil resistance R (not in the paper; the one value used by the
+            voltage-driven coil, ``maglev_gym.coil``, and the I^2 R energy metric). An estimate
+            for the Table 1 coil: 290 turns of 6 mm^2 copper (1.72e-8 ohm m) with a 1.2 m mean
+            turn give 1.72e-8 * 290 * 1.2 / 6e-6 = 1.0 ohm (at 20 A a current density of
+            3.3 A/mm^2, typical of a continuously rated air-cooled coil). With L(z0) = 137 mH
+            (Eq. 2) the electrical time constant L/R is 137 ms.
     """
 
     mass_kg: float = 330.0
@@ -55,6 +61,7 @@ class MagnetParams:
     gap_min_m: float = 0.002
     gap_max_m: float = 0.020
     gap_band_m: float = 0.004
+    coil_resistance_ohm: float = 1.0
 
     def __post_init__(self) -> None:
         for f in fields(self):

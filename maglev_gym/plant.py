@@ -8,8 +8,12 @@ single env and the batched env share these objects.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
+from maglev_gym.coil import CoilParams, CoilPlant, CurrentLoop
 from maglev_gym.params import MagnetParams
 from maglev_gym.physics import (
     LinearModel,
@@ -65,6 +69,26 @@ class LinearPlant:
         ki, i0 = self.model.ki_n_a, self.operating_current_a
         return ki * (self.params.current_max_a - i0), ki * i0
 
+    @classmethod
+    def stacked(cls, plants: Sequence[LinearPlant]) -> LinearPlant:
+        """N linear plants of differing magnets as one, their coefficients as (N,) arrays (the
+        batched env under ``mismatch``); each column computes what its plant computes."""
+        first = plants[0]
+        obj = object.__new__(cls)
+        for name in ("params", "dt_s", "name"):
+            object.__setattr__(obj, name, getattr(first, name))
+        m = first.model
+        object.__setattr__(obj, "model", LinearModel(
+            np.array([p.model.mass_kg for p in plants]), np.array([p.model.ki_n_a for p in plants]),
+            np.array([p.model.kz_n_m for p in plants]), m.operating_current_a, m.operating_gap_m))
+
+        def column(attr: str) -> tuple:
+            return tuple(np.array(x) for x in zip(*(getattr(p.coeffs, attr) for p in plants)))
+
+        object.__setattr__(obj, "coeffs", LinearStep(*(column(a) for a in
+                                                        ("ad", "bd", "g0", "gm", "g1"))))
+        return obj
+
 
 @dataclass(frozen=True)
 class NonlinearPlant:
@@ -106,10 +130,18 @@ class NonlinearPlant:
         return magnet_force_n(p.current_max_a, p.nominal_gap_m, p) - p.weight_n, p.weight_n
 
 
-def make_plant(name: str, params: MagnetParams, dt_s: float, substeps: int = 2):
-    """Build ``"linear"`` or ``"nonlinear"``."""
+def make_plant(name: str, params: MagnetParams, dt_s: float, substeps: int = 2,
+               coil: CoilParams | None = None, current_loop: CurrentLoop | None = None,
+               nominal: MagnetParams | None = None):
+    """Build ``"linear"`` or ``"nonlinear"``; with ``coil`` given, the voltage-driven nonlinear
+    magnet (``coil.CoilPlant``, under ``current_loop`` if given, tuned on ``nominal``)."""
+    if name not in PLANTS:
+        raise ValueError(f"unknown plant {name!r}; allowed: {list(PLANTS)}")
+    if coil is not None:
+        if name != "nonlinear":
+            raise ValueError("a voltage-driven actuator needs plant='nonlinear' (the coil's "
+                             "inductance L(z) of Eq. 2 is nonlinear in the gap)")
+        return CoilPlant(params, dt_s, coil, current_loop, substeps, nominal=nominal)
     if name == "linear":
         return LinearPlant(params, dt_s)
-    if name == "nonlinear":
-        return NonlinearPlant(params, dt_s, substeps)
-    raise ValueError(f"unknown plant {name!r}; allowed: {list(PLANTS)}")
+    return NonlinearPlant(params, dt_s, substeps)

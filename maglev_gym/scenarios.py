@@ -41,6 +41,9 @@ class Scenario:
         plant, load, load_kwargs, observe_disturbance, observe_integral, params, substeps,
             initial_gap_offset_m: passed to the env (see ``MaglevEMSEnv``); a ``(low, high)``
             pair draws the value per seed.
+        actuator, current_loop_bandwidth_hz, sensor, mismatch, track: the realism options of
+            the env (see ``MaglevEMSEnv``); an empty mapping leaves that option off. ``mismatch``
+            factors given as ``[low, high]`` are drawn per seed.
         steps: episode length in control periods (10 000 = 10 s at 1 kHz).
         settling_band_m: band of the settling-time metric.
     """
@@ -55,6 +58,11 @@ class Scenario:
     initial_gap_offset_m: float | tuple[float, float] = 0.0
     params: dict[str, float] = field(default_factory=dict)
     substeps: int = 2
+    actuator: Literal["current", "voltage", "voltage_loop"] = "current"
+    current_loop_bandwidth_hz: float = 200.0
+    sensor: dict[str, int | float] = field(default_factory=dict)
+    mismatch: dict[str, float | tuple[float, float]] = field(default_factory=dict)
+    track: dict[str, str | int | float] = field(default_factory=dict)
     steps: int = 10_000
     settling_band_m: float = SETTLING_BAND_M
 
@@ -65,11 +73,19 @@ class Scenario:
             raise ValueError(f"field 'settling_band_m' must be > 0, got {self.settling_band_m}")
 
     def env_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of ``gym.make("MaglevEMS-v0", ...)``."""
-        return {"plant": self.plant, "load": self.load, "load_kwargs": dict(self.load_kwargs),
-                "observe_disturbance": self.observe_disturbance,
-                "observe_integral": self.observe_integral, "params": dict(self.params),
-                "substeps": self.substeps, "initial_gap_offset_m": self.initial_gap_offset_m}
+        """Keyword arguments of ``gym.make("MaglevEMS-v0", ...)`` (the realism options only
+        where the scenario sets them, so that a default scenario builds the default env)."""
+        kwargs = {"plant": self.plant, "load": self.load, "load_kwargs": dict(self.load_kwargs),
+                  "observe_disturbance": self.observe_disturbance,
+                  "observe_integral": self.observe_integral, "params": dict(self.params),
+                  "substeps": self.substeps, "initial_gap_offset_m": self.initial_gap_offset_m}
+        if self.actuator != "current":
+            kwargs["actuator"] = self.actuator
+            kwargs["current_loop_bandwidth_hz"] = self.current_loop_bandwidth_hz
+        for name in ("sensor", "mismatch", "track"):
+            if getattr(self, name):
+                kwargs[name] = dict(getattr(self, name))
+        return kwargs
 
     def make_env(self) -> gym.Env:
         """A fresh env of this scenario, truncated after ``steps`` periods."""
@@ -87,7 +103,10 @@ class Scenario:
         offset = self.initial_gap_offset_m  # a number is a half-width: +-offset
         if (offset[0] != offset[1]) if isinstance(offset, tuple) else offset != 0:
             return True
-        return any(isinstance(v, tuple) and v[0] != v[1] for v in self.load_kwargs.values())
+        if self.sensor.get("gap_noise_std_m", 0) or self.track:
+            return True  # sensor noise and the guideway profile are drawn per seed
+        return any(isinstance(v, tuple) and v[0] != v[1]
+                   for v in (*self.load_kwargs.values(), *self.mismatch.values()))
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

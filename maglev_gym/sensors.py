@@ -99,8 +99,32 @@ class Sensor:
         self._head = 0
         return initial_value
 
+    def reset_at(self, idx: np.ndarray, initial_value: np.ndarray) -> None:
+        """Batched: refill the delay line of the envs ``idx`` with their ``initial_value``."""
+        if self._shape is None or self._shape == ():
+            raise RuntimeError(f"sensor {self.name}: reset_at needs a batched reset() first")
+        self._buffer = [np.array(b, dtype=float) for b in self._buffer]  # no shared entries
+        for b in self._buffer:
+            b[idx] = initial_value
+
     def measure(self, true_value: Array, rng: np.random.Generator) -> Array:
         """The reading of this period for ``true_value`` (the channel's value now)."""
+        if self._shape is None:
+            raise RuntimeError(f"sensor {self.name}: call reset() before measure()")
+        noise = None
+        if self._noisy:
+            shape = np.shape(true_value)
+            noise = float(rng.standard_normal()) if shape == () else rng.standard_normal(shape)
+        return self.read(true_value, noise)
+
+    @property
+    def noisy(self) -> bool:
+        """True if a reading draws noise (``measure`` then takes one normal per env)."""
+        return self._noisy
+
+    def read(self, true_value: Array, standard_normal: Array | None) -> Array:
+        """``measure`` with the noise's standard-normal draws given (None: noise-free): the
+        batched env draws them from each sub-env's own generator."""
         if self._shape is None:
             raise RuntimeError(f"sensor {self.name}: call reset() before measure()")
         shape = np.shape(true_value)
@@ -115,11 +139,8 @@ class Sensor:
             value = buf[self._head]  # the oldest entry: x_{k-d}
         else:
             value = true_value
-        if self._noisy:
-            if shape == ():
-                value = value + self.noise_std * float(rng.standard_normal())
-            else:
-                value = value + self.noise_std * rng.standard_normal(shape)
+        if self._noisy and standard_normal is not None:
+            value = value + self.noise_std * standard_normal
         q = self.quantization_step
         if q > 0:
             value = q * round(value / q) if shape == () else q * np.round(value / q)
@@ -136,3 +157,67 @@ def acceleration_sensor(noise_std_m_s2: float | np.ndarray = 0.0, quantization_m
                         delay_steps: int = 0) -> Sensor:
     """Acceleration sensor: noise std [m/s^2], quantization step [m/s^2], delay [periods]."""
     return Sensor(noise_std_m_s2, quantization_m_s2, delay_steps, name="acceleration_m_s2")
+
+
+def difference_rate_m_s(previous_rate_m_s: Array, previous_reading_m: Array, reading_m: Array,
+                        dt_s: float, smoothing: float) -> Array:
+    """The gap rate a controller with only a gap sensor gets: the backward difference of two
+    readings, low-passed: ``r_k = r_{k-1} + alpha ((y_k - y_{k-1}) / T - r_{k-1})``."""
+    return previous_rate_m_s + smoothing * ((reading_m - previous_reading_m) / dt_s
+                                            - previous_rate_m_s)
+
+
+SENSOR_KEYS = ("gap_noise_std_m", "gap_quantization_m", "delay_steps", "rate_filter_hz")
+
+
+@dataclass(frozen=True)
+class SensorOptions:
+    """The env's ``sensor=`` option: what the observation reads instead of the true state.
+
+    The gap entry of the observation is the gap sensor's reading (``gap_sensor``: noise std
+    ``gap_noise_std_m`` [m], quantization ``gap_quantization_m`` [m], delay ``delay_steps``
+    whole control periods). The gap-rate entry is what a controller with only a gap sensor can
+    form: the backward difference of successive readings, low-passed at ``rate_filter_hz``
+    (first order, ``alpha = 1 - exp(-2 pi f T)``; ``difference_rate_m_s``), so it carries the
+    same delay plus the filter's lag. ``info`` keeps the physical truth (and adds
+    ``measured_gap_m``). Defaults: no noise, no quantization, no delay, and a 300 Hz rate
+    filter (maglev-gym's choice: the paper's PID gains put its crossover near 115 Hz; with the
+    robustness suite's one-period delay, cutoffs of 100 and 200 Hz add enough lag to make it
+    lose levitation, 300 Hz does not; the suite's 10 um gap noise then gives about 10 mm/s rms
+    of rate noise).
+    """
+
+    gap_noise_std_m: float = 0.0
+    gap_quantization_m: float = 0.0
+    delay_steps: int = 0
+    rate_filter_hz: float = 300.0
+
+    def __post_init__(self) -> None:
+        std = self.gap_noise_std_m
+        if isinstance(std, bool) or not isinstance(std, (int, float)):
+            raise ValueError(f"sensor gap_noise_std_m must be one number >= 0 [m] (the same for "
+                             f"every env), got {std!r}")
+        gap_sensor(std, self.gap_quantization_m, self.delay_steps)  # validates, clear messages
+        f = self.rate_filter_hz
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not math.isfinite(f) or f <= 0:
+            raise ValueError(f"sensor rate_filter_hz must be a finite number > 0, got {f!r}")
+
+    @classmethod
+    def from_dict(cls, values) -> SensorOptions:
+        """Build from the env's ``sensor=`` mapping; unknown keys raise with the allowed ones."""
+        if isinstance(values, SensorOptions):
+            return values
+        if not isinstance(values, dict):
+            raise ValueError(f"sensor must be None or a dict with keys {list(SENSOR_KEYS)}, "
+                             f"got {values!r}")
+        unknown = sorted(set(values) - set(SENSOR_KEYS))
+        if unknown:
+            raise ValueError(f"unknown sensor key(s) {unknown}; allowed: {list(SENSOR_KEYS)}")
+        return cls(**values)
+
+    def smoothing(self, dt_s: float) -> float:
+        """alpha of ``difference_rate_m_s`` for control period ``dt_s``."""
+        return 1.0 - math.exp(-2.0 * math.pi * self.rate_filter_hz * dt_s)
+
+    def gap_sensor(self) -> Sensor:
+        return gap_sensor(self.gap_noise_std_m, self.gap_quantization_m, self.delay_steps)

@@ -44,7 +44,12 @@ class NormalizeSettings:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """One training run. ``eval_*`` define the validation env (never a leaderboard scenario)."""
+    """One training run. ``eval_*`` define the validation env (never a leaderboard scenario).
+
+    ``env_variants`` (optional): overrides of ``env_kwargs`` cycled over the training envs
+    (env j gets variant j mod len), e.g. both plants or several actuators, for a policy that
+    holds up across them (domain randomization by env).
+    """
 
     algo: str
     n_timesteps: int
@@ -53,6 +58,7 @@ class TrainConfig:
     hyperparams: dict[str, Any] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    env_variants: list[dict[str, Any]] = field(default_factory=list)
     max_episode_steps: int = 2000
     normalize: NormalizeSettings = field(default_factory=NormalizeSettings)
     eval_env_kwargs: dict[str, Any] | None = None
@@ -71,8 +77,15 @@ class TrainConfig:
                      "eval_freq", "n_eval_episodes", "checkpoint_freq", "torch_threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"field '{name}' must be >= 1, got {getattr(self, name)}")
-        if "max_episode_steps" in self.env_kwargs:
+        if "max_episode_steps" in self.env_kwargs or any(
+                "max_episode_steps" in v for v in self.env_variants):
             raise ValueError("field 'env_kwargs': set max_episode_steps at the top level")
+        if any(k.startswith("observe_") for v in self.env_variants for k in v):
+            raise ValueError("field 'env_variants': the observation options (observe_*) must be "
+                             "the same for all envs; set them in env_kwargs")
+        if self.env_variants and len(self.env_variants) > self.n_envs:
+            raise ValueError(f"field 'env_variants': {len(self.env_variants)} variants need "
+                             f"n_envs >= {len(self.env_variants)}, got {self.n_envs}")
         algo_cls = _algo_class(self.algo, import_sb3=False)
         if algo_cls is not None:
             allowed = set(inspect.signature(algo_cls.__init__).parameters) - {
@@ -114,6 +127,8 @@ def load_train_config(path: str | Path, algo: str | None = None,
     data.update({k: v for k, v in (overrides or {}).items() if v is not None})
     config = from_dict(TrainConfig, data, str(path))
     _check_env_kwargs(config.env_kwargs, f"{path}: field 'env_kwargs'")
+    for j, variant in enumerate(config.env_variants):
+        _check_env_kwargs({**config.env_kwargs, **variant}, f"{path}: field 'env_variants[{j}]'")
     if config.eval_env_kwargs is not None:
         _check_env_kwargs(config.eval_env_kwargs, f"{path}: field 'eval_env_kwargs'")
     return config
@@ -137,12 +152,26 @@ def _policy_kwargs(config: TrainConfig) -> dict[str, Any]:
     return kwargs
 
 
-def _make_vec_env(config: TrainConfig, env_kwargs: dict[str, Any], n_envs: int, seed: int,
-                  max_steps: int):
-    from stable_baselines3.common.env_util import make_vec_env
+def _make_vec_env(env_kwargs: dict[str, Any], n_envs: int, seed: int, max_steps: int,
+                  variants: list[dict[str, Any]] | None = None):
+    """SB3 DummyVecEnv of Monitor-wrapped envs seeded seed + j (as SB3's make_vec_env does);
+    env j gets ``variants[j % len(variants)]`` on top of ``env_kwargs``."""
+    import gymnasium as gym
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
-    kwargs = dict(env_kwargs, max_episode_steps=max_steps)
-    return make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs=kwargs)
+    def factory(j: int):
+        kwargs = {**env_kwargs, **(variants[j % len(variants)] if variants else {})}
+
+        def make():
+            env = Monitor(gym.make(ENV_ID, max_episode_steps=max_steps, **kwargs))
+            env.action_space.seed(seed + j)
+            return env
+        return make
+
+    venv = DummyVecEnv([factory(j) for j in range(n_envs)])
+    venv.seed(seed)
+    return venv
 
 
 def _save_normalization(venv, path: Path) -> None:
@@ -189,10 +218,10 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
     write_run_record(out, resolved, argv)
     atomic_write_text(out / "config.yaml", yaml.safe_dump(resolved, sort_keys=False))
 
-    venv = _make_vec_env(config, config.env_kwargs, config.n_envs, config.seed,
-                         config.max_episode_steps)
+    venv = _make_vec_env(config.env_kwargs, config.n_envs, config.seed, config.max_episode_steps,
+                         config.env_variants)
     eval_kwargs = config.eval_env_kwargs if config.eval_env_kwargs is not None else config.env_kwargs
-    eval_env = _make_vec_env(config, eval_kwargs, 1, config.eval_seed, config.eval_max_episode_steps)
+    eval_env = _make_vec_env(eval_kwargs, 1, config.eval_seed, config.eval_max_episode_steps)
     norm = config.normalize
     checkpoint = latest_checkpoint(out) if resume else None
     if resume and checkpoint is None:

@@ -1,6 +1,7 @@
 """Voltage-driven coil (maglev_gym.coil): Eq. 2 dynamics, back-EMF, limits, and the limit to
 the current-driven plant when the electrical time constant goes to zero."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,6 +12,10 @@ from maglev_gym.params import MagnetParams
 from maglev_gym.physics import inductance_h, nonlinear_step
 
 P = MagnetParams()
+
+
+def with_r(r: float) -> MagnetParams:
+    return dataclasses.replace(P, coil_resistance_ohm=r)
 DT = 1e-3
 
 
@@ -32,7 +37,7 @@ def _pid_run(plant: CoilPlant | None, steps: int = 400, load_n: float = 2000.0,
         if plant is None:
             y, v = nonlinear_step(y, v, cmd, forces, DT, P)
         else:
-            command = plant.coil.resistance_ohm * cmd if voltage_drive else cmd
+            command = plant.params.coil_resistance_ohm * cmd if voltage_drive else cmd
             y, v, i, ui, _ = plant.step(y, v, i, ui, command, forces)
         out.append(y)
     return np.array(out)
@@ -50,10 +55,10 @@ def test_current_rate_is_eq2_with_back_emf():
 
 def test_flux_linkage_is_conserved_without_resistance_and_voltage():
     """R -> 0, u = 0: d(L i)/dt = 0, so i / z stays constant while the magnet moves."""
-    coil = CoilParams(resistance_ohm=1e-12, voltage_max_v=440.0)
+    coil = CoilParams(voltage_max_v=440.0)
     y, v, i = 0.010, 0.05, 15.0
     for _ in range(20):
-        y, v, i, _, _ = coil_step(y, v, i, 0.0, 0.0, [0.0] * 5, DT, P, coil, None, 4)
+        y, v, i, _, _ = coil_step(y, v, i, 0.0, 0.0, [0.0] * 5, DT, with_r(1e-12), coil, None, 4)
     assert abs(y - 0.010) > 1e-4  # it did move
     assert i / y == pytest.approx(15.0 / 0.010, rel=1e-8)
 
@@ -65,14 +70,14 @@ def test_equilibrium_is_held_at_operating_voltage():
         y, v, i, _, u = plant.step(y, v, i, 0.0, plant.operating_voltage_v, [0.0] * 5)
     assert abs(y - P.nominal_gap_m) < 1e-12 and abs(i - plant.operating_current_a) < 1e-9
     assert u == pytest.approx(plant.operating_voltage_v)
-    assert CoilParams().time_constant_s(P) == pytest.approx(0.0684, abs=1e-3)
+    assert CoilParams().time_constant_s(P) == pytest.approx(0.137, abs=1e-3)  # R = 1 ohm
 
 
 def test_inner_loop_converges_to_current_driven_plant_as_bandwidth_grows():
     ref = _pid_run(None)
     errors = []
     for bw in (50.0, 400.0, 3200.0):
-        plant = CoilPlant(P, DT, CoilParams(2.0, 1e5), CurrentLoop(bw))
+        plant = CoilPlant(with_r(2.0), DT, CoilParams(1e5), CurrentLoop(bw))
         errors.append(np.abs(_pid_run(plant) - ref).max())
     assert errors[0] > 4 * errors[1] > 16 * errors[2]  # first order in 1 / bandwidth
     assert errors[2] < 1e-6  # < 1 um on a 1.4 mm response
@@ -82,14 +87,14 @@ def test_voltage_drive_converges_to_current_drive_as_l_over_r_vanishes():
     ref = _pid_run(None)
     errors = []
     for r in (20.0, 200.0, 2000.0):  # L/R: 6.8 ms, 0.68 ms, 68 us; voltage limit scaled up
-        plant = CoilPlant(P, DT, CoilParams(r, 1e7))
+        plant = CoilPlant(with_r(r), DT, CoilParams(1e7))
         errors.append(np.abs(_pid_run(plant, voltage_drive=True) - ref).max())
     assert errors[0] > 4 * errors[1] > 16 * errors[2]
     assert errors[2] < 2e-6
 
 
 def test_voltage_limit_bounds_the_slew_rate_and_current_stays_nonnegative():
-    plant = CoilPlant(P, DT, CoilParams(2.0, 10.0), CurrentLoop(200.0))
+    plant = CoilPlant(P, DT, CoilParams(10.0), CurrentLoop(200.0))
     z, i = P.nominal_gap_m, plant.operating_current_a
     _, _, i1, _, u = plant.step(z, 0.0, i, plant.initial_integrator_v(i), 60.0, [0.0] * 5)
     assert u == pytest.approx(10.0)
@@ -117,7 +122,7 @@ def test_batched_arrays_match_scalar_runs():
 
 
 @pytest.mark.parametrize("make, match", [
-    (lambda: CoilParams(resistance_ohm=-1.0), "resistance_ohm"),
+    (lambda: MagnetParams(coil_resistance_ohm=-1.0), "coil_resistance_ohm"),
     (lambda: CoilParams(voltage_max_v=math.inf), "voltage_max_v"),
     (lambda: CurrentLoop(bandwidth_hz=0.0), "bandwidth_hz"),
     (lambda: CoilPlant(P, DT, substeps=0), "substeps"),

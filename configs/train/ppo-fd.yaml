@@ -19,7 +19,7 @@ policy_kwargs:
   log_std_init: -2.0
   activation_fn: tanh
 env_kwargs:
-  plant: linear
+  plant: nonlinear         # the physical magnet (Eq. 1, 4); the policy also runs the linear paper model
   load: mixed               # ramp-and-hold 0-8 kN plus a 0-2.5 kN, 0.2-5 Hz harmonic, per episode
   observe_disturbance: true
   observe_integral: true    # offset-free control under sustained loads

@@ -1,5 +1,6 @@
 """``maglev-bench leaderboard``: every registered baseline (and any agents given) on the suite
-of ``configs/leaderboard.yaml``; writes ``leaderboard.md``, ``leaderboard.json`` and ``run.json``.
+of ``configs/leaderboard.yaml``; writes ``leaderboard.md``, ``leaderboard.json`` and ``run.json``,
+and with the suite's robustness part ``rejection_curve.png`` and ``rejection_curve.json``.
 """
 
 from __future__ import annotations
@@ -22,7 +23,15 @@ from maglev_gym.commands._common import (
     write_outputs,
 )
 from maglev_gym.harness import EpisodeTask, run_episodes
-from maglev_gym.leaderboard import BASELINES, MIN_SEEDS, Suite, load_suite, rank, summarize_agent
+from maglev_gym.leaderboard import (
+    BASELINES,
+    MIN_SEEDS,
+    Suite,
+    load_suite,
+    rank,
+    rejection_curve,
+    summarize_agent,
+)
 from maglev_gym.leaderboard import __doc__ as RULE_DOC
 from maglev_gym.scenarios import load_scenario
 
@@ -48,6 +57,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"override the suite's seeds (fewer than {MIN_SEEDS}: a quick run)")
     parser.add_argument("--scenarios", default=None, metavar="A,B",
                         help="override the suite's scenarios (comma-separated)")
+    parser.add_argument("--robustness", default=None, metavar="A,B",
+                        help="override the suite's robustness scenarios ('' for none)")
+    parser.add_argument("--curve", default=None, metavar="A,B",
+                        help="override the suite's rejection-curve scenarios ('' for none)")
     parser.add_argument("--update-readme", metavar="FILE",
                         help=f"rewrite the '{README_MARK}' marked section of FILE with the table")
 
@@ -105,6 +118,67 @@ def scenario_table(entries: list[dict[str, Any]], scenarios: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def robustness_table(entries: list[dict[str, Any]], scenarios: list[str]) -> str:
+    head = ["rank", "agent", "information", "robustness score (mm)"] + scenarios + ["failures"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for e in entries:
+        cells = [str(e["rank"]), f"`{e['agent']}`", e["information"], _fmt(e["score"], 3)]
+        cells += [_fmt(e["per_scenario"][s]["peak_gap_deviation_mm"], 2) for s in scenarios]
+        cells.append(f"{e['failures']}/{e['episodes']}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def curve_table(curve: dict[str, Any]) -> str:
+    head = ["agent", "information"] + [f"{f:g} Hz" for f in curve["frequency_hz"]]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for agent, c in curve["agents"].items():
+        cells = [f"`{agent}`", c["information"]] + [
+            f"{v:.2f}" + (" (failed)" if failed else "")
+            for v, failed in zip(c["peak_gap_deviation_mm"], c["failed"])]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def curve_png(curve: dict[str, Any]) -> bytes:
+    """Peak gap deviation against load frequency, one line per agent (log-log)."""
+    import io as _io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    styles = {"none": "-", "estimated": "--", "measured": ":"}
+    fig, ax = plt.subplots(figsize=(7.0, 4.5), dpi=120)
+    f = curve["frequency_hz"]
+    for agent, c in curve["agents"].items():
+        y = c["peak_gap_deviation_mm"]
+        line, = ax.plot(f, y, styles.get(c["information"], "-"), marker="o",
+                        label=f"{agent} ({c['information']})")
+        bad = [(fi, yi) for fi, yi, failed in zip(f, y, c["failed"]) if failed]
+        if bad:
+            ax.plot(*zip(*bad), "x", color=line.get_color(), markersize=10)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("load frequency (Hz)")
+    ax.set_ylabel("peak gap deviation (mm)")
+    ax.set_title("Disturbance rejection: 2 kN harmonic load, nonlinear plant (x: failed)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    buf = _io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _names(text: str | None, default: list[str]) -> list[str]:
+    if text is None:
+        return list(default)
+    return [s.strip() for s in text.split(",") if s.strip()]
+
+
 def _provenance(versions: dict[str, str], hardware: dict[str, Any]) -> str:
     env = env_info()
     pkgs = ", ".join(f"{k} {v}" for k, v in versions.items() if v != "not installed")
@@ -114,27 +188,53 @@ def _provenance(versions: dict[str, str], hardware: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     suite = load_suite(args.suite)
-    scenario_names = ([s.strip() for s in args.scenarios.split(",") if s.strip()]
-                      if args.scenarios else list(suite.scenarios))
-    scenarios = [load_scenario(n) for n in scenario_names]
-    if args.steps:
-        scenarios = [s.with_steps(args.steps) for s in scenarios]
+    scenario_names = _names(args.scenarios, suite.scenarios)
+    robust_names = _names(args.robustness, suite.robustness)
+    curve_spec = suite.rejection_curve
+    curve_names = _names(args.curve, curve_spec.scenarios if curve_spec else [])
+    def load_all(names: list[str]) -> list:
+        loaded = [load_scenario(n) for n in names]
+        return [s.with_steps(args.steps) for s in loaded] if args.steps else loaded
+
+    scenarios, robust, curve_scenarios = (load_all(scenario_names), load_all(robust_names),
+                                          load_all(curve_names))
+    frequencies = {}
+    for sc in curve_scenarios:
+        f = sc.load_kwargs.get("frequency_hz")
+        if sc.load != "harmonic" or not isinstance(f, (int, float)):
+            raise ValueError(f"rejection-curve scenario {sc.name!r} needs a harmonic load with a "
+                             "fixed frequency_hz")
+        frequencies[sc.name] = float(f)
     seeds = list(args.seeds) if args.seeds is not None else list(suite.seeds)
+    curve_seeds = list(curve_spec.seeds) if curve_spec else [0]
+    if args.seeds is not None:
+        curve_seeds = seeds[:1]
     specs = _agent_specs(suite, args.agents, args.only)
     for spec in specs:
         check_agent(spec, scenarios[0])
 
     tasks = [EpisodeTask(spec.label, spec, sc, seed)
-             for spec in specs for sc in scenarios for seed in seeds]
+             for spec in specs for sc in scenarios + robust for seed in seeds]
+    tasks += [EpisodeTask(spec.label, spec, sc, seed)
+              for spec in specs for sc in curve_scenarios for seed in curve_seeds]
     advance, bar = progress_bar(len(tasks), "leaderboard")
     with bar:
         results = run_episodes(tasks, args.workers, advance)
-    rows = [r.row for r in results]
+    all_rows = [r.row for r in results]
+    main_set, robust_set = set(scenario_names), set(robust_names)
+    rows = [r for r in all_rows if r["scenario"] in main_set]
+    robust_rows = [r for r in all_rows if r["scenario"] in robust_set]
+    curve_rows = [r for r in all_rows if r["scenario"] in frequencies]
     entries = rank([summarize_agent([r for r in rows if r["agent"] == s.label], suite.score)
                     for s in specs])
+    robust_entries = rank([summarize_agent([r for r in robust_rows if r["agent"] == s.label],
+                                           suite.score) for s in specs]) if robust else []
+    curve = rejection_curve(curve_rows, frequencies, suite.score) if curve_scenarios else None
 
     versions, hardware = io.versions(), io.hardware()
-    quick = len(seeds) < MIN_SEEDS or bool(args.steps) or scenario_names != list(suite.scenarios)
+    quick = (len(seeds) < MIN_SEEDS or bool(args.steps) or scenario_names != list(suite.scenarios)
+             or robust_names != list(suite.robustness)
+             or curve_names != (list(curve_spec.scenarios) if curve_spec else []))
     names = [s.name for s in scenarios]
     steps = scenarios[0].steps
     table = table_markdown(entries)
@@ -147,20 +247,44 @@ def run(args: argparse.Namespace) -> int:
           "deterministic scenarios give the same episode for every seed). Compute: wall time of "
           "`act()` per step, median over episodes of the per-step median, and the worst "
           "episode's 99th percentile; misses count steps over the 1 ms period, in wall time "
-          "(includes the time the OS gave other processes) and in the thread's CPU time.\n\n"
+          "(includes the time the OS gave other processes) and in the thread's CPU time. "
+          "Information tiers: `none` (gap and gap rate only), `estimated` (the agent estimates "
+          "the load itself, e.g. `mpc-dob`), `measured` (reads the measured load: privileged)."
+          "\n\n"
           + table + "\n## Ranking rule\n\n" + " ".join(RULE_DOC.split("\n\n", 1)[1].split())
-          + "\n\n## Peak gap deviation per scenario (mm)\n\n" + scenario_table(entries, names)
-          + "\n## Provenance\n\n" + _provenance(versions, hardware) + "\n")
-    config = {"suite": {"scenarios": names, "seeds": seeds, "agents": [s.spec for s in specs],
+          + "\n\n## Peak gap deviation per scenario (mm)\n\n" + scenario_table(entries, names))
+    if robust_entries:
+        md += ("\n## Robustness (beyond the paper)\n\n"
+               f"Scenarios: {', '.join(robust_names)}; seeds {seeds}; "
+               f"{robust[0].steps} steps per episode. Ranked by the same rule as the main table "
+               "(mean peak gap deviation in mm, a failed episode counting "
+               f"{suite.score.failure_value:g} mm), separately from it; columns: peak gap "
+               "deviation per scenario (mm).\n\n" + robustness_table(robust_entries, robust_names))
+    files: dict[str, Any] = {}
+    if curve is not None:
+        md += ("\n## Disturbance-rejection curve\n\n"
+               f"Peak gap deviation (mm) against the frequency of a harmonic load "
+               f"({', '.join(curve['scenarios'])}; seeds {curve_seeds}; "
+               f"{curve_scenarios[0].steps} steps). ![rejection curve](rejection_curve.png)\n\n"
+               + curve_table(curve))
+        files["rejection_curve.json"] = {**curve, "seeds": curve_seeds, "env": env_info()}
+        files["rejection_curve.png"] = curve_png(curve)
+    md += "\n## Provenance\n\n" + _provenance(versions, hardware) + "\n"
+    all_scenarios = scenarios + robust + curve_scenarios
+    config = {"suite": {"scenarios": names, "robustness": robust_names,
+                        "rejection_curve": {"scenarios": curve_names, "seeds": curve_seeds},
+                        "seeds": seeds, "agents": [s.spec for s in specs],
                         "score": suite.score, "description": suite.description},
-              "scenarios": {s.name: s.as_dict() for s in scenarios}, "quick": quick}
-    report = {"entries": entries, "rows": rows, "score_rule": suite.score,
-              "env": env_info(), "versions": versions, "hardware": hardware,
-              "run": run_record(config)}
-    write_outputs(args.out, {"leaderboard.json": report, "leaderboard.md": md}, config)
+              "scenarios": {s.name: s.as_dict() for s in all_scenarios}, "quick": quick}
+    report = {"entries": entries, "rows": rows, "robustness_entries": robust_entries,
+              "robustness_rows": robust_rows, "rejection_curve_rows": curve_rows,
+              "score_rule": suite.score, "env": env_info(), "versions": versions,
+              "hardware": hardware, "run": run_record(config)}
+    write_outputs(args.out, {"leaderboard.json": report, "leaderboard.md": md, **files}, config)
     if args.update_readme:
         update_marked_section(args.update_readme, README_MARK, table)
     print(table)
-    print(f"wrote {args.out}/leaderboard.md, leaderboard.json, run.json")
+    written = ["leaderboard.md", "leaderboard.json", *files, "run.json"]
+    print(f"wrote {args.out}/" + ", ".join(written))
     sys.stdout.flush()
     return 0
