@@ -278,32 +278,51 @@ class EnvSetup:
         limit = np.where(np.greater(gap_m, p.nominal_gap_m), p.gap_max_m, p.gap_min_m)
         return np.where(ok, gap_m, limit), np.where(ok, velocity_m_s, 0.0)
 
-    # -- step rules (floats with min/max, arrays with np.minimum/np.maximum) -----------------
-    def coil_current_a(self, action, minimum: MinMax = min, maximum: MinMax = max):
+    # -- step rules: arrays with np.minimum/np.maximum passed in; one Python float with none
+    # passed (then conditional expressions, the single env's fast path; same numbers) -------
+    def coil_current_a(self, action, minimum: MinMax | None = None,
+                       maximum: MinMax | None = None):
         """(commanded, applied) coil current [A] for a normalized action: the action is clipped
         to [-1, 1], the command i_op + 40 A a to [current_min_a, current_max_a]."""
         spec = self.control_spec
+        lo, hi = spec.current_min_a, spec.current_max_a
+        if minimum is None:  # one Python float: conditional expressions, no calls
+            a = -1.0 if action < -1.0 else (1.0 if action > 1.0 else action)
+            command = spec.operating_current_a + a * spec.action_scale_a
+            return command, (lo if command < lo else (hi if command > hi else command))
         a = minimum(maximum(action, -1.0), 1.0)
         command = spec.operating_current_a + a * spec.action_scale_a
-        return command, minimum(maximum(command, spec.current_min_a), spec.current_max_a)
+        return command, minimum(maximum(command, lo), hi)
 
-    def reward(self, gap_error_m, current_a, minimum: MinMax = min):
+    def reward(self, gap_error_m, current_a, minimum: MinMax | None = None):
         """1 - (1 - w) min(|e| / gap_scale, 1) - w min(((i - i_op) / 40 A)^2, 1), in [0, 1]."""
         spec = self.control_spec
         w = self.reward_effort_weight
+        gap_term = abs(gap_error_m) / self.reward_gap_scale_m
         effort = (current_a - spec.operating_current_a) / spec.action_scale_a
+        effort = effort * effort
+        if minimum is None:  # Python floats
+            gap_term = gap_term if gap_term < 1.0 else 1.0
+            effort = effort if effort < 1.0 else 1.0
+        else:
+            gap_term, effort = minimum(gap_term, 1.0), minimum(effort, 1.0)
         # Written as a weighted sum of two terms in [0, 1], so rounding never leaves [0, 1].
-        return ((1.0 - w) * (1.0 - minimum(abs(gap_error_m) / self.reward_gap_scale_m, 1.0))
-                + w * (1.0 - minimum(effort * effort, 1.0)))
+        return (1.0 - w) * (1.0 - gap_term) + w * (1.0 - effort)
 
     def observation_values(self, gap_m, velocity_m_s, disturbance_n, integral_m_s,
-                           minimum: MinMax = min, maximum: MinMax = max) -> list:
+                           minimum: MinMax | None = None, maximum: MinMax | None = None) -> list:
         """The observation entries in layout order: SI value / scale, clipped to the bound."""
         values = [gap_m - self.params.nominal_gap_m, velocity_m_s]
         if self.observe_disturbance:
             values.append(disturbance_n)
         if self.observe_integral:
             values.append(integral_m_s)
+        if minimum is None:  # Python floats
+            out = []
+            for v, inv, b in zip(values, self._inv_scales, self._bounds):
+                x = v * inv
+                out.append(-b if x < -b else (b if x > b else x))
+            return out
         return [minimum(maximum(v * inv, -b), b)
                 for v, inv, b in zip(values, self._inv_scales, self._bounds)]
 
@@ -344,7 +363,8 @@ class EnvSetup:
     def make_sensor(self) -> Sensor | None:
         return None if self.sensor is None else self.sensor.gap_sensor()
 
-    def actuator_command(self, action, minimum: MinMax = min, maximum: MinMax = max):
+    def actuator_command(self, action, minimum: MinMax | None = None,
+                         maximum: MinMax | None = None):
         """(commanded, applied) actuator input for a normalized action.
 
         ``"current"`` and ``"voltage_loop"``: the current command of ``coil_current_a`` [A]
@@ -355,6 +375,10 @@ class EnvSetup:
         if self.actuator != "voltage":
             return self.coil_current_a(action, minimum, maximum)
         vmax = self.plant.coil.voltage_max_v
+        if minimum is None:  # one Python float
+            a = -1.0 if action < -1.0 else (1.0 if action > 1.0 else action)
+            command = self.plant.operating_voltage_v + a * vmax
+            return command, (-vmax if command < -vmax else (vmax if command > vmax else command))
         a = minimum(maximum(action, -1.0), 1.0)
         command = self.plant.operating_voltage_v + a * vmax
         return command, minimum(maximum(command, -vmax), vmax)
