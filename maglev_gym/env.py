@@ -73,12 +73,20 @@ class MaglevEMSEnv(gym.Env):
     ``gym.make("MaglevEMS-v0", plant="nonlinear", load="steady", load_kwargs=None,
     observe_disturbance=False, observe_integral=False, params=None, dt_s=0.001, substeps=2,
     initial_gap_offset_m=0.0005, reward_gap_scale_m=0.002, reward_effort_weight=0.1,
-    render_mode=None)``
+    render_mode=None, actuator="current", current_loop_bandwidth_hz=200.0, voltage_max_v=440.0,
+    sensor=None, mismatch=None, track=None)``
 
     * ``load``: ``"steady"`` (0 -> 8 kN over 0-5 s, then held), ``"harmonic"`` (3 kN at 1 Hz),
-      ``"step"`` (4 kN at 1 s), ``"none"``, or a ``Load``; ``load_kwargs`` sets its parameters,
-      each a number or a ``(low, high)`` range drawn per episode.
+      ``"step"`` (4 kN at 1 s), ``"mixed"`` (a ramp-and-hold plus a harmonic, all ranged: for
+      training), ``"none"``, or a ``Load``; ``load_kwargs`` sets its parameters, each a number
+      or a ``(low, high)`` range drawn per episode.
     * ``params``: a ``MagnetParams`` or a dict of overrides (``{"mass_kg": 300.0}``).
+    * Realism (all off by default; see the README's "Robustness" section): ``actuator``
+      (``"current"``, ``"voltage"``: the action is the coil voltage, ``"voltage_loop"``: the
+      current command through a PI current loop of ``current_loop_bandwidth_hz``), ``sensor``
+      (``gap_noise_std_m``, ``gap_quantization_m``, ``delay_steps``, ``rate_filter_hz``),
+      ``mismatch`` (plant factors against the nominal ``control_spec`` model) and ``track``
+      (guideway irregularity).
 
     ``info`` on reset and on every step holds the physical truth: ``gap_m``, ``velocity_m_s``,
     ``acceleration_m_s2``, ``current_a``, ``disturbance_n``, ``time_s``, and the flags

@@ -2,7 +2,7 @@
 # Shape follows rl-baselines3-zoo: n_envs, n_timesteps, policy, hyperparams, env_kwargs, normalize.
 # Reproduce the committed policy: maglev-bench train --algo ppo --out results/policies/ppo
 algo: ppo
-n_timesteps: 1000000
+n_timesteps: 2000000
 n_envs: 8
 policy: MlpPolicy
 hyperparams:
@@ -19,15 +19,32 @@ policy_kwargs:
   log_std_init: -2.0
   activation_fn: tanh
 env_kwargs:
-  plant: nonlinear         # the physical magnet (Eq. 1, 4); the policy also runs the linear paper model
   load: mixed               # ramp-and-hold 0-8 kN plus a 0-2.5 kN, 0.2-5 Hz harmonic, per episode
   observe_disturbance: false
   observe_integral: true    # offset-free control under sustained loads
-max_episode_steps: 2000
+# Domain randomization by env: env j trains on variant j (both plants, and the realism options
+# of the robustness suite: voltage drive through the current loop, sensor noise and delay,
+# parameter mismatch, track irregularity). The leaderboard's scenarios draw their own episodes.
+env_variants:
+  - {plant: linear}
+  - {plant: linear}
+  - {plant: nonlinear}
+  - {plant: nonlinear, actuator: voltage_loop, current_loop_bandwidth_hz: 200.0}
+  - {plant: nonlinear, sensor: {gap_noise_std_m: 1.0e-5, gap_quantization_m: 5.0e-6, delay_steps: 1}}
+  - {plant: nonlinear, mismatch: {mass_factor: [0.85, 1.15], pole_area_factor: [0.9, 1.1], turns_factor: [0.95, 1.05], load_share: [0.8, 1.2]}}
+  - {plant: nonlinear, track: {spectrum: german-low, speed_m_s: 83.3, amplitude_scale: 0.25}}
+  - {plant: nonlinear}
+eval_env_kwargs:            # validation (best-model choice): nonlinear, mixed load, noisy sensor, 10 s
+  plant: nonlinear
+  load: mixed
+  observe_disturbance: false
+  observe_integral: true
+  sensor: {gap_noise_std_m: 1.0e-5, delay_steps: 1}
+max_episode_steps: 5000      # 5 s: long enough for sustained loads and the integral
 normalize: {norm_obs: true, norm_reward: false, clip_obs: 10.0}
-eval_max_episode_steps: 3000
-eval_freq: 50000
-n_eval_episodes: 4
+eval_max_episode_steps: 10000  # the leaderboard's 10 s horizon
+eval_freq: 150000
+n_eval_episodes: 3
 eval_seed: 100000
 checkpoint_freq: 100000
 seed: 0
