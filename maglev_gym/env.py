@@ -53,7 +53,7 @@ class MaglevEMSEnv(gym.Env):
     | 0   | gap error z - 10 mm                  | 1 mm        | 10    | always                    |
     | 1   | gap rate dz/dt                       | 1 cm/s      | 50    | always                    |
     | 2   | measured disturbance force f_d       | 1 kN        | 30    | ``observe_disturbance``   |
-    | 3   | integral of the gap error            | 1 mm s      | 10    | ``observe_integral``      |
+    | 3   | integral of the gap error            | 1 mm s      | 100   | ``observe_integral``      |
 
     ## Rewards
     ``r = 1 - 0.9 min(|z - z0| / 2 mm, 1) - 0.1 min(((i - i_op) / 40 A)^2, 1)``, in [0, 1]

@@ -14,7 +14,7 @@ OBSERVATION_FIELDS: dict[str, tuple[float, float]] = {
     "gap_error": (1e-3, 10.0),           # gap - z0 in mm; mechanical limits lie inside +-10 mm
     "gap_rate": (1e-2, 50.0),            # dz/dt in cm/s; bounded at +-0.5 m/s
     "disturbance": (1e3, 30.0),          # measured f_d in kN; bounded at +-30 kN
-    "gap_error_integral": (1e-3, 10.0),  # int (gap - z0) dt in mm s; bounded at +-10 mm s
+    "gap_error_integral": (1e-3, 100.0),  # int (gap - z0) dt in mm s; bounded at +-100 mm s
 }
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Any
 
 from maglev_gym import io
@@ -33,6 +34,7 @@ from maglev_gym.leaderboard import (
     summarize_agent,
 )
 from maglev_gym.leaderboard import __doc__ as RULE_DOC
+from maglev_gym.paths import REPO_DIR
 from maglev_gym.scenarios import load_scenario
 
 HELP = "rank every registered baseline (and --agent SPECs) on the leaderboard suite"
@@ -73,8 +75,9 @@ def _agent_specs(suite: Suite, extra: list[str], only: bool) -> list[AgentSpec]:
             if not baselines:
                 raise AgentSpecError("no registered baselines (the 'agents' package has none)")
             names.extend(baselines)
-        else:
-            names.append(entry)
+        else:  # a suite's policy path is relative to the repository, wherever this runs
+            in_repo = REPO_DIR / entry
+            names.append(str(in_repo) if not Path(entry).exists() and in_repo.exists() else entry)
     names.extend(extra)
     if not names:
         raise AgentSpecError("no agents to rank")
