@@ -67,7 +67,7 @@ def fresh_solver_times(env: gym.Env, steps: int, solvers: tuple[str, ...] = ("pr
                        seed: int = 0) -> dict[str, dict[str, float]]:
     """Fast-path MPC-fd in closed loop; on each of its QPs also time ``qpsolvers.solve_qp``
     set up afresh with each solver, and record the largest first-input difference [A]."""
-    agent = make("mpc-fd", env)
+    agent = make("mpc-fd", env, unconstrained_shortcut=False)  # every step through proxsuite
     clock = time.perf_counter
     times: dict[str, list[float]] = {s: [] for s in solvers}
     worst = dict.fromkeys(solvers, 0.0)
@@ -96,8 +96,10 @@ def run(steps: int, scenario: str) -> dict[str, Any]:
                                "python": platform.python_version(), "agents": {}}
     for name in AGENTS:
         results["agents"][name] = agent_step_times(make(name, env), env, steps)
-    for label, overrides in (("daqp", {"solver": "daqp"}),
-                             ("shortcut", {"unconstrained_shortcut": True})):
+    # "mpc-fd" runs as configured (the exact closed-form shortcut on); the variants below
+    # send every step through the proxsuite fast path or daqp.
+    for label, overrides in (("proxsuite fast path", {"unconstrained_shortcut": False}),
+                             ("daqp", {"solver": "daqp", "unconstrained_shortcut": False})):
         results["agents"][f"mpc-fd[{label}]"] = agent_step_times(
             make("mpc-fd", env, **overrides), env, steps)
     qp = fresh_solver_times(env, steps)
@@ -106,25 +108,27 @@ def run(steps: int, scenario: str) -> dict[str, Any]:
     results["targets"] = {
         "mpc-fd_median_us": [fd["median_us"], TARGETS_US["mpc-fd_median"]],
         "mpc-fd_p99_us": [fd["p99_us"], TARGETS_US["mpc-fd_p99"]],
-        "speedup_vs_fresh_proxqp": [qp["fresh_proxqp"]["median_us"] / fd["median_us"],
-                                    TARGETS_US["speedup_vs_fresh_proxqp"]],
+        "speedup_vs_fresh_proxqp": [
+            qp["fresh_proxqp"]["median_us"]
+            / results["agents"]["mpc-fd[proxsuite fast path]"]["median_us"],
+            TARGETS_US["speedup_vs_fresh_proxqp"]],
     }
     return results
 
 
 def format_table(results: dict[str, Any]) -> str:
-    rows = [f"{'timed call':<28}{'median us':>11}{'p99 us':>11}{'max us':>11}"]
+    rows = [f"{'timed call':<36}{'median us':>11}{'p99 us':>11}{'max us':>11}"]
     for name, r in results["agents"].items():
-        rows.append(f"{'act ' + name:<28}{r['median_us']:>11.1f}{r['p99_us']:>11.1f}"
+        rows.append(f"{'act ' + name:<36}{r['median_us']:>11.1f}{r['p99_us']:>11.1f}"
                     f"{r['max_us']:>11.0f}")
     for name, r in results["qp"].items():
         if name.startswith("fresh_"):
-            rows.append(f"{'qpsolvers ' + name[6:] + ' (fresh)':<28}{r['median_us']:>11.1f}"
+            rows.append(f"{'qpsolvers ' + name[6:] + ' (fresh)':<36}{r['median_us']:>11.1f}"
                         f"{r['p99_us']:>11.1f}{r['max_us']:>11.0f}"
                         f"   max |du0 - fast| {r['max_first_input_diff_a']:.1e} A")
     t = results["targets"]
     rows.append(f"MPC-fd median {t['mpc-fd_median_us'][0]:.1f} us (target <= 20), "
-                f"p99 {t['mpc-fd_p99_us'][0]:.1f} us (target <= 250), fast path "
+                f"p99 {t['mpc-fd_p99_us'][0]:.1f} us (target <= 250), proxsuite fast path "
                 f"{t['speedup_vs_fresh_proxqp'][0]:.1f}x faster than fresh proxqp (target >= 10)")
     return "\n".join(rows)
 

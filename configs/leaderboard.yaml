@@ -10,7 +10,7 @@ scenarios:
 seeds: [0, 1, 2, 3, 4]
 # "baselines" stands for every agent registered in agents/ (except the SB3 model loader);
 # add entry points (module:Class) or SB3 model paths here or with --agent.
-agents: [baselines]
+agents: [baselines, results/policies/ppo, results/policies/ppo-fd]  # + the committed PPO policies (issue 6)
 # Ranking rule: an episode scores its peak |gap - 10 mm| in mm, a failed episode (touch-down or
 # loss of levitation) scores failure_value; per seed the scores are averaged over the scenarios;
 # the agent's score is the mean over seeds (95 % Student-t CI). Lower ranks first; ties go to

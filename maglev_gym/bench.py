@@ -23,6 +23,7 @@ import numpy as np
 
 import maglev_gym
 from maglev_gym.core import CONTROL_PERIOD_S
+from maglev_gym.paths import RESULTS_DIR
 
 ACTION_BATCHES = 64
 """Pre-drawn random action batches cycled through by the vector-env loops."""
@@ -146,13 +147,18 @@ def agent_timings(steps: int) -> dict[str, Any]:
     env = paper_env("steady", "linear")
     out: dict[str, Any] = {"available": True, "scenario": "steady", "plant": "linear",
                            "period_us": CONTROL_PERIOD_S * 1e6, "agents": {}}
-    for name in agent_names():
+    jobs: list[tuple[str, str, dict[str, Any]]] = [
+        (n, n, {}) for n in agent_names() if n != "sb3"]
+    # the learned agent needs a policy: time the committed ones (results/policies/*)
+    for folder in sorted((RESULTS_DIR / "policies").glob("*/policy.zip")):
+        jobs.append((f"sb3:{folder.parent.name}", "sb3", {"path": str(folder.parent)}))
+    for label, name, overrides in jobs:
         try:
-            agent = make(name, env)
+            agent = make(name, env, **overrides)
         except Exception as exc:  # e.g. a learned agent without a trained policy
-            out["agents"][name] = {"skipped": f"{type(exc).__name__}: {exc}"}
+            out["agents"][label] = {"skipped": f"{type(exc).__name__}: {exc}"}
             continue
-        out["agents"][name] = agent_step_times(agent, env, steps)
+        out["agents"][label] = agent_step_times(agent, env, steps)
     env.close()
     return out
 
