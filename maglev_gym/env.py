@@ -18,6 +18,16 @@ _CHUNK_STEPS_MIN = 64
 _CHUNK_STEPS_MAX = 1024
 
 
+def _action_value(action) -> float:
+    """The one entry of a (1,) action as a float; ValueError for another shape or non-finite."""
+    if len(action) != 1:
+        raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
+    a = float(action[0])
+    if not math.isfinite(a):
+        raise ValueError(f"action must be finite, got {a}")
+    return a
+
+
 class MaglevEMSEnv(gym.Env):
     """Suspension control of one EMS maglev electromagnet (Shanghai TR08).
 
@@ -223,11 +233,7 @@ class MaglevEMSEnv(gym.Env):
         return self._observation(), self._info(False, False, False)
 
     def step(self, action):
-        if len(action) != 1:
-            raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
-        a = float(action[0])
-        if not math.isfinite(a):
-            raise ValueError(f"action must be finite, got {a}")
+        a = _action_value(action)
         setup = self.setup
         command, current = setup.coil_current_a(a)
         k = self._steps
@@ -272,11 +278,7 @@ class MaglevEMSEnv(gym.Env):
         return self._observation_options(), self._info_options(False, False, False)
 
     def _step_options(self, action):
-        if len(action) != 1:
-            raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
-        a = float(action[0])
-        if not math.isfinite(a):
-            raise ValueError(f"action must be finite, got {a}")
+        a = _action_value(action)
         setup = self.setup
         command, applied = setup.actuator_command(a)
         k = self._steps
