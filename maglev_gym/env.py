@@ -159,6 +159,8 @@ class MaglevEMSEnv(gym.Env):
         self._n_forces = self.plant.n_force_samples
         self._load_params: dict[str, float] = {}
         self._forces: list[float] = []
+        self._first_chunk_key: tuple | None = None  # reset cache: the first chunk of the last
+        self._first_chunk: list[float] = []          # episode, reused when the load draw repeats
         self._chunk_start = 0
         self._chunk_steps = 0
         self._gap_m = self.params.nominal_gap_m
@@ -191,10 +193,19 @@ class MaglevEMSEnv(gym.Env):
         and long episodes rarely refill.
         """
         n_steps = min(_CHUNK_STEPS_MAX, max(_CHUNK_STEPS_MIN, first_step))
-        t = load_sample_times_s(first_step, n_steps, self._n_forces, self.dt_s)
-        f = np.broadcast_to(self.load.force_n(t, self._load_params), t.shape)
-        self._forces = np.asarray(f, dtype=float).tolist()
+        t = None
+        key = (first_step, tuple(self._load_params.items()))
+        if first_step == 0 and key == self._first_chunk_key:
+            self._forces = self._first_chunk  # same load draw as last episode: same samples
+        else:
+            t = load_sample_times_s(first_step, n_steps, self._n_forces, self.dt_s)
+            f = np.broadcast_to(self.load.force_n(t, self._load_params), t.shape)
+            self._forces = np.asarray(f, dtype=float).tolist()
+            if first_step == 0:
+                self._first_chunk_key, self._first_chunk = key, self._forces
         if self._profile is not None:
+            if t is None:
+                t = load_sample_times_s(first_step, n_steps, self._n_forces, self.dt_s)
             self._track = np.asarray(self._profile.offset_m(t), dtype=float).tolist()
             self._track_rate = np.asarray(self._profile.rate_m_s(t), dtype=float).tolist()
         self._chunk_start = first_step

@@ -87,3 +87,21 @@ def test_bad_load_parameters(kwargs):
 def test_load_instance_with_kwargs_is_rejected():
     with pytest.raises(ValueError, match="Load instance"):
         make_load(SteadyLoad(), magnitude_n=1.0)
+
+
+@pytest.mark.parametrize("load_kwargs", [None, {"amplitude_n": (1000.0, 3000.0)}])
+def test_reused_env_gives_the_same_episode_as_a_fresh_one(load_kwargs):
+    """Resets reuse cached load samples when the draw repeats; episodes must not change."""
+    def episode(env, seed):
+        _, info = env.reset(seed=seed)
+        out = [info["disturbance_n"]]
+        for _ in range(1500):  # past the first load chunk
+            _, _, _, _, info = env.step(np.zeros(1, np.float32))
+            out.append((info["gap_m"], info["disturbance_n"]))
+        return out
+
+    kw = dict(plant="linear", load="harmonic", load_kwargs=load_kwargs, observe_disturbance=True)
+    reused = MaglevEMSEnv(**kw)
+    a, b, a_again = episode(reused, 1), episode(reused, 2), episode(reused, 1)
+    assert a == a_again == episode(MaglevEMSEnv(**kw), 1)
+    assert a != b  # another seed: another start gap (and another load draw when ranged)
