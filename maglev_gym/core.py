@@ -91,6 +91,12 @@ def check_range(name: str, value) -> tuple[float, float]:
     return lo, hi
 
 
+def check_render_mode(render_mode: str | None, allowed: list[str]) -> None:
+    """ValueError unless ``render_mode`` is None or one of ``allowed``."""
+    if render_mode is not None and render_mode not in allowed:
+        raise ValueError(f"render_mode must be None or one of {allowed}, got {render_mode!r}")
+
+
 def check_positive(name: str, value) -> float:
     """``value`` as a float, or a ValueError unless it is a finite number > 0."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) \

@@ -8,7 +8,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from maglev_gym.core import CONTROL_PERIOD_S, EnvSetup, load_sample_times_s
+from maglev_gym.core import CONTROL_PERIOD_S, EnvSetup, check_render_mode, load_sample_times_s
 from maglev_gym.loads import Load
 from maglev_gym.params import MagnetParams
 from maglev_gym.render import draw_magnet
@@ -142,8 +142,7 @@ class MaglevEMSEnv(gym.Env):
             reward_effort_weight=reward_effort_weight, actuator=actuator,
             current_loop_bandwidth_hz=current_loop_bandwidth_hz, voltage_max_v=voltage_max_v,
             sensor=sensor, mismatch=mismatch, track=track)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.render_mode = render_mode
         self.params = setup.params
         self.dt_s = setup.dt_s

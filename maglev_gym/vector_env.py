@@ -24,6 +24,7 @@ from maglev_gym.core import (
     MAX_EPISODE_STEPS,
     RESET_OPTIONS,
     EnvSetup,
+    check_render_mode,
     load_sample_times_s,
 )
 from maglev_gym.loads import Load
@@ -257,8 +258,7 @@ class MaglevEMSVectorEnv(VectorEnv):
             reward_effort_weight=reward_effort_weight, actuator=actuator,
             current_loop_bandwidth_hz=current_loop_bandwidth_hz, voltage_max_v=voltage_max_v,
             sensor=sensor, mismatch=mismatch, track=track)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.render_mode = render_mode
         self.num_envs = n = int(num_envs)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
@@ -538,13 +538,7 @@ class MaglevEMSVectorEnv(VectorEnv):
             steps[idx] = 0
         e = gap - z0
         integral = self._integral_m_s + 0.5 * (e_prev + e) * self.dt_s
-        touchdown = gap <= params.gap_min_m
-        lost = gap >= params.gap_max_m
-        terminated = touchdown | lost
-        if self.max_episode_steps is None:
-            truncated = np.zeros(self.num_envs, dtype=bool)
-        else:
-            truncated = steps >= self.max_episode_steps
+        touchdown, lost, terminated, truncated = self._episode_ends(gap, steps)
         reward = setup.reward(e, current, np.minimum)
         saturated = command != current
         if idx is not None:  # (their gap is inside the limits and their step 0: not ended)
@@ -606,13 +600,7 @@ class MaglevEMSVectorEnv(VectorEnv):
             self._start_options(idx, gaps0, vels0)
         self._integral_m_s = integral
         gap = self._gap_m
-        touchdown = gap <= params.gap_min_m
-        lost = gap >= params.gap_max_m
-        terminated = touchdown | lost
-        if self.max_episode_steps is None:
-            truncated = np.zeros(self.num_envs, dtype=bool)
-        else:
-            truncated = steps >= self.max_episode_steps
+        touchdown, lost, terminated, truncated = self._episode_ends(gap, steps)
         reward = setup.reward(gap - z0, self._current_a, np.minimum)
         saturated = command != applied
         if idx is not None:  # (their gap is inside the limits and their step 0: not ended)
@@ -621,6 +609,16 @@ class MaglevEMSVectorEnv(VectorEnv):
         self._autoreset = terminated | truncated
         info = self._info(touchdown, lost, saturated, self._all_masks)
         return self._observation(), reward, terminated, truncated, info
+
+    def _episode_ends(self, gap: np.ndarray, steps: np.ndarray):
+        """(touchdown, lost, terminated, truncated) per sub-env after a step."""
+        touchdown = gap <= self.params.gap_min_m
+        lost = gap >= self.params.gap_max_m
+        if self.max_episode_steps is None:
+            truncated = np.zeros(self.num_envs, dtype=bool)
+        else:
+            truncated = steps >= self.max_episode_steps
+        return touchdown, lost, touchdown | lost, truncated
 
     # -- outputs -----------------------------------------------------------------------------
     def _observation(self) -> np.ndarray:
