@@ -12,7 +12,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
-from maglev_gym.spec import OBSERVATION_FIELDS, ControlSpec
+from maglev_gym.envs.spec import OBSERVATION_FIELDS, ControlSpec
 
 Information = Literal["none", "estimated", "measured"]
 """What an agent knows about the disturbance force: nothing, an estimate of its own, or the

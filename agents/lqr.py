@@ -27,8 +27,8 @@ from agents.base import (
     measured_disturbance_n,
 )
 from agents.settings import check_positive
-from maglev_gym.physics import LinearModel
-from maglev_gym.spec import ControlSpec
+from maglev_gym.dynamics.magnet import LinearModel
+from maglev_gym.envs.spec import ControlSpec
 
 
 @dataclass(frozen=True)

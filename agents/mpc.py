@@ -37,7 +37,7 @@ from agents.base import CurrentCommand, Information, StateReader, measured_distu
 from agents.prediction import condensed_prediction
 from agents.qp import FAST_PATH, BoxQP, make_solver, solver_names
 from agents.settings import check_nonnegative, check_positive
-from maglev_gym.spec import ControlSpec
+from maglev_gym.envs.spec import ControlSpec
 
 MM_PER_M = 1e3
 SOFTENED_TOL_MM = 1e-6

@@ -17,7 +17,7 @@ import numpy as np
 from agents.base import Information
 from agents.mpc import MPC, MPCSettings
 from agents.observer import DisturbanceObserver
-from maglev_gym.spec import ControlSpec
+from maglev_gym.envs.spec import ControlSpec
 
 
 @dataclass(frozen=True)

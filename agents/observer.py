@@ -29,7 +29,7 @@ import math
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
-from maglev_gym.spec import ControlSpec
+from maglev_gym.envs.spec import ControlSpec
 
 
 def _check_positive(name: str, value) -> float:

@@ -19,7 +19,7 @@ import numpy as np
 
 from agents.base import CurrentCommand, Information, StateReader, integrator_held
 from agents.settings import check_nonnegative
-from maglev_gym.spec import ControlSpec
+from maglev_gym.envs.spec import ControlSpec
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@
 * An entry point ``"package.module:Class"`` names any class directly.
 
 A class with a ``settings_type`` dataclass is built as ``Class(control_spec, settings)``, the
-settings validated by ``maglev_gym.config.from_dict`` (unknown keys and wrong types raise
+settings validated by ``maglev_gym.common.config.from_dict`` (unknown keys and wrong types raise
 ``ConfigError`` naming the file and the field); overrides are validated the same way. Any other
 class is built as ``Class(env, **overrides)``.
 """
@@ -19,9 +19,14 @@ from pathlib import Path
 from typing import Any
 
 from agents.base import INFORMATION_LEVELS, control_spec_of
-from maglev_gym.config import ConfigError, from_dict, load_yaml
+from maglev_gym.common.config import ConfigError, from_dict, load_yaml
+from maglev_gym.common.paths import config_dir
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "agents"
+
+def agent_config_dir() -> Path:
+    """``configs/agents`` (found by ``maglev_gym.common.paths.config_dir``)."""
+    return config_dir() / "agents"
+
 
 
 @dataclass(frozen=True)
@@ -35,7 +40,7 @@ class AgentConfig:
 
 def agent_names() -> list[str]:
     """Names with a config file under ``configs/agents/``."""
-    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+    return sorted(p.stem for p in agent_config_dir().glob("*.yaml"))
 
 
 def load_entry_point(entry_point: str) -> type:
@@ -66,7 +71,7 @@ def resolve(name_or_entry_point: str) -> tuple[AgentConfig, str]:
     elif ":" in spec:
         return AgentConfig(entry_point=spec), f"entry point {spec!r}"
     elif spec in agent_names():
-        path = CONFIG_DIR / f"{spec}.yaml"
+        path = agent_config_dir() / f"{spec}.yaml"
     else:
         raise ValueError(f"unknown agent {spec!r}; allowed names: {agent_names()}, a path to an "
                          "agent YAML file, or an entry point 'package.module:Class'")

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import StateReader, control_spec_of, measured_disturbance_n
-from maglev_gym.spec import OBSERVATION_FIELDS
+from maglev_gym.envs.spec import OBSERVATION_FIELDS
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,7 @@ class SB3Policy:
         """``env``: a MaglevEMS env (wrapped or not) or its ``ControlSpec``."""
         import stable_baselines3 as sb3
 
-        from maglev_gym.training import ALGOS
+        from maglev_gym.training.pipeline import ALGOS
 
         model_path, norm_path, record_path = _policy_files(settings.path)
         self.settings = settings

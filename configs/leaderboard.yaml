@@ -1,4 +1,4 @@
-# The leaderboard suite of `maglev-bench leaderboard` (validated by maglev_gym.leaderboard.Suite).
+# The leaderboard suite of `maglev-bench leaderboard` (validated by maglev_gym.benchmark.leaderboard.Suite).
 # Every agent runs every scenario with every seed (the same seeds for all agents).
 description: the paper's two loads on the paper model, and steady, harmonic and step loads on the nonlinear plant
 scenarios:

@@ -9,8 +9,8 @@ import pytest
 import agents
 import maglev_gym  # noqa: F401
 from agents.base import Agent, StateReader
-from agents.registry import CONFIG_DIR
-from maglev_gym.config import ConfigError
+from agents.registry import agent_config_dir
+from maglev_gym.common.config import ConfigError
 
 NAMES = ["lqr", "lqr-fd", "mpc", "mpc-fd", "pid"]
 PRIVILEGED = {"lqr-fd", "mpc-fd"}
@@ -50,7 +50,7 @@ def test_entry_point_yaml_path_and_overrides():
     env = make_env()
     pid = agents.make("agents.pid:PID", env, kp_a_m=5000.0)
     assert pid.settings.kp_a_m == 5000.0 and pid.settings.kd_a_s_m == 800.0
-    mpc = agents.make(str(CONFIG_DIR / "mpc.yaml"), env, horizon=10)
+    mpc = agents.make(str(agent_config_dir() / "mpc.yaml"), env, horizon=10)
     assert mpc.settings.horizon == 10 and mpc.settings.correction == 0.8
     assert agents.make("mpc", env.unwrapped.control_spec).settings.horizon == 20
 

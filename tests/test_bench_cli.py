@@ -10,7 +10,7 @@ import sys
 def test_bench_quick_writes_its_outputs(tmp_path):
     out = tmp_path / "bench"
     proc = subprocess.run(
-        [sys.executable, "-m", "maglev_gym.cli", "bench", "--quick", "--sizes", "4,16",
+        [sys.executable, "-m", "maglev_gym.cli.main", "bench", "--quick", "--sizes", "4,16",
          "--no-agents", "--out", str(out)],
         capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
@@ -32,6 +32,6 @@ def test_bench_quick_writes_its_outputs(tmp_path):
 
 def test_bench_rejects_bad_sizes(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "maglev_gym.cli", "bench", "--quick", "--sizes", "0",
+        [sys.executable, "-m", "maglev_gym.cli.main", "bench", "--quick", "--sizes", "0",
          "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "sizes" in proc.stderr

@@ -15,7 +15,7 @@ def bench(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(TESTS), os.environ.get("PYTHONPATH", "")]), "MPLBACKEND": "Agg"}
     env.pop("MAGLEV_BENCH_TRACEBACK", None)
-    return subprocess.run([sys.executable, "-m", "maglev_gym.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "maglev_gym.cli.main", *args], capture_output=True,
                           text=True, env=env, cwd=cwd, timeout=120)
 
 

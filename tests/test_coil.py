@@ -1,4 +1,4 @@
-"""Voltage-driven coil (maglev_gym.coil): Eq. 2 dynamics, back-EMF, limits, and the limit to
+"""Voltage-driven coil (maglev_gym.dynamics.coil): Eq. 2 dynamics, back-EMF, limits, and the limit to
 the current-driven plant when the electrical time constant goes to zero."""
 
 import dataclasses
@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from maglev_gym.coil import CoilParams, CoilPlant, CurrentLoop, coil_step, current_rate_a_s
-from maglev_gym.params import MagnetParams
-from maglev_gym.physics import inductance_h, nonlinear_step
+from maglev_gym.dynamics.coil import CoilParams, CoilPlant, CurrentLoop, coil_step, current_rate_a_s
+from maglev_gym.dynamics.magnet import inductance_h, nonlinear_step
+from maglev_gym.dynamics.params import MagnetParams
 
 P = MagnetParams()
 

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import maglev_gym  # noqa: F401  (registers MaglevEMS-v0)
-from maglev_gym.env import MaglevEMSEnv
+from maglev_gym.envs.single import MaglevEMSEnv
 
 INFO_KEYS = {"gap_m", "velocity_m_s", "acceleration_m_s2", "current_a", "disturbance_n", "time_s",
              "gap_constraint_violated", "current_saturated", "touchdown", "levitation_lost"}
@@ -39,7 +39,7 @@ def test_sb3_check_env_without_warnings(plant):
 
 def test_registered_with_time_limit_of_10_s():
     spec = gym.spec("MaglevEMS-v0")
-    assert spec.entry_point == "maglev_gym.env:MaglevEMSEnv"
+    assert spec.entry_point == "maglev_gym.envs.single:MaglevEMSEnv"
     assert spec.max_episode_steps == 10_000
     env = gym.make("MaglevEMS-v0", plant="linear", load="none", initial_gap_offset_m=0.0)
     env.reset(seed=0)

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import toy_agents
 
-from maglev_gym.agent_spec import AgentSpec, AgentSpecError
-from maglev_gym.harness import EpisodeTask, evaluate, run_episodes
-from maglev_gym.scenarios import load_scenario
+from maglev_gym.benchmark.agent_spec import AgentSpec, AgentSpecError
+from maglev_gym.benchmark.harness import EpisodeTask, evaluate, run_episodes
+from maglev_gym.benchmark.scenarios import load_scenario
 
 TIMING = ("compute_median_us", "compute_p99_us", "compute_max_us", "deadline_misses",
           "compute_cpu_median_us", "deadline_misses_cpu")
@@ -99,15 +99,15 @@ def test_bad_agent_specs():
 
 
 def test_harness_does_not_import_agents():
-    code = ("import sys, maglev_gym.harness, maglev_gym.commands.evaluate, "
-            "maglev_gym.commands.leaderboard, maglev_gym.commands.reproduce; "
+    code = ("import sys, maglev_gym.benchmark.harness, maglev_gym.cli.evaluate, "
+            "maglev_gym.cli.leaderboard, maglev_gym.cli.reproduce; "
             "sys.exit('agents' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
 
 def test_registered_baselines_run():
     pytest.importorskip("agents")
-    from maglev_gym.agent_spec import registered_baselines
+    from maglev_gym.benchmark.agent_spec import registered_baselines
 
     names = registered_baselines()
     assert {"pid", "mpc", "mpc-fd"} <= set(names)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from maglev_gym.env import MaglevEMSEnv
-from maglev_gym.physics import magnet_force_n
+from maglev_gym.dynamics.magnet import magnet_force_n
+from maglev_gym.envs.single import MaglevEMSEnv
 
 KP, KI, KD = 7000.0, 1000.0, 800.0  # paper Fig. 3 gains, used only as a stabilizing loop
 

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from maglev_gym.env import MaglevEMSEnv
-from maglev_gym.loads import LOADS, HarmonicLoad, SteadyLoad, StepLoad, make_load
+from maglev_gym.dynamics.loads import LOADS, HarmonicLoad, SteadyLoad, StepLoad, make_load
+from maglev_gym.envs.single import MaglevEMSEnv
 
 
 def test_registry_names():

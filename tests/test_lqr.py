@@ -9,7 +9,7 @@ import pytest
 import agents
 import maglev_gym  # noqa: F401
 from agents.lqr import LQR, LQRSettings
-from maglev_gym.physics import LinearStep
+from maglev_gym.dynamics.magnet import LinearStep
 
 
 def riccati_iteration(a, b, q, r, tol=1e-13, max_iter=1_000_000):

@@ -1,11 +1,11 @@
-"""Plant/model mismatch (maglev_gym.mismatch): fixed and drawn factors, batching, validation."""
+"""Plant/model mismatch (maglev_gym.dynamics.mismatch): fixed and drawn factors, batching, validation."""
 
 import numpy as np
 import pytest
 
-from maglev_gym.mismatch import BatchParams, Mismatch, apply
-from maglev_gym.params import MagnetParams
-from maglev_gym.physics import magnet_force_n, nonlinear_step
+from maglev_gym.dynamics.magnet import magnet_force_n, nonlinear_step
+from maglev_gym.dynamics.mismatch import BatchParams, Mismatch, apply
+from maglev_gym.dynamics.params import MagnetParams
 
 P = MagnetParams()
 

@@ -6,7 +6,7 @@ import pytest
 
 import maglev_gym  # noqa: F401  (registers MaglevEMS-v0)
 from agents.observer import DisturbanceObserver
-from maglev_gym.sensors import gap_sensor
+from maglev_gym.dynamics.sensors import gap_sensor
 
 LOAD_N, LOAD_T_S = 4000.0, 0.1
 

@@ -5,14 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from maglev_gym.params import MU0_H_M, MagnetParams
-from maglev_gym.physics import (
+from maglev_gym.dynamics.magnet import (
     LinearModel,
     equilibrium_current_a,
     inductance_h,
     linear_coefficients,
     magnet_force_n,
 )
+from maglev_gym.dynamics.params import MU0_H_M, MagnetParams
 
 P = MagnetParams()
 

@@ -9,10 +9,10 @@ import pytest
 from test_vector_env import RANGED_HARMONIC, run_equivalence
 
 import maglev_gym
-from maglev_gym.core import INFO_KEYS
-from maglev_gym.env import MaglevEMSEnv
-from maglev_gym.sensors import difference_rate_m_s
-from maglev_gym.vector_env import MaglevEMSVectorEnv
+from maglev_gym.dynamics.sensors import difference_rate_m_s
+from maglev_gym.envs.core import INFO_KEYS
+from maglev_gym.envs.single import MaglevEMSEnv
+from maglev_gym.envs.vector import MaglevEMSVectorEnv
 
 STEP_LOAD = {"magnitude_n": 2000.0, "time_s": 0.1}
 

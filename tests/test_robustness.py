@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from test_cli import bench, strict_json
 
-from maglev_gym.config import ConfigError
-from maglev_gym.leaderboard import load_suite
-from maglev_gym.scenarios import load_scenario, scenario_from_mapping
+from maglev_gym.benchmark.leaderboard import load_suite
+from maglev_gym.benchmark.scenarios import load_scenario, scenario_from_mapping
+from maglev_gym.common.config import ConfigError
 
 ROBUST = {"robust-noise-delay": "sensor", "robust-mismatch": "mismatch",
           "robust-voltage": "actuator", "robust-track": "track"}

@@ -1,9 +1,9 @@
-"""Sensor models (maglev_gym.sensors): seeding, statistics, delay, quantization, bad settings."""
+"""Sensor models (maglev_gym.dynamics.sensors): seeding, statistics, delay, quantization, bad settings."""
 
 import numpy as np
 import pytest
 
-from maglev_gym.sensors import Sensor, acceleration_sensor, gap_sensor
+from maglev_gym.dynamics.sensors import Sensor, acceleration_sensor, gap_sensor
 
 
 def _readings(sensor: Sensor, values, seed: int):

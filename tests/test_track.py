@@ -1,12 +1,12 @@
-"""Track irregularity (maglev_gym.track): spectrum integral, synthesis variance, seeding."""
+"""Track irregularity (maglev_gym.dynamics.track): spectrum integral, synthesis variance, seeding."""
 
 import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from maglev_gym.params import MagnetParams
-from maglev_gym.physics import LinearModel, nonlinear_step
-from maglev_gym.track import (
+from maglev_gym.dynamics.magnet import LinearModel, nonlinear_step
+from maglev_gym.dynamics.params import MagnetParams
+from maglev_gym.dynamics.track import (
     GERMAN_HIGH,
     GERMAN_LOW,
     TrackIrregularity,

@@ -14,8 +14,8 @@ import yaml
 pytest.importorskip("stable_baselines3")
 
 import maglev_gym  # noqa: E402,F401
-from maglev_gym.config import ConfigError  # noqa: E402
-from maglev_gym.training import load_train_config  # noqa: E402
+from maglev_gym.common.config import ConfigError  # noqa: E402
+from maglev_gym.training.pipeline import load_train_config  # noqa: E402
 
 TINY = {
     "algo": "ppo", "n_timesteps": 256, "n_envs": 2, "policy": "MlpPolicy",
@@ -29,7 +29,7 @@ TINY = {
 
 
 def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "maglev_gym.cli", "train", *args],
+    return subprocess.run([sys.executable, "-m", "maglev_gym.cli.main", "train", *args],
                           capture_output=True, text=True, cwd=cwd, timeout=300)
 
 

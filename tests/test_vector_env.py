@@ -8,8 +8,8 @@ import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import maglev_gym
-from maglev_gym.core import INFO_KEYS
-from maglev_gym.vector_env import MaglevEMSVectorEnv
+from maglev_gym.envs.core import INFO_KEYS
+from maglev_gym.envs.vector import MaglevEMSVectorEnv
 
 N = 4
 
@@ -275,7 +275,7 @@ def test_sb3_adapter_matches_dummy_vec_env():
     pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from maglev_gym.sb3_vec import make_sb3_vec_env
+    from maglev_gym.envs.sb3_vec import make_sb3_vec_env
 
     kwargs = {"plant": "linear", "load": "harmonic", "load_kwargs": {"amplitude_n": (0.0, 3000.0)},
               "max_episode_steps": 50}
@@ -311,7 +311,7 @@ def test_sb3_ppo_trains_on_the_adapter():
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from maglev_gym.sb3_vec import make_sb3_vec_env
+    from maglev_gym.envs.sb3_vec import make_sb3_vec_env
 
     venv = VecNormalize(VecMonitor(make_sb3_vec_env(8, seed=0, plant="linear",
                                                     max_episode_steps=100)))
@@ -325,7 +325,7 @@ def test_sb3_ppo_trains_on_the_adapter():
 
 def test_sb3_adapter_rejects_other_envs():
     pytest.importorskip("stable_baselines3")
-    from maglev_gym.sb3_vec import MaglevSB3VecEnv
+    from maglev_gym.envs.sb3_vec import MaglevSB3VecEnv
 
     with pytest.raises(ValueError, match="MaglevEMSVectorEnv"):
         MaglevSB3VecEnv(gym.make(maglev_gym.ENV_ID))

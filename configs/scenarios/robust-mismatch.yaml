@@ -1,5 +1,5 @@
 # nonlinear-step on a magnet that differs from the nominal model the agents are built on (paper
-# Table 1), drawn per seed (maglev_gym.mismatch): mass +-15 % (what the magnet carries of its
+# Table 1), drawn per seed (maglev_gym.dynamics.mismatch): mass +-15 % (what the magnet carries of its
 # bogie and attachments), pole area +-10 % (Table 1 itself is off by 15 % in N^2 A: F(i0, z0) =
 # 2737 N against m g = 3237 N), effective turns +-5 %, and the share of the primary-suspension
 # load this magnet carries +-20 % (the measured f_d seen by MPC-fd and LQR-fd stays nominal).

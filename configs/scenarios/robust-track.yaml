@@ -1,5 +1,5 @@
 # nonlinear-step over an uneven guideway at 300 km/h: the German vertical track spectrum ("low
-# interference"; a rail spectrum, no public maglev guideway spectrum exists; maglev_gym.track),
+# interference"; a rail spectrum, no public maglev guideway spectrum exists; maglev_gym.dynamics.track),
 # wavelengths 1-80 m, scaled by 0.25 for a maglev guideway's tighter tolerances (rms 0.53 mm).
 # The gap is measured against the guideway. Per seed: the profile, the step, the start gap.
 description: nonlinear-step over a German-spectrum guideway at 300 km/h, amplitude x0.25 (rms 0.53 mm)

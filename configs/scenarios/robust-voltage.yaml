@@ -1,5 +1,5 @@
 # nonlinear-step on the voltage-driven coil (Eq. 2 with back-EMF; R = 1 ohm, L(z0) = 137 mH,
-# chopper limit +-440 V; maglev_gym.coil) under an inner PI current loop of 200 Hz bandwidth, so
+# chopper limit +-440 V; maglev_gym.dynamics.coil) under an inner PI current loop of 200 Hz bandwidth, so
 # the agents still command a current (the action means what it means on the other scenarios).
 description: nonlinear-step through the coil's electrical dynamics and a 200 Hz current loop (440 V limit)
 plant: nonlinear

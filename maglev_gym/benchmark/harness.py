@@ -1,0 +1,167 @@
+"""The evaluation harness: run agents on scenarios over a seed list, one flat metric row per
+episode, plus the aggregate over seeds.
+
+Any object with ``reset(seed=None)`` and ``act(obs, info) -> action`` is an agent; ``info`` (the
+env's physical truth) is passed to ``act`` on every step, and ``act`` is timed with
+``time.perf_counter_ns`` (wall time, the real-time criterion) and ``time.thread_time_ns`` (CPU
+time of the thread, which leaves out the time the OS gives to other processes). Seed s resets
+both the agent and the env with ``seed=s``, so every agent meets the same initial gaps and load
+draws. Episodes run in worker processes when
+``workers > 1``; the agent must then be given as a picklable factory ``env -> agent`` (such as
+``AgentSpec``), which is called in the worker.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from maglev_gym.benchmark.agent_spec import Agent, diagnostics, information_tier
+from maglev_gym.benchmark.metrics import EpisodeArrays, aggregate, episode_metrics
+from maglev_gym.benchmark.scenarios import Scenario
+
+AgentFactory = Callable[[Any], Agent]
+AgentSource = Agent | AgentFactory
+Row = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Trace:
+    """The signals of one episode, for figures: time [s], gap [m], current [A], f_d [N]."""
+
+    time_s: np.ndarray
+    gap_m: np.ndarray
+    current_a: np.ndarray
+    disturbance_n: np.ndarray
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One episode to run: ``agent`` (factory or agent) on ``scenario`` with ``seed``."""
+
+    label: str
+    agent: AgentSource
+    scenario: Scenario
+    seed: int
+    keep_trace: bool = False
+
+
+@dataclass
+class EpisodeResult:
+    row: Row
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+    trace: Trace | None = None
+
+
+def _is_agent(obj: Any) -> bool:
+    return callable(getattr(obj, "act", None)) and callable(getattr(obj, "reset", None))
+
+
+def run_episode(task: EpisodeTask) -> EpisodeResult:
+    """Run one episode and compute its metrics."""
+    scenario = task.scenario
+    env = scenario.make_env()
+    try:
+        agent = task.agent if _is_agent(task.agent) else task.agent(env)
+        agent.reset(seed=task.seed)
+        obs, info = env.reset(seed=task.seed)
+        n = scenario.steps
+        keys = ("time_s", "gap_m", "current_a", "acceleration_m_s2", "disturbance_n",
+                "gap_constraint_violated", "current_saturated")
+        samples = {k: [info[k]] for k in keys}
+        compute_ns = np.empty(n, dtype=np.int64)
+        cpu_ns = np.empty(n, dtype=np.int64)
+        clock, cpu_clock = time.perf_counter_ns, time.thread_time_ns
+        act, step = agent.act, env.step
+        terminated = truncated = False
+        k = 0
+        while k < n and not (terminated or truncated):
+            c0 = cpu_clock()
+            t0 = clock()
+            action = act(obs, info)
+            t1 = clock()
+            cpu_ns[k] = cpu_clock() - c0
+            compute_ns[k] = t1 - t0
+            obs, _, terminated, truncated, info = step(action)
+            for key in keys:
+                samples[key].append(info[key])
+            k += 1
+        arrays = EpisodeArrays(
+            **{key: np.asarray(v) for key, v in samples.items()},
+            compute_time_s=compute_ns[:k] * 1e-9, compute_cpu_time_s=cpu_ns[:k] * 1e-9,
+            touchdown=bool(info["touchdown"]), levitation_lost=bool(info["levitation_lost"]))
+        spec = env.unwrapped.control_spec
+        metrics = episode_metrics(arrays, reference_gap_m=spec.reference_gap_m,
+                                  settling_band_m=scenario.settling_band_m, period_s=spec.dt_s,
+                                  coil_resistance_ohm=env.unwrapped.params.coil_resistance_ohm)
+        row: Row = {"agent": task.label, "scenario": scenario.name, "seed": task.seed,
+                    "information": information_tier(agent), "steps": k,
+                    "duration_s": float(arrays.time_s[-1]), **metrics}
+        trace = Trace(arrays.time_s, arrays.gap_m, arrays.current_a,
+                      arrays.disturbance_n) if task.keep_trace else None
+        return EpisodeResult(row, diagnostics(agent), trace)
+    finally:
+        env.close()
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    methods = multiprocessing.get_all_start_methods()
+    method = "forkserver" if "forkserver" in methods else "spawn"
+    ctx = multiprocessing.get_context(method)
+    if method == "forkserver":
+        ctx.set_forkserver_preload(["maglev_gym.benchmark.harness", "agents"])  # ImportError: ignored
+    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+
+
+def default_workers(n_tasks: int) -> int:
+    return max(1, min(n_tasks, os.cpu_count() or 1))
+
+
+def run_episodes(tasks: Sequence[EpisodeTask], workers: int | None = None,
+                 progress: Callable[[EpisodeResult], None] | None = None) -> list[EpisodeResult]:
+    """Run ``tasks`` (in parallel processes if ``workers > 1``); results in task order.
+
+    ``progress`` is called once per finished episode (e.g. to advance a progress bar).
+    """
+    workers = default_workers(len(tasks)) if workers is None else max(1, workers)
+    if workers > 1 and len(tasks) > 1:
+        live = [t.label for t in tasks if _is_agent(t.agent)]
+        if live:
+            raise ValueError(f"parallel runs need agent factories, got live agent(s) {live}; "
+                             "pass an AgentSpec or use workers=1")
+        with _pool(min(workers, len(tasks))) as pool:
+            results = []
+            for result in pool.map(run_episode, tasks):
+                if progress:
+                    progress(result)
+                results.append(result)
+            return results
+    results = []
+    for task in tasks:
+        result = run_episode(task)
+        if progress:
+            progress(result)
+        results.append(result)
+    return results
+
+
+def evaluate(agent: AgentSource, scenario: Scenario, seeds: Iterable[int], *,
+             label: str | None = None, workers: int = 1,
+             progress: Callable[[EpisodeResult], None] | None = None,
+             ) -> tuple[list[Row], dict[str, dict[str, float | int]]]:
+    """Run ``agent`` on ``scenario`` once per seed: (one metric row per seed, aggregate).
+
+    ``agent`` is an agent object (serial only) or a factory ``env -> agent``; the aggregate maps
+    every numeric metric to its mean, 95 % CI half-width and count over the seeds.
+    """
+    name = label or getattr(agent, "label", None) or type(agent).__name__
+    tasks = [EpisodeTask(name, agent, scenario, int(s)) for s in seeds]
+    rows = [r.row for r in run_episodes(tasks, workers, progress)]
+    return rows, aggregate(rows)

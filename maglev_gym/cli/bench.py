@@ -1,0 +1,86 @@
+"""``maglev-bench bench``: speed of the env, the batched env, the agents and the reproduction.
+
+Writes ``benchmarks.json`` (every figure, with hardware and versions), ``benchmarks.md`` (the
+tables and the targets) and ``run.json`` into ``--out``. Timings on a shared machine are noisy:
+run it on a quiet machine and compare figures of one run only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import asdict, replace
+from pathlib import Path
+
+HELP = "measure env, vector-env and agent speed and the reproduce wall time (benchmarks.md/json)"
+
+
+def _sizes(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        sizes = ()
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"expected sizes like '16,256,4096', got {text!r}")
+    return sizes
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", metavar="DIR", default="results/benchmarks",
+                        help="output folder (default: results/benchmarks)")
+    parser.add_argument("--quick", action="store_true",
+                        help="a few seconds of tiny runs, for smoke tests (numbers meaningless)")
+    parser.add_argument("--sizes", type=_sizes, default=None, metavar="N,N,...",
+                        help="vector-env sizes (default: 16,256,4096)")
+    parser.add_argument("--plants", choices=("nonlinear", "linear", "both"), default="both",
+                        help="plants to measure (default: both)")
+    parser.add_argument("--repeats", type=int, default=None, metavar="K",
+                        help="timed runs per figure, best kept (default: 3; 1 with --quick)")
+    parser.add_argument("--no-agents", action="store_true", help="skip the agent timings")
+    parser.add_argument("--no-reproduce", action="store_true",
+                        help="skip timing `maglev-bench reproduce` (always skipped with --quick)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from maglev_gym.benchmark import speed as bench
+    from maglev_gym.common import files as io
+
+    settings = bench.BenchSettings.quick() if args.quick else bench.BenchSettings()
+    if args.repeats is not None:
+        if args.repeats < 1:
+            raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
+        settings = replace(settings, repeats=args.repeats)
+    if args.sizes is not None:
+        settings = replace(settings, vector_sizes=args.sizes)
+    if args.plants != "both":
+        settings = replace(settings, plants=(args.plants,))
+    if args.no_agents:
+        settings = replace(settings, agents=False)
+    if args.no_reproduce:
+        settings = replace(settings, reproduce=False)
+    out = Path(args.out)
+
+    bar = tqdm(total=len(bench.tasks(settings)), desc="bench", unit="measurement",
+               file=sys.stderr, disable=None, dynamic_ncols=True)
+
+    def progress(label: str) -> None:
+        if bar.n or label != bench.tasks(settings)[0][0]:
+            bar.update(1)
+        bar.set_postfix_str(label)
+
+    try:
+        results = bench.collect(settings, progress)
+        bar.update(1)
+    finally:
+        bar.close()
+    argv = ["maglev-bench", "bench", *sys.argv[2:]] if sys.argv[1:2] == ["bench"] else sys.argv
+    record = {"command": argv, "settings": asdict(settings), "hardware": io.hardware(),
+              "versions": io.versions(), "targets": bench.TARGETS, "results": results}
+    io.atomic_write_json(out / "benchmarks.json", record)
+    markdown = bench.format_markdown(record)
+    io.atomic_write_text(out / "benchmarks.md", markdown)
+    io.write_run_record(out, asdict(settings), argv)
+    print(markdown)
+    return 0

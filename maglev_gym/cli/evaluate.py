@@ -1,0 +1,75 @@
+"""``maglev-bench evaluate``: one agent on one scenario over a seed list."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from maglev_gym.benchmark.agent_spec import AgentSpec, information_tier
+from maglev_gym.benchmark.harness import EpisodeTask, run_episodes
+from maglev_gym.benchmark.metrics import aggregate
+from maglev_gym.benchmark.scenarios import load_scenario
+from maglev_gym.cli._common import (
+    add_run_options,
+    check_agent,
+    fmt_ci,
+    json_safe,
+    parse_assignment,
+    parse_seeds,
+    progress_bar,
+    run_record,
+    write_outputs,
+)
+from maglev_gym.common import files as io
+
+HELP = "evaluate one agent on one scenario over seeds (metrics per episode, mean and 95 % CI)"
+
+SUMMARY = ("peak_gap_deviation_mm", "rms_gap_error_mm", "iae_gap_error_mm_s", "settling_time_s",
+           "rms_current_a", "coil_energy_j", "rms_acceleration_m_s2", "failed",
+           "compute_median_us", "compute_p99_us")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--agent", required=True, metavar="SPEC",
+                        help="registered name (pid, mpc, ...), entry point module:Class, "
+                             "or a saved SB3 model .zip")
+    parser.add_argument("--scenario", required=True, metavar="NAME",
+                        help="a scenario of configs/scenarios/ or a path to a scenario YAML")
+    parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-4"), metavar="LIST",
+                        help="seeds, e.g. 0-4 (default), 0,1,5 or 3")
+    parser.add_argument("--set", dest="overrides", type=parse_assignment, action="append",
+                        default=[], metavar="KEY=VALUE", help="agent constructor override")
+    parser.add_argument("--json", metavar="FILE", help="write the results as JSON to FILE")
+    add_run_options(parser, default_out=None)
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    if args.steps:
+        scenario = scenario.with_steps(args.steps)
+    spec = AgentSpec(args.agent, dict(args.overrides))
+    information = information_tier(check_agent(spec, scenario))
+
+    tasks = [EpisodeTask(spec.label, spec, scenario, s) for s in args.seeds]
+    advance, bar = progress_bar(len(tasks), f"evaluate {spec.label}")
+    with bar:
+        results = run_episodes(tasks, args.workers, advance)
+    rows = [r.row for r in results]
+    config = {"agent": {"spec": spec.spec, "overrides": dict(spec.overrides),
+                        "information": information},
+              "scenario": scenario.as_dict(), "seeds": list(args.seeds)}
+    report = {"agent": spec.label, "scenario": scenario.name, "information": information,
+              "seeds": list(args.seeds), "aggregate": aggregate(rows), "rows": rows,
+              "diagnostics": [r.diagnostics for r in results], "run": run_record(config)}
+
+    if args.json:
+        io.atomic_write_json(args.json, json_safe(report))
+    if args.out:
+        write_outputs(args.out, {"evaluate.json": report}, config)
+    agg = report["aggregate"]
+    print(f"{spec.label} on {scenario.name}, seeds {args.seeds} (information: {information})")
+    for key in SUMMARY:
+        if key in agg:
+            print(f"  {key:28s} {fmt_ci(agg[key]['mean'], agg[key]['ci95'], 3)}")
+    sys.stdout.flush()
+    return 0

@@ -1,0 +1,76 @@
+"""``maglev-bench``: evaluate, reproduce, leaderboard, bench, train.
+
+Bad input (unknown agent, scenario, seed syntax, malformed config) prints one line
+``maglev-bench <command>: error: ...`` to stderr and exits with code 2, without a traceback
+(set ``MAGLEV_BENCH_TRACEBACK=1`` to see one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+from maglev_gym.common.config import ConfigError
+
+SUBCOMMANDS = {
+    "evaluate": "maglev_gym.cli.evaluate",
+    "reproduce": "maglev_gym.cli.reproduce",
+    "leaderboard": "maglev_gym.cli.leaderboard",
+    "bench": "maglev_gym.cli.bench",
+    "train": "maglev_gym.cli.train",
+}
+
+
+class UsageError(ValueError):
+    """Bad command-line input; reported as one line with exit code 2."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line on stderr (exit code 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def build_parser() -> tuple[argparse.ArgumentParser, dict]:
+    parser = OneLineParser(
+        prog="maglev-bench", description="The maglev-gym benchmark suite for MaglevEMS-v0.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                parser_class=OneLineParser)
+    modules = {}
+    for name, module_name in SUBCOMMANDS.items():
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name == module_name:
+                continue  # subcommand not built yet
+            raise
+        p = sub.add_parser(name, help=module.HELP.replace("%", "%%"), description=module.HELP)
+        module.configure(p)
+        modules[name] = module
+    return parser, modules
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser, modules = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(modules[args.command].run(args) or 0)
+    except (ConfigError, UsageError, ValueError, FileNotFoundError) as exc:
+        if os.environ.get("MAGLEV_BENCH_TRACEBACK"):
+            raise
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"maglev-bench {args.command}: error: {message}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except KeyboardInterrupt:
+        print(f"maglev-bench {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

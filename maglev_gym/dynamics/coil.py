@@ -1,0 +1,297 @@
+"""Voltage drive: the coil's electrical dynamics, optionally under an inner current loop.
+
+The paper (Section 2, after Eq. 2) assumes the coil current follows its command instantly.
+A real EMS magnet is fed by a voltage chopper through the gap-dependent inductance of Eq. 2,
+``L(z) = mu0 N^2 A / (2 z) = c / z``. With the flux linkage ``psi = L(z) i``, Faraday's law is
+``d(L i)/dt = u - R i``, i.e. ``L di/dt = u - R i - i dL/dz dz/dt`` with ``dL/dz = -L / z``:
+
+    di/dt = (u - R i) z / c + i z' / z                      (back-EMF term: i z' / z)
+
+This module integrates that together with Eq. 1 (state: position, velocity, current), the
+voltage held over a control period (zero-order hold), with the load-sample convention of
+``physics.nonlinear_step`` (``forces_n`` at the 2 n + 1 times t + j dt / (2 n)). An optional
+inner current loop (``CurrentLoop``) turns a current command into the coil voltage, so
+current-commanding controllers run unchanged on the voltage-driven coil.
+
+Values (not in the paper; assumptions, documented):
+
+* the coil resistance R is ``MagnetParams.coil_resistance_ohm`` (1.0 ohm, derived there from the
+  Table 1 winding; the same value as the energy metric's): the Table 1 magnet (L(z0) = 137 mH
+  at 10 mm, Eq. 2) then has an electrical time constant L/R = 137 ms, and 0.47 kW of copper loss
+  at the 21.75 A balance current. No TR08 coil resistance is public.
+* ``voltage_max_v = 440.0``: a two-quadrant chopper that applies +-V_dc, with V_dc taken as the
+  440 V DC on-board supply reported for Transrapid vehicles (not checked against a primary
+  source). The slew rate is then V/L = 3.2 kA/s at z0.
+* ``CurrentLoop.bandwidth_hz = 200.0``: PI current loop (pole-zero cancellation at R/L(z0)),
+  well above the suspension's mechanical band and far below a 10-20 kHz chopper's switching.
+
+The coil only attracts and a two-quadrant chopper cannot reverse the current, so the current is
+held at >= 0 (the freewheeling diodes stop conducting at zero current).
+
+Every function works on Python floats (single env) and on numpy arrays of one shape (batched
+env); ``params`` may be a ``MagnetParams`` or a ``mismatch.BatchParams`` with per-env arrays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from maglev_gym.dynamics.magnet import LinearModel, nonlinear_acceleration_m_s2
+from maglev_gym.dynamics.params import MU0_H_M, MagnetParams
+
+Array = np.ndarray | float
+
+RK4_RATE_STEP = 1.0
+"""Largest (fastest electrical rate x substep) allowed by the automatic substep count."""
+
+
+def inductance_constant_h_m(params) -> Array:
+    """c = mu0 N^2 A / 2, so that L(z) = c / z (Eq. 2) [H m]."""
+    return MU0_H_M * params.turns * params.turns * params.pole_area_m2 / 2.0
+
+
+def current_rate_a_s(gap_m: Array, gap_rate_m_s: Array, current_a: Array, voltage_v: Array,
+                     resistance_ohm: Array, params) -> Array:
+    """di/dt [A/s] from d(L(z) i)/dt = u - R i with L(z) = c / z (Eq. 2)."""
+    return ((voltage_v - resistance_ohm * current_a) * gap_m / inductance_constant_h_m(params)
+            + current_a * gap_rate_m_s / gap_m)
+
+
+def _check_positive(name: str, value: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class CoilParams:
+    """Electrical coil data (assumptions, see the module docstring).
+
+    The coil resistance is the magnet's ``MagnetParams.coil_resistance_ohm`` (one value for the
+    coil and the energy metric).
+
+    Attributes:
+        voltage_max_v: chopper voltage limit; the applied voltage lies in [-V, V].
+    """
+
+    voltage_max_v: float = 440.0
+
+    def __post_init__(self) -> None:
+        _check_positive("CoilParams.voltage_max_v", self.voltage_max_v)
+
+    @staticmethod
+    def time_constant_s(params: MagnetParams, gap_m: float | None = None) -> float:
+        """Electrical time constant L(z)/R [s] (Eq. 2), at z0 unless ``gap_m`` is given."""
+        z = params.nominal_gap_m if gap_m is None else gap_m
+        return float(inductance_constant_h_m(params) / z / params.coil_resistance_ohm)
+
+
+@dataclass(frozen=True)
+class CurrentLoop:
+    """PI current loop u = kp (i* - i) + u_I, du_I/dt = ki (i* - i), saturated at +-V.
+
+    Gains by pole-zero cancellation on the coil at z0: kp = w L(z0), ki = w R with
+    w = 2 pi ``bandwidth_hz``, so the loop is i / i* = w / (s + w) at z0 (and w z / z0 at other
+    gaps, L being c / z). Anti-windup by clamping: u_I holds while the voltage is saturated.
+    """
+
+    bandwidth_hz: float = 200.0
+
+    def __post_init__(self) -> None:
+        _check_positive("CurrentLoop.bandwidth_hz", self.bandwidth_hz)
+
+    def gains(self, params: MagnetParams) -> tuple[float, float]:
+        """(kp [V/A], ki [V/(A s)]) for the coil of ``params`` (the nominal one: the loop is
+        tuned on the nominal coil, whatever the plant's mismatch)."""
+        w = 2.0 * math.pi * self.bandwidth_hz
+        l0 = float(inductance_constant_h_m(params) / params.nominal_gap_m)
+        return w * l0, w * params.coil_resistance_ohm
+
+
+def _clip(x, lo: float, hi: float):
+    if isinstance(x, float):
+        return lo if x < lo else (hi if x > hi else x)
+    return np.clip(x, lo, hi)
+
+
+def _nonneg(x):
+    if isinstance(x, float):
+        return x if x > 0.0 else 0.0
+    return np.maximum(x, 0.0)
+
+
+def _interp_quadratic(s0, sm, s1, k: int) -> list:
+    """The 2 k + 1 values at tau = j / (2 k) of the quadratic through (0, s0), (1/2, sm), (1, s1)."""
+    if k == 1:
+        return [s0, sm, s1]
+    b = -3.0 * s0 + 4.0 * sm - s1
+    c = 2.0 * s0 - 4.0 * sm + 2.0 * s1
+    return [s0 + b * tau + c * tau * tau for tau in (j / (2.0 * k) for j in range(2 * k + 1))]
+
+
+def coil_step(
+    position_m: Array, velocity_m_s: Array, current_a: Array, integrator_v: Array,
+    command: Array, forces_n: list, dt_s: float, params, coil: CoilParams,
+    loop_gains: tuple[float, float] | None = None, electrical_substeps: int = 1,
+    track_m: list | None = None, track_rate_m_s: list | None = None,
+) -> tuple[Array, Array, Array, Array, Array]:
+    """Advance Eq. 1 and the coil over one period with RK4, the command held (ZOH).
+
+    ``command`` is the coil voltage [V] when ``loop_gains`` is None, else the current command [A]
+    of a PI loop with gains ``loop_gains`` = (kp, ki) and integrator state ``integrator_v``.
+    ``forces_n`` (and ``track_m``, ``track_rate_m_s`` if given) hold 2 n + 1 samples at
+    t + j dt / (2 n); each of the n substeps is split into ``electrical_substeps`` RK4 steps,
+    the samples interpolated by the quadratic through each substep's start, middle and end.
+    ``position_m`` is the magnet's position below the guideway's design line; the gap is
+    ``position_m - track_m`` (equal to the position on a flat guideway, ``track_m`` None).
+
+    Returns (position_m, velocity_m_s, current_a, integrator_v, mean_voltage_v), the last the
+    RK4-weighted mean of the applied voltage over the period.
+    """
+    n = (len(forces_n) - 1) // 2
+    k = electrical_substeps
+    h = dt_s / (n * k)
+    vmax, r = coil.voltage_max_v, params.coil_resistance_ohm
+    c = inductance_constant_h_m(params)
+    flat = track_m is None
+    if loop_gains is None:
+        u_fixed = _clip(command, -vmax, vmax)
+    else:
+        kp, ki = loop_gains
+
+    def deriv(y, v, i, ui, f, w, wd):
+        g = y if flat else y - w
+        gd = v if flat else v - wd
+        i = _nonneg(i)
+        if loop_gains is None:
+            u, dui = u_fixed, 0.0
+        else:
+            e = command - i
+            raw = kp * e + ui
+            u = _clip(raw, -vmax, vmax)
+            if isinstance(raw, float):
+                dui = ki * e if -vmax < raw < vmax else 0.0
+            else:
+                dui = np.where(raw == u, ki * e, 0.0)
+        a = nonlinear_acceleration_m_s2(g, i, f, params)
+        di = (u - r * i) * g / c + i * gd / g
+        return v, a, di, dui, u
+
+    y, v, i, ui = position_m, velocity_m_s, current_a, integrator_v
+    u_sum = 0.0
+    zeros = [0.0] * (2 * k + 1)
+    for s in range(n):
+        fs = _interp_quadratic(forces_n[2 * s], forces_n[2 * s + 1], forces_n[2 * s + 2], k)
+        if flat:
+            ws = wds = zeros
+        else:
+            ws = _interp_quadratic(track_m[2 * s], track_m[2 * s + 1], track_m[2 * s + 2], k)
+            wds = _interp_quadratic(track_rate_m_s[2 * s], track_rate_m_s[2 * s + 1],
+                                    track_rate_m_s[2 * s + 2], k)
+        for q in range(k):
+            f0, fm, f1 = fs[2 * q], fs[2 * q + 1], fs[2 * q + 2]
+            w0, wm, w1 = ws[2 * q], ws[2 * q + 1], ws[2 * q + 2]
+            d0, dm, d1 = wds[2 * q], wds[2 * q + 1], wds[2 * q + 2]
+            k1 = deriv(y, v, i, ui, f0, w0, d0)
+            k2 = deriv(y + 0.5 * h * k1[0], v + 0.5 * h * k1[1], i + 0.5 * h * k1[2],
+                       ui + 0.5 * h * k1[3], fm, wm, dm)
+            k3 = deriv(y + 0.5 * h * k2[0], v + 0.5 * h * k2[1], i + 0.5 * h * k2[2],
+                       ui + 0.5 * h * k2[3], fm, wm, dm)
+            k4 = deriv(y + h * k3[0], v + h * k3[1], i + h * k3[2], ui + h * k3[3], f1, w1, d1)
+            y = y + h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+            v = v + h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+            i = _nonneg(i + h / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]))
+            ui = ui + h / 6.0 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+            u_sum = u_sum + (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]) / 6.0
+    return y, v, i, ui, u_sum / (n * k)
+
+
+@dataclass(frozen=True)
+class CoilPlant:
+    """The nonlinear magnet (Eq. 1, Eq. 4) driven through its coil (Eq. 2), plant-like.
+
+    ``current_loop=None``: the command is the coil voltage [V]. With a ``CurrentLoop``: the
+    command is the coil current [A] (what the env's action maps to today) and the PI
+    integrator ``integrator_v`` is one more state per env. Operating point: the current that
+    balances m g at z0 (like ``NonlinearPlant``) at the voltage R i_op.
+
+    ``substeps`` sets the load sampling (``n_force_samples`` = 2 substeps + 1, as
+    ``NonlinearPlant``); ``electrical_substeps`` (None: automatic, so that the fastest
+    electrical rate times the RK4 step stays <= ``RK4_RATE_STEP`` up to ``gap_max_m``) splits
+    each substep further.
+
+    ``nominal`` (default: ``params``) is the magnet the current loop is tuned on and the
+    automatic substep count is computed for; ``params`` may differ from it (``mismatch``) and
+    may be a ``mismatch.BatchParams`` of per-env arrays.
+    """
+
+    params: MagnetParams
+    dt_s: float
+    coil: CoilParams = CoilParams()
+    current_loop: CurrentLoop | None = None
+    substeps: int = 2
+    electrical_substeps: int | None = None
+    nominal: MagnetParams | None = None
+    name: str = "coil"
+    model: LinearModel = field(init=False)
+    loop_gains: tuple[float, float] | None = field(init=False)
+    resolved_electrical_substeps: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        _check_positive("dt_s", self.dt_s)
+        for name in ("substeps", "electrical_substeps"):
+            value = getattr(self, name)
+            if value is None and name == "electrical_substeps":
+                continue
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        p = self.params if self.nominal is None else self.nominal
+        object.__setattr__(self, "model", LinearModel.at(p, p.balance_current_a, p.nominal_gap_m))
+        gains = None if self.current_loop is None else self.current_loop.gains(p)
+        object.__setattr__(self, "loop_gains", gains)
+        k = self.electrical_substeps
+        if k is None:
+            kp = 0.0 if gains is None else gains[0]
+            l_min = float(inductance_constant_h_m(p)) / p.gap_max_m
+            rate = (p.coil_resistance_ohm + kp) / l_min
+            k = max(1, math.ceil(rate * self.dt_s / self.substeps / RK4_RATE_STEP))
+        object.__setattr__(self, "resolved_electrical_substeps", k)
+
+    @property
+    def operating_current_a(self) -> float:
+        """The nominal magnet's balance current (what the env's action is centred on)."""
+        return self.model.operating_current_a
+
+    @property
+    def operating_voltage_v(self) -> float:
+        """R i_op: the voltage that holds the operating current [V]."""
+        return self.params.coil_resistance_ohm * self.operating_current_a
+
+    @property
+    def n_force_samples(self) -> int:
+        return 2 * self.substeps + 1
+
+    def initial_integrator_v(self, current_a: Array) -> Array:
+        """The PI state at rest with ``current_a`` flowing: u_I = R i (0 without a loop)."""
+        return self.params.coil_resistance_ohm * current_a if self.loop_gains is not None \
+            else 0.0 * current_a
+
+    def step(self, position_m, velocity_m_s, current_a, integrator_v, command, forces_n,
+             track_m=None, track_rate_m_s=None):
+        """One period; returns (position_m, velocity_m_s, current_a, integrator_v, voltage_v)."""
+        return coil_step(position_m, velocity_m_s, current_a, integrator_v, command, forces_n,
+                         self.dt_s, self.params, self.coil, self.loop_gains,
+                         self.resolved_electrical_substeps, track_m, track_rate_m_s)
+
+    def acceleration_m_s2(self, gap_m, current_a, disturbance_n):
+        return nonlinear_acceleration_m_s2(gap_m, current_a, disturbance_n, self.params)
+
+    def load_capacity_n(self) -> tuple[float, float]:
+        """(downward, upward) static load held at z0 with currents in [0, current_max_a]."""
+        p = self.params
+        k = p.force_constant_n_m2_a2 / p.nominal_gap_m**2
+        return k * p.current_max_a**2 - p.weight_n, p.weight_n

@@ -1,0 +1,153 @@
+"""Plant parameters that differ from the controllers' nominal model, fixed or drawn per episode.
+
+The controllers build their model from the nominal ``MagnetParams`` (paper Table 1, through
+``env.unwrapped.control_spec``); a ``Mismatch`` makes the simulated plant differ from it by
+multiplicative factors:
+
+* ``mass_factor``: plant mass = factor x m (Table 1: 330 kg);
+* ``pole_area_factor``: plant pole area = factor x A (Table 1: 0.0259 m^2);
+* ``turns_factor``: plant turns = factor x N (Table 1: 290); an effective (real-valued) turn
+  count, since only N^2 A enters Eq. 2-4;
+* ``load_share``: the share of the primary-suspension load this magnet really carries relative
+  to the share the scenario (and any load measurement) assumes: the plant feels
+  ``load_share x f_d`` while ``info["disturbance_n"]`` and the observed disturbance keep
+  reporting the nominal f_d. So ``load_share != 1`` also misleads the agents that read the
+  measured disturbance (MPC-fd), but not an observer, which sees the force's effect.
+
+Each factor is a number (fixed per scenario) or a ``(low, high)`` range drawn uniformly once
+per episode from the passed ``np.random.Generator`` (``draw``). ``draw(rng, n_envs=N)`` draws
+one set per env as arrays; ``BatchParams`` carries them in the attribute names that the pure
+physics functions read, so ``physics.nonlinear_step`` and ``coil.coil_step`` run on them as is.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from maglev_gym.dynamics.params import MU0_H_M, MagnetParams
+
+Factor = float | tuple[float, float]
+
+FACTOR_LIMITS = (0.2, 5.0)
+"""Every factor (and range end) must lie in this interval: a sanity bound, not physics."""
+
+
+def _bounds(name: str, value) -> tuple[float, float]:
+    lo_ok, hi_ok = FACTOR_LIMITS
+    if isinstance(value, (list, tuple)):
+        if len(value) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                      for v in value):
+            raise ValueError(f"Mismatch.{name} range must be (low, high), got {value!r}")
+        lo, hi = float(value[0]), float(value[1])
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        lo = hi = float(value)
+    else:
+        raise ValueError(f"Mismatch.{name} must be a number or (low, high), got {value!r}")
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi \
+            or not (lo_ok <= lo and hi <= hi_ok):
+        raise ValueError(f"Mismatch.{name} needs {lo_ok} <= low <= high <= {hi_ok}, got {value!r}")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class Mismatch:
+    """Multiplicative plant/model mismatch (see the module docstring). Defaults: none."""
+
+    mass_factor: Factor = 1.0
+    pole_area_factor: Factor = 1.0
+    turns_factor: Factor = 1.0
+    load_share: Factor = 1.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            _bounds(f.name, value)
+            if isinstance(value, list):
+                object.__setattr__(self, f.name, tuple(value))
+
+    @classmethod
+    def from_dict(cls, values: dict | None) -> Mismatch:
+        """Build from a config mapping, rejecting unknown names with the allowed ones."""
+        values = dict(values or {})
+        allowed = [f.name for f in fields(cls)]
+        unknown = sorted(set(values) - set(allowed))
+        if unknown:
+            raise ValueError(f"unknown mismatch parameter(s) {unknown}; allowed: {allowed}")
+        return cls(**values)
+
+    @property
+    def is_identity(self) -> bool:
+        return all(_bounds(f.name, getattr(self, f.name)) == (1.0, 1.0) for f in fields(self))
+
+    def draw(self, rng: np.random.Generator, n_envs: int | None = None) -> dict:
+        """The episode's factors: fixed ones as given, ranges drawn uniformly (in field order).
+
+        Floats for ``n_envs=None``, else arrays of shape (n_envs,). Fixed factors draw nothing.
+        """
+        out = {}
+        for f in fields(self):
+            lo, hi = _bounds(f.name, getattr(self, f.name))
+            if n_envs is None:
+                out[f.name] = float(rng.uniform(lo, hi)) if hi > lo else lo
+            else:
+                out[f.name] = rng.uniform(lo, hi, n_envs) if hi > lo else np.full(n_envs, lo)
+        return out
+
+
+def apply(params: MagnetParams, factors: dict) -> MagnetParams:
+    """The plant's ``MagnetParams`` for scalar ``factors`` (from ``Mismatch.draw``).
+
+    ``load_share`` is not a magnet parameter: the env multiplies the load force by it.
+    """
+    return dataclasses.replace(
+        params,
+        mass_kg=params.mass_kg * factors["mass_factor"],
+        pole_area_m2=params.pole_area_m2 * factors["pole_area_factor"],
+        turns=params.turns * factors["turns_factor"],
+    )
+
+
+@dataclass(frozen=True)
+class BatchParams:
+    """Per-env plant parameters as arrays, duck-typed for the pure physics functions.
+
+    Holds the attributes ``physics.magnet_force_n``, ``physics.nonlinear_acceleration_m_s2``,
+    ``physics.nonlinear_step`` and ``coil.coil_step`` read; ``nominal`` is the shared
+    ``MagnetParams`` (limits, gaps) the factors were applied to.
+    """
+
+    nominal: MagnetParams
+    mass_kg: np.ndarray
+    pole_area_m2: np.ndarray
+    turns: np.ndarray
+    load_share: np.ndarray
+
+    @classmethod
+    def build(cls, params: MagnetParams, factors: dict) -> BatchParams:
+        return cls(params, params.mass_kg * np.asarray(factors["mass_factor"], dtype=float),
+                   params.pole_area_m2 * np.asarray(factors["pole_area_factor"], dtype=float),
+                   params.turns * np.asarray(factors["turns_factor"], dtype=float),
+                   np.asarray(factors["load_share"], dtype=float))
+
+    def __getattr__(self, name: str):  # limits and gaps: the shared nominal values
+        if name.startswith("_") or name == "nominal":
+            raise AttributeError(name)
+        return getattr(self.nominal, name)
+
+    @property
+    def force_constant_n_m2_a2(self) -> np.ndarray:
+        """k = mu0 N^2 A / 4 per env (Eq. 4)."""
+        return MU0_H_M * self.turns**2 * self.pole_area_m2 / 4.0
+
+    @property
+    def weight_n(self) -> np.ndarray:
+        return self.mass_kg * self.nominal.gravity_m_s2
+
+    @property
+    def balance_current_a(self) -> np.ndarray:
+        """Current that holds m g at z0 per env (Eq. 4 and Eq. 8)."""
+        return self.nominal.nominal_gap_m * np.sqrt(self.weight_n / self.force_constant_n_m2_a2)

@@ -1,0 +1,228 @@
+"""Guideway irregularity: a vertical profile drawn from a standard track spectrum, seen at speed v.
+
+Spectrum. The German track-irregularity spectrum for the vertical profile (used for high-speed
+rail in Europe and China, and in many maglev/guideway coupling studies), one-sided in the
+spatial angular frequency Omega [rad/m]:
+
+    S(Omega) = A_v Omega_c^2 / ((Omega^2 + Omega_r^2) (Omega^2 + Omega_c^2))   [m^2 / (rad/m)]
+
+with Omega_c = 0.8246 rad/m, Omega_r = 0.0206 rad/m and A_v = 4.032e-7 m rad ("low
+interference", ``GERMAN_LOW``) or 1.080e-6 m rad ("high interference", ``GERMAN_HIGH``), as
+tabulated in the railway vehicle-dynamics literature (e.g. W. Zhai, "Vehicle-Track Coupled
+Dynamics", and the ORE B176 / DB spectra it reproduces). Honest caveat: these are *rail* track
+spectra. No public spectrum of a Transrapid-type guideway was available; a maglev guideway is
+built to tighter tolerances, so ``amplitude_scale`` (< 1) scales the profile (the variance by
+its square). With the default band (wavelengths 1-80 m) ``GERMAN_LOW`` has an rms of 2.1 mm.
+
+Convention: ``variance = integral of S(Omega) dOmega`` over the band (one-sided).
+
+Synthesis: a sum of K cosines, ``w(x) = sum_k a_k cos(Omega_k x + phi_k)``, over K log-spaced
+bins of the band; a_k = sqrt(2 int_bin S dOmega) (so the variance is exactly the band integral),
+Omega_k drawn uniformly inside its bin and phi_k uniformly in [0, 2 pi) from the passed
+``np.random.Generator``, once per episode. At train speed v the magnet sees x = x0 + v t.
+
+Sign and gap: ``w`` is the downward displacement of the guideway's magnet-facing surface from its
+design line (positive downward, like the gap z of Eq. 1). With the magnet's position y below the
+design line, the measured gap is ``z = y - w``. Integrating the plant in y: Eq. 1 becomes
+``m y'' = m g - F(i, y - w) + f_d`` (``nonlinear_track_step``); the linear model (Eq. 9) becomes
+``m dy'' = -Ki di + Kz (dy - w) + f_d``, i.e. the unchanged linear plant with the equivalent force
+``f_d - Kz w`` (``linear_equivalent_force_n``), the gap then being dy - w.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from maglev_gym.dynamics.magnet import nonlinear_acceleration_m_s2
+
+Array = np.ndarray | float
+
+
+@dataclass(frozen=True)
+class TrackSpectrum:
+    """The German vertical-profile spectrum S(Omega) (module docstring) with its parameters."""
+
+    roughness_m_rad: float = 4.032e-7  # A_v
+    cutoff_rad_m: float = 0.8246       # Omega_c
+    roll_off_rad_m: float = 0.0206     # Omega_r
+
+    def __post_init__(self) -> None:
+        for name in ("roughness_m_rad", "cutoff_rad_m", "roll_off_rad_m"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or v <= 0:
+                raise ValueError(f"TrackSpectrum.{name} must be a finite number > 0, got {v!r}")
+        if self.roll_off_rad_m >= self.cutoff_rad_m:
+            raise ValueError("TrackSpectrum needs roll_off_rad_m < cutoff_rad_m")
+
+    def psd_m2_rad_m(self, omega_rad_m: Array) -> Array:
+        """S(Omega) [m^2 / (rad/m)]."""
+        w2 = np.asarray(omega_rad_m, dtype=float) ** 2
+        wc2, wr2 = self.cutoff_rad_m**2, self.roll_off_rad_m**2
+        return self.roughness_m_rad * wc2 / ((w2 + wr2) * (w2 + wc2))
+
+    def _antiderivative(self, omega: Array) -> Array:
+        wc, wr = self.cutoff_rad_m, self.roll_off_rad_m
+        return (self.roughness_m_rad * wc**2 / (wc**2 - wr**2)
+                * (np.arctan(omega / wr) / wr - np.arctan(omega / wc) / wc))
+
+    def band_variance_m2(self, omega_low_rad_m: Array, omega_high_rad_m: Array) -> Array:
+        """Closed-form integral of S over [low, high] (partial fractions) [m^2]."""
+        return self._antiderivative(np.asarray(omega_high_rad_m, dtype=float)) \
+            - self._antiderivative(np.asarray(omega_low_rad_m, dtype=float))
+
+
+GERMAN_LOW = TrackSpectrum(4.032e-7)
+GERMAN_HIGH = TrackSpectrum(1.080e-6)
+SPECTRA = {"german-low": GERMAN_LOW, "german-high": GERMAN_HIGH}
+
+
+def _check_positive(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or value <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class TrackIrregularity:
+    """A scenario's guideway: spectrum, band, train speed, amplitude scale, cosine count.
+
+    Args:
+        spectrum: a ``TrackSpectrum`` or a name in ``SPECTRA`` (default ``"german-low"``).
+        speed_m_s: train speed v (default 83.3 m/s = 300 km/h).
+        wavelength_min_m, wavelength_max_m: the band (default 1-80 m; at 300 km/h, 1-83 Hz).
+        amplitude_scale: multiplies the profile (1 = the rail spectrum as is).
+        n_components: number of cosines K.
+    """
+
+    spectrum: TrackSpectrum | str = "german-low"
+    speed_m_s: float = 300.0 / 3.6
+    wavelength_min_m: float = 1.0
+    wavelength_max_m: float = 80.0
+    amplitude_scale: float = 1.0
+    n_components: int = 200
+
+    def __post_init__(self) -> None:
+        if isinstance(self.spectrum, str):
+            if self.spectrum not in SPECTRA:
+                raise ValueError(f"unknown track spectrum {self.spectrum!r}; "
+                                 f"allowed: {sorted(SPECTRA)} or a TrackSpectrum")
+            object.__setattr__(self, "spectrum", SPECTRA[self.spectrum])
+        elif not isinstance(self.spectrum, TrackSpectrum):
+            raise ValueError(f"spectrum must be a name or a TrackSpectrum, got {self.spectrum!r}")
+        _check_positive("speed_m_s", self.speed_m_s)
+        _check_positive("wavelength_min_m", self.wavelength_min_m)
+        _check_positive("wavelength_max_m", self.wavelength_max_m)
+        if self.wavelength_min_m >= self.wavelength_max_m:
+            raise ValueError("wavelength_min_m must be < wavelength_max_m")
+        if isinstance(self.amplitude_scale, bool) or not isinstance(self.amplitude_scale,
+                                                                    (int, float)) \
+                or not math.isfinite(self.amplitude_scale) or self.amplitude_scale < 0:
+            raise ValueError(f"amplitude_scale must be a finite number >= 0, "
+                             f"got {self.amplitude_scale!r}")
+        k = self.n_components
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise ValueError(f"n_components must be an integer >= 1, got {k!r}")
+
+    @property
+    def band_rad_m(self) -> tuple[float, float]:
+        """(Omega_min, Omega_max) = 2 pi / (longest, shortest wavelength)."""
+        return 2.0 * math.pi / self.wavelength_max_m, 2.0 * math.pi / self.wavelength_min_m
+
+    @property
+    def variance_m2(self) -> float:
+        """The profile's variance: amplitude_scale^2 x the band integral of S."""
+        lo, hi = self.band_rad_m
+        return float(self.amplitude_scale**2 * self.spectrum.band_variance_m2(lo, hi))
+
+    def draw(self, rng: np.random.Generator, n_envs: int | None = None,
+             start_position_m: Array = 0.0) -> TrackProfile:
+        """One episode's profile (per env: arrays of shape (n_envs, K) when ``n_envs`` given)."""
+        lo, hi = self.band_rad_m
+        edges = np.geomspace(lo, hi, self.n_components + 1)
+        amp = self.amplitude_scale * np.sqrt(
+            2.0 * self.spectrum.band_variance_m2(edges[:-1], edges[1:]))
+        size = (self.n_components,) if n_envs is None else (n_envs, self.n_components)
+        omega = rng.uniform(edges[:-1], edges[1:], size)
+        phase = rng.uniform(0.0, 2.0 * math.pi, size)
+        return TrackProfile(amp, omega, phase, float(self.speed_m_s),
+                            np.asarray(start_position_m, dtype=float))
+
+
+@dataclass(frozen=True)
+class TrackProfile:
+    """A drawn profile w(x) = sum_k a_k cos(Omega_k x + phi_k), seen at x = x0 + v t.
+
+    ``omega_rad_m`` and ``phase_rad`` have shape (K,) (one env) or (N, K) (N envs). Times:
+    any shape for one env; for N envs, shape (N,) or (N, S) (S sample times per env).
+    """
+
+    amplitude_m: np.ndarray
+    omega_rad_m: np.ndarray
+    phase_rad: np.ndarray
+    speed_m_s: float
+    start_position_m: np.ndarray
+
+    def _argument(self, t_s) -> tuple[np.ndarray, np.ndarray]:
+        t = np.asarray(t_s, dtype=float)
+        omega, phase = self.omega_rad_m, self.phase_rad
+        x0 = self.start_position_m
+        if omega.ndim == 2:
+            if t.ndim == 0 or t.ndim > 2 or t.shape[0] != omega.shape[0]:
+                raise ValueError(f"a batched profile of {omega.shape[0]} envs needs times of "
+                                 f"shape (N,) or (N, S), got {t.shape}")
+            extra = (1,) * (t.ndim - 1)
+            if x0.ndim:
+                x0 = x0.reshape((-1,) + extra)
+            omega = omega.reshape((omega.shape[0],) + extra + (-1,))
+            phase = phase.reshape((phase.shape[0],) + extra + (-1,))
+        x = x0 + self.speed_m_s * t
+        return omega, omega * x[..., None] + phase
+
+    def offset_m(self, t_s) -> Array:
+        """w(x0 + v t): downward guideway displacement [m]."""
+        _, arg = self._argument(t_s)
+        out = np.cos(arg) @ self.amplitude_m
+        return float(out) if out.ndim == 0 else out
+
+    def rate_m_s(self, t_s) -> Array:
+        """dw/dt = -v sum_k a_k Omega_k sin(Omega_k x + phi_k) [m/s]."""
+        omega, arg = self._argument(t_s)
+        out = -self.speed_m_s * np.sum(self.amplitude_m * omega * np.sin(arg), axis=-1)
+        return float(out) if out.ndim == 0 else out
+
+
+def linear_equivalent_force_n(forces_n, track_m, kz_n_m: Array):
+    """The load samples the unchanged linear plant needs on a track: f_d - Kz w (Eq. 9)."""
+    return [f - kz_n_m * w for f, w in zip(forces_n, track_m)]
+
+
+def nonlinear_track_step(
+    position_m: Array, velocity_m_s: Array, current_a: Array, forces_n: list, track_m: list,
+    dt_s: float, params,
+) -> tuple[Array, Array]:
+    """``physics.nonlinear_step`` on a track: Eq. 1 with the gap y - w, current held (ZOH).
+
+    ``forces_n`` and ``track_m`` hold 2 n + 1 samples at t + j dt / (2 n). Returns the position
+    and velocity; the gap is position - w(t + dt).
+    """
+    n = (len(forces_n) - 1) // 2
+    h = dt_s / n
+    y, v = position_m, velocity_m_s
+    for s in range(n):
+        f0, fm, f1 = forces_n[2 * s], forces_n[2 * s + 1], forces_n[2 * s + 2]
+        w0, wm, w1 = track_m[2 * s], track_m[2 * s + 1], track_m[2 * s + 2]
+        k1y, k1v = v, nonlinear_acceleration_m_s2(y - w0, current_a, f0, params)
+        y2, v2 = y + 0.5 * h * k1y, v + 0.5 * h * k1v
+        k2y, k2v = v2, nonlinear_acceleration_m_s2(y2 - wm, current_a, fm, params)
+        y3, v3 = y + 0.5 * h * k2y, v + 0.5 * h * k2v
+        k3y, k3v = v3, nonlinear_acceleration_m_s2(y3 - wm, current_a, fm, params)
+        y4, v4 = y + h * k3y, v + h * k3v
+        k4y, k4v = v4, nonlinear_acceleration_m_s2(y4 - w1, current_a, f1, params)
+        y = y + h / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
+        v = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+    return y, v

@@ -1,0 +1,313 @@
+"""Training learned controllers with Stable-Baselines3 (``maglev-bench train``).
+
+The config follows rl-baselines3-zoo's shape (n_envs, n_timesteps, policy, hyperparams,
+env_kwargs, normalize) and is validated on load. A run folder holds: ``run.json`` (command,
+resolved config, versions, hardware), ``config.yaml`` (the resolved config), ``tb/``
+(TensorBoard), ``checkpoints/`` (model + VecNormalize every ``checkpoint_freq`` steps, from
+which ``--resume`` continues), ``best/`` (the best model on the validation env), and the
+exported policy: ``policy.zip``, ``obs_normalization.json`` and ``training.json`` (config,
+seed, steps, wall time, env steps/s). SB3 and torch are imported lazily (the ``rl`` extra).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import json
+import re
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from maglev_gym import ENV_ID
+from maglev_gym.common.config import ConfigError, from_dict, load_yaml
+from maglev_gym.common.files import atomic_write_json, atomic_write_text, versions, write_run_record
+from maglev_gym.envs.spec import ObservationLayout
+
+ALGOS = {"ppo": "PPO", "sac": "SAC", "td3": "TD3"}
+ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU"}
+CHECKPOINT_PREFIX = "rl_model"
+
+
+@dataclass(frozen=True)
+class NormalizeSettings:
+    """VecNormalize settings; observation statistics are saved with every exported model."""
+
+    norm_obs: bool = True
+    norm_reward: bool = False
+    clip_obs: float = 10.0
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run. ``eval_*`` define the validation env (never a leaderboard scenario).
+
+    ``env_variants`` (optional): overrides of ``env_kwargs`` cycled over the training envs
+    (env j gets variant j mod len), e.g. both plants or several actuators, for a policy that
+    holds up across them (domain randomization by env).
+    """
+
+    algo: str
+    n_timesteps: int
+    n_envs: int = 8
+    policy: str = "MlpPolicy"
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    policy_kwargs: dict[str, Any] = field(default_factory=dict)
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    env_variants: list[dict[str, Any]] = field(default_factory=list)
+    max_episode_steps: int = 2000
+    normalize: NormalizeSettings = field(default_factory=NormalizeSettings)
+    eval_env_kwargs: dict[str, Any] | None = None
+    eval_max_episode_steps: int = 3000
+    eval_freq: int = 50_000
+    n_eval_episodes: int = 4
+    eval_seed: int = 100_000
+    checkpoint_freq: int = 100_000
+    seed: int = 0
+    torch_threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGOS:
+            raise ValueError(f"field 'algo': unknown algorithm {self.algo!r}; allowed: {sorted(ALGOS)}")
+        for name in ("n_timesteps", "n_envs", "max_episode_steps", "eval_max_episode_steps",
+                     "eval_freq", "n_eval_episodes", "checkpoint_freq", "torch_threads"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"field '{name}' must be >= 1, got {getattr(self, name)}")
+        if "max_episode_steps" in self.env_kwargs or any(
+                "max_episode_steps" in v for v in self.env_variants):
+            raise ValueError("field 'env_kwargs': set max_episode_steps at the top level")
+        if any(k.startswith("observe_") for v in self.env_variants for k in v):
+            raise ValueError("field 'env_variants': the observation options (observe_*) must be "
+                             "the same for all envs; set them in env_kwargs")
+        if self.env_variants and len(self.env_variants) > self.n_envs:
+            raise ValueError(f"field 'env_variants': {len(self.env_variants)} variants need "
+                             f"n_envs >= {len(self.env_variants)}, got {self.n_envs}")
+        algo_cls = _algo_class(self.algo, import_sb3=False)
+        if algo_cls is not None:
+            allowed = set(inspect.signature(algo_cls.__init__).parameters) - {
+                "self", "policy", "env", "policy_kwargs", "seed", "tensorboard_log", "verbose",
+                "device", "_init_setup_model"}
+            unknown = sorted(set(self.hyperparams) - allowed)
+            if unknown:
+                raise ValueError(f"field 'hyperparams': unknown {self.algo} hyperparameter(s) "
+                                 f"{unknown}; allowed: {sorted(allowed)}")
+        act = self.policy_kwargs.get("activation_fn")
+        if act is not None and act not in ACTIVATIONS:
+            raise ValueError(f"field 'policy_kwargs.activation_fn': {act!r} not in {sorted(ACTIVATIONS)}")
+
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        return ObservationLayout.build(bool(self.env_kwargs.get("observe_disturbance", False)),
+                                       bool(self.env_kwargs.get("observe_integral", False))).names
+
+
+def _algo_class(algo: str, import_sb3: bool = True):
+    try:
+        import stable_baselines3 as sb3
+    except ImportError:
+        if import_sb3:
+            raise ConfigError("training needs stable-baselines3: pip install -e '.[rl]'") from None
+        return None
+    return getattr(sb3, ALGOS[algo])
+
+
+def load_train_config(path: str | Path, algo: str | None = None,
+                      overrides: dict[str, Any] | None = None) -> TrainConfig:
+    """Load and validate a training YAML; ``algo`` (from --algo) must match the file's."""
+    data = load_yaml(path)
+    if algo is not None:
+        if algo not in ALGOS:
+            raise ConfigError(f"unknown algorithm {algo!r}; allowed: {sorted(ALGOS)}")
+        if data.setdefault("algo", algo) != algo:
+            raise ConfigError(f"{path}: field 'algo' is {data['algo']!r} but --algo is {algo!r}")
+    data.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    config = from_dict(TrainConfig, data, str(path))
+    _check_env_kwargs(config.env_kwargs, f"{path}: field 'env_kwargs'")
+    for j, variant in enumerate(config.env_variants):
+        _check_env_kwargs({**config.env_kwargs, **variant}, f"{path}: field 'env_variants[{j}]'")
+    if config.eval_env_kwargs is not None:
+        _check_env_kwargs(config.eval_env_kwargs, f"{path}: field 'eval_env_kwargs'")
+    return config
+
+
+def _check_env_kwargs(kwargs: dict[str, Any], where: str) -> None:
+    import gymnasium as gym
+
+    try:
+        gym.make(ENV_ID, **kwargs).close()
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def _policy_kwargs(config: TrainConfig) -> dict[str, Any]:
+    kwargs = dict(config.policy_kwargs)
+    if "activation_fn" in kwargs:
+        import torch
+
+        kwargs["activation_fn"] = getattr(torch.nn, ACTIVATIONS[kwargs["activation_fn"]])
+    return kwargs
+
+
+def _make_vec_env(env_kwargs: dict[str, Any], n_envs: int, seed: int, max_steps: int,
+                  variants: list[dict[str, Any]] | None = None):
+    """SB3 DummyVecEnv of Monitor-wrapped envs seeded seed + j (as SB3's make_vec_env does);
+    env j gets ``variants[j % len(variants)]`` on top of ``env_kwargs``."""
+    import gymnasium as gym
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    def factory(j: int):
+        kwargs = {**env_kwargs, **(variants[j % len(variants)] if variants else {})}
+
+        def make():
+            env = Monitor(gym.make(ENV_ID, max_episode_steps=max_steps, **kwargs))
+            env.action_space.seed(seed + j)
+            return env
+        return make
+
+    venv = DummyVecEnv([factory(j) for j in range(n_envs)])
+    venv.seed(seed)
+    return venv
+
+
+def _save_normalization(venv, path: Path) -> None:
+    """Observation statistics as JSON (no pickle needed to use the policy)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if isinstance(venv, VecNormalize) and venv.norm_obs:
+        data = {"norm_obs": True, "mean": venv.obs_rms.mean.tolist(),
+                "var": venv.obs_rms.var.tolist(), "clip_obs": float(venv.clip_obs),
+                "epsilon": float(venv.epsilon)}
+    else:
+        data = {"norm_obs": False}
+    atomic_write_json(path, data)
+
+
+def latest_checkpoint(out_dir: Path) -> tuple[Path, Path | None, int] | None:
+    """(model zip, vecnormalize pkl or None, steps) of the newest checkpoint, if any."""
+    best = None
+    for zp in (out_dir / "checkpoints").glob(f"{CHECKPOINT_PREFIX}_*_steps.zip"):
+        m = re.fullmatch(rf"{CHECKPOINT_PREFIX}_(\d+)_steps\.zip", zp.name)
+        if m and (best is None or int(m.group(1)) > best[2]):
+            vn = zp.with_name(f"{CHECKPOINT_PREFIX}_vecnormalize_{m.group(1)}_steps.pkl")
+            best = (zp, vn if vn.exists() else None, int(m.group(1)))
+    return best
+
+
+def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
+          progress: bool = True, argv: list[str] | None = None) -> dict[str, Any]:
+    """Train, export the best (else final) policy into ``out_dir`` and return the record."""
+    import torch
+    from stable_baselines3.common.callbacks import (
+        BaseCallback,
+        CallbackList,
+        CheckpointCallback,
+        EvalCallback,
+    )
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(config.torch_threads)
+    algo_cls = _algo_class(config.algo)
+    resolved = dataclasses.asdict(config)
+    write_run_record(out, resolved, argv)
+    atomic_write_text(out / "config.yaml", yaml.safe_dump(resolved, sort_keys=False))
+
+    venv = _make_vec_env(config.env_kwargs, config.n_envs, config.seed, config.max_episode_steps,
+                         config.env_variants)
+    eval_kwargs = config.eval_env_kwargs if config.eval_env_kwargs is not None else config.env_kwargs
+    eval_env = _make_vec_env(eval_kwargs, 1, config.eval_seed, config.eval_max_episode_steps)
+    norm = config.normalize
+    checkpoint = latest_checkpoint(out) if resume else None
+    if resume and checkpoint is None:
+        raise ConfigError(f"--resume: no checkpoint in {out / 'checkpoints'}")
+    if checkpoint is not None and checkpoint[1] is not None:
+        venv = VecNormalize.load(str(checkpoint[1]), venv)
+        venv.training = True
+    else:
+        venv = VecNormalize(venv, norm_obs=norm.norm_obs, norm_reward=norm.norm_reward,
+                            clip_obs=norm.clip_obs)
+    eval_env = VecNormalize(eval_env, training=False, norm_obs=norm.norm_obs, norm_reward=False,
+                            clip_obs=norm.clip_obs)
+    if checkpoint is not None:
+        model = algo_cls.load(str(checkpoint[0]), env=venv, device="cpu",
+                              tensorboard_log=str(out / "tb"))
+    else:
+        model = algo_cls(config.policy, venv, seed=config.seed, device="cpu", verbose=0,
+                         tensorboard_log=str(out / "tb"), policy_kwargs=_policy_kwargs(config),
+                         **config.hyperparams)
+    done_before = int(model.num_timesteps)
+
+    class SaveBestNormalization(BaseCallback):
+        def _on_step(self) -> bool:
+            _save_normalization(venv, out / "best" / "obs_normalization.json")
+            return True
+
+    class Progress(BaseCallback):
+        def _on_training_start(self) -> None:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=config.n_timesteps, initial=done_before, unit="step",
+                            desc=f"train {config.algo}", disable=not progress, mininterval=1.0)
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.model.num_timesteps - self.bar.n)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    per_env = max(1, config.n_envs)
+    evaluator = EvalCallback(
+        eval_env, n_eval_episodes=config.n_eval_episodes,
+        eval_freq=max(1, config.eval_freq // per_env), best_model_save_path=str(out / "best"),
+        log_path=str(out / "eval"), deterministic=True, verbose=0,
+        callback_on_new_best=SaveBestNormalization())
+    checkpoints = CheckpointCallback(save_freq=max(1, config.checkpoint_freq // per_env),
+                                     save_path=str(out / "checkpoints"), name_prefix=CHECKPOINT_PREFIX,
+                                     save_vecnormalize=True)
+    remaining = max(0, config.n_timesteps - done_before)
+    start = time.perf_counter()
+    model.learn(remaining, callback=CallbackList([checkpoints, evaluator, Progress()]),
+                reset_num_timesteps=checkpoint is None, tb_log_name=config.algo)
+    wall_s = time.perf_counter() - start
+
+    model.save(str(out / "final_model.zip"))
+    _save_normalization(venv, out / "final_obs_normalization.json")
+    best_zip = out / "best" / "best_model.zip"
+    chosen = "best" if best_zip.exists() else "final"
+    if chosen == "best":
+        shutil.copyfile(best_zip, out / "policy.zip")
+        shutil.copyfile(out / "best" / "obs_normalization.json", out / "obs_normalization.json")
+    else:
+        shutil.copyfile(out / "final_model.zip", out / "policy.zip")
+        shutil.copyfile(out / "final_obs_normalization.json", out / "obs_normalization.json")
+    trained = int(model.num_timesteps) - done_before
+    record = {
+        "algo": config.algo, "seed": config.seed, "timesteps": int(model.num_timesteps),
+        "timesteps_this_run": trained, "resumed_from": done_before if checkpoint else None,
+        "wall_time_s": round(wall_s, 2),
+        "env_steps_per_s": round(trained / wall_s, 1) if wall_s > 0 else None,
+        "exported_model": chosen,
+        "best_validation_mean_reward": (float(evaluator.best_mean_reward)
+                                        if evaluator.best_mean_reward > -float("inf") else None),
+        "observation_names": list(config.observation_names), "env_id": ENV_ID,
+        "config": resolved, "versions": versions(),
+    }
+    atomic_write_json(out / "training.json", record)
+    venv.close()
+    eval_env.close()
+    return record
+
+
+def load_training_record(policy_dir: str | Path) -> dict[str, Any]:
+    path = Path(policy_dir) / "training.json"
+    try:
+        return json.loads(path.read_text())
+    except OSError:
+        raise FileNotFoundError(f"{path}: no training record (train with maglev-bench train)") from None
