@@ -1,12 +1,19 @@
-"""maglev-gym: a Gymnasium benchmark for EMS maglev suspension control (``MaglevEMS-v0``)."""
+"""maglev-gym: a Gymnasium benchmark for EMS maglev suspension control (``MaglevEMS-v0``).
+
+Layers (each subpackage's docstring says its job and what it may import): ``dynamics`` (pure
+physics), ``envs`` (the functional core and the single and batched envs), ``benchmark``
+(scenarios, metrics, harness, leaderboard), ``training`` (SB3 pipeline), ``cli``
+(``maglev-bench``) and ``common`` (configs, paths, files, validators).
+"""
 
 from gymnasium.envs.registration import register, registry
 
 from maglev_gym.dynamics.loads import LOADS, make_load
 from maglev_gym.dynamics.params import MagnetParams
-from maglev_gym.envs.core import MAX_EPISODE_STEPS
+from maglev_gym.envs.options import MAX_EPISODE_STEPS, EnvOptions
 from maglev_gym.envs.single import MaglevEMSEnv
 from maglev_gym.envs.spec import ControlSpec, ObservationLayout
+from maglev_gym.envs.vector import MaglevEMSVectorEnv
 
 __version__ = "0.1.0"
 ENV_ID = "MaglevEMS-v0"
@@ -19,5 +26,5 @@ if ENV_ID not in registry:
         max_episode_steps=MAX_EPISODE_STEPS,
     )
 
-__all__ = ["ENV_ID", "LOADS", "MAX_EPISODE_STEPS", "ControlSpec", "MagnetParams", "MaglevEMSEnv",
-           "ObservationLayout", "make_load"]
+__all__ = ["ENV_ID", "LOADS", "MAX_EPISODE_STEPS", "ControlSpec", "EnvOptions", "MagnetParams",
+           "MaglevEMSEnv", "MaglevEMSVectorEnv", "ObservationLayout", "make_load"]

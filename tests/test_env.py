@@ -190,8 +190,7 @@ def test_render_rgb_array_shows_the_gap():
 
 def test_observation_bounds_clip():
     env = MaglevEMSEnv(observe_disturbance=True)
-    env.reset(seed=0, options={"velocity_m_s": 3.0})
-    obs = env._observation()
+    obs, _ = env.reset(seed=0, options={"velocity_m_s": 3.0})
     assert obs[1] == 50.0 and env.observation_space.contains(obs)
 
 

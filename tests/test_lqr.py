@@ -9,7 +9,7 @@ import pytest
 import agents
 import maglev_gym  # noqa: F401
 from agents.lqr import LQR, LQRSettings
-from maglev_gym.dynamics.magnet import LinearStep
+
 
 
 def riccati_iteration(a, b, q, r, tol=1e-13, max_iter=1_000_000):
@@ -39,7 +39,7 @@ def test_gain_matches_riccati_iteration(spec, integral):
 
 def test_zoh_model_matches_plant_discretization(spec):
     agent = LQR(spec, LQRSettings(integral_action=False))
-    step = LinearStep.from_model(spec.model, spec.dt_s)
+    step = spec.model.zoh(spec.dt_s)
     assert np.allclose(agent.a.ravel(), step.ad, rtol=1e-12)
     assert np.allclose(agent.b[:, 0], step.bd, rtol=1e-12)
 

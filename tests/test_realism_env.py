@@ -10,7 +10,7 @@ from test_vector_env import RANGED_HARMONIC, run_equivalence
 
 import maglev_gym
 from maglev_gym.dynamics.sensors import difference_rate_m_s
-from maglev_gym.envs.core import INFO_KEYS
+from maglev_gym.envs.options import INFO_KEYS
 from maglev_gym.envs.single import MaglevEMSEnv
 from maglev_gym.envs.vector import MaglevEMSVectorEnv
 
@@ -39,7 +39,7 @@ def current_action(env, current_a):
 
 def test_default_env_is_unchanged():
     env = MaglevEMSEnv()
-    assert not env.setup.realistic
+    assert not env.core.realistic
     _, info = env.reset(seed=0)
     assert tuple(info) == INFO_KEYS
 
@@ -67,7 +67,7 @@ def test_voltage_drive_settles_to_current_drive_as_l_over_r_vanishes():
         def volts(env, current_a, r=r, vmax=vmax):
             i = float(env.control_spec.action_to_current_a(  # the current env's clipping
                 env.control_spec.current_to_action(current_a)[0]))
-            # action a commands u = R i_op + a V_max (core.EnvSetup.actuator_command)
+            # action a commands u = R i_op + a V_max (core.Core._voltage_command)
             return np.array([r * (i - env.control_spec.operating_current_a) / vmax])
         errors.append(np.abs(gaps_under_pd(env, 300, volts) - ref).max())
     assert errors[0] > 4 * errors[1] > 16 * errors[2]
@@ -118,7 +118,7 @@ def test_delay_quantization_and_observed_rate():
     q = np.round(g[:-3] / 2e-6) * 2e-6
     np.testing.assert_array_equal(y[3:], q)  # y_k = q round(z_{k-3} / q)
     env = MaglevEMSEnv(sensor={})
-    alpha = env.setup.sensor.smoothing(env.dt_s)
+    alpha = env.core.sensor_options.smoothing(env.dt_s)
     expected = [r[0]]
     for k in range(1, len(y)):
         expected.append(difference_rate_m_s(expected[-1], y[k - 1], y[k], 1e-3, alpha))

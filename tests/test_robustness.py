@@ -22,7 +22,7 @@ def test_robustness_scenarios_validate_and_set_their_option():
         sc = load_scenario(name)
         assert sc.randomized and option in sc.env_kwargs()
     env = load_scenario("robust-voltage").make_env()
-    assert env.unwrapped.setup.actuator == "voltage_loop"
+    assert env.unwrapped.core.actuator == "voltage_loop"
     freqs = [load_scenario(n).load_kwargs["frequency_hz"] for n in suite.rejection_curve.scenarios]
     assert freqs == sorted(freqs) and freqs[0] <= 0.5 and freqs[-1] >= 20
 

@@ -2,16 +2,16 @@
 
 import numpy as np
 import pytest
-from scipy.integrate import quad
+from scipy.integrate import quad, solve_ivp
 
-from maglev_gym.dynamics.magnet import LinearModel, nonlinear_step
+from maglev_gym.dynamics.magnet import nonlinear_step
 from maglev_gym.dynamics.params import MagnetParams
+from maglev_gym.dynamics.plants import LinearPlant
 from maglev_gym.dynamics.track import (
     GERMAN_HIGH,
     GERMAN_LOW,
     TrackIrregularity,
-    linear_equivalent_force_n,
-    nonlinear_track_step,
+    gap_frame_force_n,
 )
 
 
@@ -59,17 +59,45 @@ def test_rate_is_the_time_derivative():
         assert p.rate_m_s(t) == pytest.approx(fd, rel=1e-5)
 
 
-def test_track_steps_reduce_to_the_flat_plant_and_shift_the_gap():
-    params = MagnetParams()
-    forces = [500.0] * 5
-    flat = nonlinear_track_step(0.0102, 0.01, 22.0, forces, [0.0] * 5, 1e-3, params)
-    assert flat == nonlinear_step(0.0102, 0.01, 22.0, forces, 1e-3, params)
-    # a guideway lowered by a constant w acts like the magnet raised by w
-    y, v = nonlinear_track_step(0.0112, 0.01, 22.0, forces, [1e-3] * 5, 1e-3, params)
-    assert y - 1e-3 == pytest.approx(flat[0], abs=1e-15) and v == pytest.approx(flat[1])
-    model = LinearModel.at(params, 20.0, 0.01)
-    assert linear_equivalent_force_n([1.0, 2.0], [1e-4, 0.0], model.kz_n_m) == \
-        [1.0 - model.kz_n_m * 1e-4, 2.0]
+def test_gap_frame_equals_magnet_frame_integration():
+    """On a moving guideway, integrating the gap under f_d - m w'' (``gap_frame_force_n``) gives
+    what integrating the magnet's position does (y'' = g - F(i, y - w) / m + f_d / m, solved by
+    solve_ivp), minus w; the linear plant likewise (m dy'' = -Ki di + Kz (dy - w) + f_d)."""
+    params, dt, i, f = MagnetParams(), 1e-3, 22.0, 500.0
+    m, k, g = params.mass_kg, params.force_constant_n_m2_a2, params.gravity_m_s2
+    amp, om = 1e-4, 2 * np.pi * 30.0
+
+    def w(t):
+        return amp * np.sin(om * t)
+
+    def wd(t):
+        return amp * om * np.cos(om * t)
+
+    def wdd(t):
+        return -amp * om * om * np.sin(om * t)
+
+    n, z0 = 50, 0.0102
+    ref = solve_ivp(lambda t, x: [x[1], g - k * i * i / (m * (x[0] - w(t)) ** 2) + f / m],
+                    (0.0, n * dt), [z0 + w(0.0), wd(0.0)], method="DOP853", rtol=1e-12, atol=1e-15)
+    z, v = z0, 0.0
+    for step in range(n):
+        t = step * dt + dt * np.arange(5) / 4
+        z, v = nonlinear_step(z, v, i, gap_frame_force_n([f] * 5, wdd(t), m), dt, params)
+    assert z == pytest.approx(ref.y[0, -1] - w(n * dt), abs=1e-10)
+    assert v == pytest.approx(ref.y[1, -1] - wd(n * dt), abs=1e-8)
+
+    plant = LinearPlant(params, dt)
+    ki, kz = plant.model.ki_n_a, plant.model.kz_n_m
+    di = 1.0
+    ref = solve_ivp(lambda t, x: [x[1], (-ki * di + kz * (x[0] - w(t)) + f) / m],
+                    (0.0, n * dt), [2e-4 + w(0.0), wd(0.0)], method="DOP853", rtol=1e-12,
+                    atol=1e-15)
+    z, v = params.nominal_gap_m + 2e-4, 0.0
+    for step in range(n):
+        t = step * dt + dt * np.arange(3) / 2
+        z, v, *_ = plant.step(z, v, 0.0, 0.0, params.nominal_current_a + di,
+                              gap_frame_force_n([f] * 3, wdd(t), m))
+    assert z - params.nominal_gap_m == pytest.approx(ref.y[0, -1] - w(n * dt), rel=1e-6, abs=1e-11)
 
 
 @pytest.mark.parametrize("kwargs, match", [

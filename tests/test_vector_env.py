@@ -8,7 +8,7 @@ import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import maglev_gym
-from maglev_gym.envs.core import INFO_KEYS
+from maglev_gym.envs.options import INFO_KEYS
 from maglev_gym.envs.vector import MaglevEMSVectorEnv
 
 N = 4

@@ -35,11 +35,14 @@ env); ``params`` may be a ``MagnetParams`` or a ``mismatch.BatchParams`` with pe
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from maglev_gym.dynamics.magnet import LinearModel, nonlinear_acceleration_m_s2
+from maglev_gym.dynamics.integrate import rk4
 from maglev_gym.dynamics.params import MU0_H_M, MagnetParams
 
 Array = np.ndarray | float
@@ -118,13 +121,17 @@ def _clip(x, lo: float, hi: float):
     return np.clip(x, lo, hi)
 
 
+def _finite(x: Array) -> bool:
+    return math.isfinite(x) if isinstance(x, float) else bool(np.isfinite(x).all())
+
+
 def _nonneg(x):
     if isinstance(x, float):
         return x if x > 0.0 else 0.0
     return np.maximum(x, 0.0)
 
 
-def _interp_quadratic(s0, sm, s1, k: int) -> list:
+def _interp_quadratic(s0: Array, sm: Array, s1: Array, k: int) -> list:
     """The 2 k + 1 values at tau = j / (2 k) of the quadratic through (0, s0), (1/2, sm), (1, s1)."""
     if k == 1:
         return [s0, sm, s1]
@@ -133,41 +140,43 @@ def _interp_quadratic(s0, sm, s1, k: int) -> list:
     return [s0 + b * tau + c * tau * tau for tau in (j / (2.0 * k) for j in range(2 * k + 1))]
 
 
+def refine_samples(forces_n: Sequence, k: int) -> list:
+    """Samples for ``k`` times as many RK4 steps: each step's start, middle and end samples
+    interpolated by their quadratic (``integrate``'s convention on both sides)."""
+    if k == 1:
+        return list(forces_n)
+    out: list = [forces_n[0]]
+    for s in range((len(forces_n) - 1) // 2):
+        out.extend(_interp_quadratic(forces_n[2 * s], forces_n[2 * s + 1], forces_n[2 * s + 2],
+                                     k)[1:])
+    return out
+
+
 def coil_step(
-    position_m: Array, velocity_m_s: Array, current_a: Array, integrator_v: Array,
-    command: Array, forces_n: list, dt_s: float, params, coil: CoilParams,
+    gap_m: Array, velocity_m_s: Array, current_a: Array, integrator_v: Array,
+    command: Array, forces_n: Sequence, dt_s: float, params: Any, coil: CoilParams,
     loop_gains: tuple[float, float] | None = None, electrical_substeps: int = 1,
-    track_m: list | None = None, track_rate_m_s: list | None = None,
 ) -> tuple[Array, Array, Array, Array, Array]:
-    """Advance Eq. 1 and the coil over one period with RK4, the command held (ZOH).
+    """Advance Eq. 1 and the coil over one period with RK4 (``integrate.rk4``), command held.
 
     ``command`` is the coil voltage [V] when ``loop_gains`` is None, else the current command [A]
     of a PI loop with gains ``loop_gains`` = (kp, ki) and integrator state ``integrator_v``.
-    ``forces_n`` (and ``track_m``, ``track_rate_m_s`` if given) hold 2 n + 1 samples at
-    t + j dt / (2 n); each of the n substeps is split into ``electrical_substeps`` RK4 steps,
-    the samples interpolated by the quadratic through each substep's start, middle and end.
-    ``position_m`` is the magnet's position below the guideway's design line; the gap is
-    ``position_m - track_m`` (equal to the position on a flat guideway, ``track_m`` None).
+    ``forces_n`` holds 2 n + 1 samples at t + j dt / (2 n); each of the n substeps is split into
+    ``electrical_substeps`` RK4 steps (``refine_samples``). The state is (gap, gap rate,
+    current, PI integrator) plus the time integral of the applied voltage, whose RK4 value over
+    the period gives the mean voltage returned last.
 
-    Returns (position_m, velocity_m_s, current_a, integrator_v, mean_voltage_v), the last the
-    RK4-weighted mean of the applied voltage over the period.
+    Returns (gap_m, velocity_m_s, current_a, integrator_v, mean_voltage_v).
     """
-    n = (len(forces_n) - 1) // 2
-    k = electrical_substeps
-    h = dt_s / (n * k)
     vmax, r = coil.voltage_max_v, params.coil_resistance_ohm
     c = inductance_constant_h_m(params)
-    flat = track_m is None
-    if loop_gains is None:
-        u_fixed = _clip(command, -vmax, vmax)
-    else:
-        kp, ki = loop_gains
+    u_fixed = _clip(command, -vmax, vmax) if loop_gains is None else None
+    kp, ki = loop_gains if loop_gains is not None else (0.0, 0.0)
 
-    def deriv(y, v, i, ui, f, w, wd):
-        g = y if flat else y - w
-        gd = v if flat else v - wd
+    def deriv(x: tuple, f: Array) -> tuple:
+        g, gd, i, ui, _ = x
         i = _nonneg(i)
-        if loop_gains is None:
+        if u_fixed is not None:
             u, dui = u_fixed, 0.0
         else:
             e = command - i
@@ -178,36 +187,17 @@ def coil_step(
             else:
                 dui = np.where(raw == u, ki * e, 0.0)
         a = nonlinear_acceleration_m_s2(g, i, f, params)
-        di = (u - r * i) * g / c + i * gd / g
-        return v, a, di, dui, u
+        return gd, a, (u - r * i) * g / c + i * gd / g, dui, u
 
-    y, v, i, ui = position_m, velocity_m_s, current_a, integrator_v
-    u_sum = 0.0
-    zeros = [0.0] * (2 * k + 1)
-    for s in range(n):
-        fs = _interp_quadratic(forces_n[2 * s], forces_n[2 * s + 1], forces_n[2 * s + 2], k)
-        if flat:
-            ws = wds = zeros
-        else:
-            ws = _interp_quadratic(track_m[2 * s], track_m[2 * s + 1], track_m[2 * s + 2], k)
-            wds = _interp_quadratic(track_rate_m_s[2 * s], track_rate_m_s[2 * s + 1],
-                                    track_rate_m_s[2 * s + 2], k)
-        for q in range(k):
-            f0, fm, f1 = fs[2 * q], fs[2 * q + 1], fs[2 * q + 2]
-            w0, wm, w1 = ws[2 * q], ws[2 * q + 1], ws[2 * q + 2]
-            d0, dm, d1 = wds[2 * q], wds[2 * q + 1], wds[2 * q + 2]
-            k1 = deriv(y, v, i, ui, f0, w0, d0)
-            k2 = deriv(y + 0.5 * h * k1[0], v + 0.5 * h * k1[1], i + 0.5 * h * k1[2],
-                       ui + 0.5 * h * k1[3], fm, wm, dm)
-            k3 = deriv(y + 0.5 * h * k2[0], v + 0.5 * h * k2[1], i + 0.5 * h * k2[2],
-                       ui + 0.5 * h * k2[3], fm, wm, dm)
-            k4 = deriv(y + h * k3[0], v + h * k3[1], i + h * k3[2], ui + h * k3[3], f1, w1, d1)
-            y = y + h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-            v = v + h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-            i = _nonneg(i + h / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]))
-            ui = ui + h / 6.0 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-            u_sum = u_sum + (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]) / 6.0
-    return y, v, i, ui, u_sum / (n * k)
+    def project(x: tuple) -> tuple:
+        return x[0], x[1], _nonneg(x[2]), x[3], x[4]
+
+    state = (gap_m, velocity_m_s, current_a, integrator_v, 0.0 * current_a)
+    z, v, i, ui, volt_s = rk4(deriv, state, refine_samples(forces_n, electrical_substeps),
+                              dt_s, project)
+    if not _finite(i):  # a diverged coil (e.g. stepped on after touch-down): no current
+        i = np.where(np.isfinite(i), i, 0.0) if isinstance(i, np.ndarray) else 0.0
+    return z, v, i, ui, volt_s / dt_s
 
 
 @dataclass(frozen=True)
@@ -280,12 +270,12 @@ class CoilPlant:
         return self.params.coil_resistance_ohm * current_a if self.loop_gains is not None \
             else 0.0 * current_a
 
-    def step(self, position_m, velocity_m_s, current_a, integrator_v, command, forces_n,
-             track_m=None, track_rate_m_s=None):
-        """One period; returns (position_m, velocity_m_s, current_a, integrator_v, voltage_v)."""
-        return coil_step(position_m, velocity_m_s, current_a, integrator_v, command, forces_n,
+    def step(self, gap_m: Any, velocity_m_s: Any, current_a: Any, integrator_v: Any,
+             command: Any, forces_n: Sequence) -> tuple:
+        """One period; returns (gap_m, velocity_m_s, current_a, integrator_v, voltage_v)."""
+        return coil_step(gap_m, velocity_m_s, current_a, integrator_v, command, forces_n,
                          self.dt_s, self.params, self.coil, self.loop_gains,
-                         self.resolved_electrical_substeps, track_m, track_rate_m_s)
+                         self.resolved_electrical_substeps)
 
     def acceleration_m_s2(self, gap_m, current_a, disturbance_n):
         return nonlinear_acceleration_m_s2(gap_m, current_a, disturbance_n, self.params)

@@ -9,11 +9,12 @@ positive load opens the gap and the magnet force F pulls the magnet up (closes t
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
+from maglev_gym.dynamics.integrate import ZOHStep, rk4_levitation
 from maglev_gym.dynamics.params import MU0_H_M, MagnetParams
 
 Array = np.ndarray | float
@@ -86,55 +87,15 @@ class LinearModel:
         a1, b1, g1, c1 = self.continuous()
         return np.eye(2) + dt_s * a1, dt_s * b1, dt_s * g1, c1
 
+    def zoh(self, dt_s: float) -> ZOHStep:
+        """The exact one-period step of Eq. 9 (``integrate.ZOHStep``): state (dz, dz'), input
+        di, disturbance f_d."""
+        a1, b1, g1, _ = self.continuous()
+        return ZOHStep.exact(a1, b1, g1, dt_s)
+
     def acceleration_m_s2(self, dgap_m: Array, dcurrent_a: Array, disturbance_n: Array) -> Array:
         """dz'' of Eq. 7 [m/s^2]."""
         return (-self.ki_n_a * dcurrent_a + self.kz_n_m * dgap_m + disturbance_n) / self.mass_kg
-
-
-@dataclass(frozen=True)
-class LinearStep:
-    """Coefficients of one control period of the linear plant.
-
-    Exact zero-order-hold discretization for the current; the disturbance convolution integral
-    int_0^T e^{A1 (T - s)} G1 f_d(t + s) ds by Simpson's rule on f_d at t, t + T/2, t + T
-    (exact for loads that are quadratic within a period, error O(T^5) otherwise).
-    """
-
-    ad: tuple[float, float, float, float]
-    bd: tuple[float, float]
-    g0: tuple[float, float]
-    gm: tuple[float, float]
-    g1: tuple[float, float]
-
-    @classmethod
-    def from_model(cls, model: LinearModel, dt_s: float) -> LinearStep:
-        a1, b1, g1, _ = model.continuous()
-        aug = np.zeros((3, 3))
-        aug[:2, :2] = a1 * dt_s
-        aug[:2, 2:] = b1 * dt_s
-        e = expm(aug)
-        ad, bd = e[:2, :2], e[:2, 2]
-        half = expm(a1 * dt_s / 2.0)
-        w0 = dt_s / 6.0 * (ad @ g1)[:, 0]
-        wm = 4.0 * dt_s / 6.0 * (half @ g1)[:, 0]
-        w1 = dt_s / 6.0 * g1[:, 0]
-        def floats(a: np.ndarray) -> tuple:  # plain floats keep the scalar hot path fast
-            return tuple(float(x) for x in a.ravel())
-
-        return cls(floats(ad), floats(bd), floats(w0), floats(wm), floats(w1))
-
-
-def linear_step(
-    dgap_m: Array, velocity_m_s: Array, dcurrent_a: Array,
-    force0_n: Array, force_mid_n: Array, force1_n: Array, c: LinearStep,
-) -> tuple[Array, Array]:
-    """Advance the linear plant (Eq. 9) by one control period; returns (dgap_m, velocity_m_s)."""
-    a, b = c.ad, c.bd
-    z = (a[0] * dgap_m + a[1] * velocity_m_s + b[0] * dcurrent_a
-         + c.g0[0] * force0_n + c.gm[0] * force_mid_n + c.g1[0] * force1_n)
-    v = (a[2] * dgap_m + a[3] * velocity_m_s + b[1] * dcurrent_a
-         + c.g0[1] * force0_n + c.gm[1] * force_mid_n + c.g1[1] * force1_n)
-    return z, v
 
 
 def nonlinear_acceleration_m_s2(
@@ -147,37 +108,16 @@ def nonlinear_acceleration_m_s2(
 
 
 def nonlinear_step(
-    gap_m: Array, velocity_m_s: Array, current_a: Array, forces_n: list,
+    gap_m: Array, velocity_m_s: Array, current_a: Array, forces_n: Sequence,
     dt_s: float, params: MagnetParams,
 ) -> tuple[Array, Array]:
-    """Advance Eq. 1 by one control period with classical RK4 substeps, current held (ZOH).
+    """Advance Eq. 1 by one control period with RK4 substeps, current held (ZOH).
 
-    ``forces_n`` holds the disturbance at the 2 n + 1 times t + j dt / (2 n), j = 0..2n, for
-    n substeps (each substep needs its start, middle and end). The acceleration of Eq. 1 with
-    Eq. 4 is inlined as ``g + f_d / m - c / z^2`` with ``c = k i^2 / m`` fixed over the period
-    (the current is held), which keeps both the float path and the array path short.
+    ``forces_n`` holds the disturbance at the 2 n + 1 times t + j dt / (2 n) for n substeps
+    (``integrate``'s convention). Eq. 1 with Eq. 4 is ``z'' = g + f_d / m - c / z^2`` with
+    ``c = k i^2 / m`` fixed over the period: ``integrate.rk4_levitation``.
     """
-    n = (len(forces_n) - 1) // 2
-    h = dt_s / n
-    hh, h6 = 0.5 * h, h / 6.0
     inv_m = 1.0 / params.mass_kg
     g = params.gravity_m_s2
     c = params.force_constant_n_m2_a2 * inv_m * (current_a * current_a)
-    z, v = gap_m, velocity_m_s
-    for s in range(n):
-        a0 = g + forces_n[2 * s] * inv_m
-        am = g + forces_n[2 * s + 1] * inv_m
-        a1 = g + forces_n[2 * s + 2] * inv_m
-        k1 = a0 - c / (z * z)
-        z2 = z + hh * v
-        v2 = v + hh * k1
-        k2 = am - c / (z2 * z2)
-        z3 = z + hh * v2
-        v3 = v + hh * k2
-        k3 = am - c / (z3 * z3)
-        z4 = z + h * v3
-        v4 = v + h * k3
-        k4 = a1 - c / (z4 * z4)
-        z = z + h6 * (v + 2.0 * (v2 + v3) + v4)
-        v = v + h6 * (k1 + 2.0 * (k2 + k3) + k4)
-    return z, v
+    return rk4_levitation(gap_m, velocity_m_s, c, [g + f * inv_m for f in forces_n], dt_s)

@@ -1,23 +1,26 @@
-"""The two plants selected by ``plant=``: the paper's linear model and the nonlinear magnet.
+"""The plants selected by ``plant=`` and ``actuator=``: the paper's linear model, the nonlinear
+magnet, and the nonlinear magnet driven through its coil (``coil.CoilPlant``).
 
-A plant advances absolute state (gap_m, velocity_m_s) over one control period under a held coil
-current and a disturbance sampled at ``n_force_samples`` evenly spaced times across the period
-(``forces_n[j]`` at t + j dt / (n_force_samples - 1)). Floats and numpy arrays both work, so the
-single env and the batched env share these objects.
+Every plant advances the state (gap_m, velocity_m_s, current_a, integrator_v) over one control
+period under a held command and a disturbance sampled at ``n_force_samples`` times across the
+period (``integrate``'s convention), and returns it with the period's mean coil voltage:
+``step(gap, velocity, current, integrator, command, forces) -> (gap, velocity, current,
+integrator, voltage)``. The current-driven plants take the commanded current as the coil
+current, keep the integrator and report no voltage (0). Floats and numpy arrays both work, so
+the single env and the batched env share these objects.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-
-import numpy as np
+from typing import Any
 
 from maglev_gym.dynamics.coil import CoilParams, CoilPlant, CurrentLoop
+from maglev_gym.dynamics.integrate import ZOHStep
 from maglev_gym.dynamics.magnet import (
     LinearModel,
-    LinearStep,
-    linear_step,
     magnet_force_n,
     nonlinear_acceleration_m_s2,
     nonlinear_step,
@@ -31,36 +34,42 @@ PLANTS = ("linear", "nonlinear")
 class LinearPlant:
     """Eq. 9 about the paper's (i0, z0) = (20 A, 10 mm), with F(i0, z0) = m g by Eq. 8.
 
-    Integration: exact ZOH for the current, Simpson's rule for the disturbance (3 samples).
+    Integration: exact ZOH for the current, Simpson's rule for the disturbance (3 samples):
+    ``integrate.ZOHStep``.
     """
 
     params: MagnetParams
     dt_s: float
     name: str = "linear"
     model: LinearModel = field(init=False)
-    coeffs: LinearStep = field(init=False)
+    coeffs: ZOHStep = field(init=False)
 
     def __post_init__(self) -> None:
         p = self.params
         model = LinearModel.at(p, p.nominal_current_a, p.nominal_gap_m)
         object.__setattr__(self, "model", model)
-        object.__setattr__(self, "coeffs", LinearStep.from_model(model, self.dt_s))
+        object.__setattr__(self, "coeffs", model.zoh(self.dt_s))
 
     @property
     def operating_current_a(self) -> float:
+        """The linearization current i0 of Table 1."""
         return self.params.nominal_current_a
 
     @property
     def n_force_samples(self) -> int:
+        """Load samples per period: start, middle and end (Simpson's rule)."""
         return 3
 
-    def step(self, gap_m, velocity_m_s, current_a, forces_n):
-        z0, i0 = self.params.nominal_gap_m, self.operating_current_a
-        dz, v = linear_step(gap_m - z0, velocity_m_s, current_a - i0,
-                            forces_n[0], forces_n[1], forces_n[2], self.coeffs)
-        return z0 + dz, v
+    def step(self, gap_m: Any, velocity_m_s: Any, current_a: Any, integrator_v: Any,
+             command: Any, forces_n: Sequence) -> tuple:
+        """One period with the coil current held at ``command`` (see the module docstring)."""
+        z0 = self.params.nominal_gap_m
+        dz, v = self.coeffs(gap_m - z0, velocity_m_s, command - self.params.nominal_current_a,
+                            forces_n[0], forces_n[1], forces_n[2])
+        return z0 + dz, v, command, integrator_v, 0.0
 
-    def acceleration_m_s2(self, gap_m, current_a, disturbance_n):
+    def acceleration_m_s2(self, gap_m: Any, current_a: Any, disturbance_n: Any) -> Any:
+        """dz'' of Eq. 7 at the state [m/s^2]."""
         return self.model.acceleration_m_s2(gap_m - self.params.nominal_gap_m,
                                             current_a - self.operating_current_a, disturbance_n)
 
@@ -73,6 +82,8 @@ class LinearPlant:
     def stacked(cls, plants: Sequence[LinearPlant]) -> LinearPlant:
         """N linear plants of differing magnets as one, their coefficients as (N,) arrays (the
         batched env under ``mismatch``); each column computes what its plant computes."""
+        import numpy as np
+
         first = plants[0]
         obj = object.__new__(cls)
         for name in ("params", "dt_s", "name"):
@@ -81,12 +92,7 @@ class LinearPlant:
         object.__setattr__(obj, "model", LinearModel(
             np.array([p.model.mass_kg for p in plants]), np.array([p.model.ki_n_a for p in plants]),
             np.array([p.model.kz_n_m for p in plants]), m.operating_current_a, m.operating_gap_m))
-
-        def column(attr: str) -> tuple:
-            return tuple(np.array(x) for x in zip(*(getattr(p.coeffs, attr) for p in plants)))
-
-        object.__setattr__(obj, "coeffs", LinearStep(*(column(a) for a in
-                                                        ("ad", "bd", "g0", "gm", "g1"))))
+        object.__setattr__(obj, "coeffs", ZOHStep.stacked([p.coeffs for p in plants]))
         return obj
 
 
@@ -94,10 +100,11 @@ class LinearPlant:
 class NonlinearPlant:
     """Eq. 1 with Eq. 4, operating at the current that balances m g at z0.
 
-    Integration: classical RK4 with ``substeps`` substeps per control period, current held.
+    Integration: RK4 with ``substeps`` substeps per control period, current held
+    (``integrate.rk4_levitation``).
     """
 
-    params: MagnetParams
+    params: Any  # MagnetParams, or mismatch.BatchParams of per-env arrays
     dt_s: float
     substeps: int = 2
     name: str = "nonlinear"
@@ -107,32 +114,42 @@ class NonlinearPlant:
         if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) \
                 or self.substeps < 1:
             raise ValueError(f"substeps must be an integer >= 1, got {self.substeps!r}")
-        p = self.params
+        p = getattr(self.params, "nominal", self.params)
         object.__setattr__(self, "model",
                            LinearModel.at(p, p.balance_current_a, p.nominal_gap_m))
 
     @property
     def operating_current_a(self) -> float:
-        return self.params.balance_current_a
+        """The current that balances the nominal magnet's weight at z0."""
+        return self.model.operating_current_a
 
     @property
     def n_force_samples(self) -> int:
+        """Load samples per period: 2 substeps + 1."""
         return 2 * self.substeps + 1
 
-    def step(self, gap_m, velocity_m_s, current_a, forces_n):
-        return nonlinear_step(gap_m, velocity_m_s, current_a, forces_n, self.dt_s, self.params)
+    def step(self, gap_m: Any, velocity_m_s: Any, current_a: Any, integrator_v: Any,
+             command: Any, forces_n: Sequence) -> tuple:
+        """One period with the coil current held at ``command`` (see the module docstring)."""
+        z, v = nonlinear_step(gap_m, velocity_m_s, command, forces_n, self.dt_s, self.params)
+        return z, v, command, integrator_v, 0.0
 
-    def acceleration_m_s2(self, gap_m, current_a, disturbance_n):
+    def acceleration_m_s2(self, gap_m: Any, current_a: Any, disturbance_n: Any) -> Any:
+        """z'' of Eq. 1 at the state [m/s^2]."""
         return nonlinear_acceleration_m_s2(gap_m, current_a, disturbance_n, self.params)
 
     def load_capacity_n(self) -> tuple[float, float]:
+        """(downward, upward) static load held at z0 with currents in [0, current_max_a]."""
         p = self.params
         return magnet_force_n(p.current_max_a, p.nominal_gap_m, p) - p.weight_n, p.weight_n
 
 
+Plant = LinearPlant | NonlinearPlant | CoilPlant
+
+
 def make_plant(name: str, params: MagnetParams, dt_s: float, substeps: int = 2,
                coil: CoilParams | None = None, current_loop: CurrentLoop | None = None,
-               nominal: MagnetParams | None = None):
+               nominal: MagnetParams | None = None) -> Plant:
     """Build ``"linear"`` or ``"nonlinear"``; with ``coil`` given, the voltage-driven nonlinear
     magnet (``coil.CoilPlant``, under ``current_loop`` if given, tuned on ``nominal``)."""
     if name not in PLANTS:
@@ -145,3 +162,20 @@ def make_plant(name: str, params: MagnetParams, dt_s: float, substeps: int = 2,
     if name == "linear":
         return LinearPlant(params, dt_s)
     return NonlinearPlant(params, dt_s, substeps)
+
+
+def with_params(plant: Plant, params: Any) -> Plant:
+    """``plant`` with other magnet parameters (a mismatched episode); the nominal model that
+    the env's action and the agents refer to stays the one of the nominal plant."""
+    if isinstance(plant, LinearPlant):
+        return LinearPlant(params, plant.dt_s)
+    if isinstance(plant, CoilPlant):
+        return dataclasses.replace(plant, params=params,
+                                   nominal=plant.params if plant.nominal is None else plant.nominal)
+    return _replace_keeping_model(plant, params)
+
+
+def _replace_keeping_model(plant: NonlinearPlant, params: Any) -> NonlinearPlant:
+    new = dataclasses.replace(plant, params=params)
+    object.__setattr__(new, "model", plant.model)
+    return new

@@ -23,20 +23,19 @@ Omega_k drawn uniformly inside its bin and phi_k uniformly in [0, 2 pi) from the
 
 Sign and gap: ``w`` is the downward displacement of the guideway's magnet-facing surface from its
 design line (positive downward, like the gap z of Eq. 1). With the magnet's position y below the
-design line, the measured gap is ``z = y - w``. Integrating the plant in y: Eq. 1 becomes
-``m y'' = m g - F(i, y - w) + f_d`` (``nonlinear_track_step``); the linear model (Eq. 9) becomes
-``m dy'' = -Ki di + Kz (dy - w) + f_d``, i.e. the unchanged linear plant with the equivalent force
-``f_d - Kz w`` (``linear_equivalent_force_n``), the gap then being dy - w.
+design line, the measured gap is ``z = y - w``. The envs integrate the gap itself: in its frame
+the track adds the inertial force ``-m w''`` to the load (``gap_frame_force_n``), for the
+nonlinear magnet, the linear model and the coil alike.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from maglev_gym.dynamics.magnet import nonlinear_acceleration_m_s2
 
 Array = np.ndarray | float
 
@@ -186,7 +185,7 @@ class TrackProfile:
     def offset_m(self, t_s) -> Array:
         """w(x0 + v t): downward guideway displacement [m]."""
         _, arg = self._argument(t_s)
-        out = np.cos(arg) @ self.amplitude_m
+        out = np.sum(self.amplitude_m * np.cos(arg), axis=-1)  # per-row sums: bit-stable
         return float(out) if out.ndim == 0 else out
 
     def rate_m_s(self, t_s) -> Array:
@@ -195,34 +194,17 @@ class TrackProfile:
         out = -self.speed_m_s * np.sum(self.amplitude_m * omega * np.sin(arg), axis=-1)
         return float(out) if out.ndim == 0 else out
 
+    def acceleration_m_s2(self, t_s) -> Array:
+        """d^2w/dt^2 = -v^2 sum_k a_k Omega_k^2 cos(Omega_k x + phi_k) [m/s^2]."""
+        omega, arg = self._argument(t_s)
+        out = -self.speed_m_s**2 * np.sum(self.amplitude_m * omega * omega * np.cos(arg), axis=-1)
+        return float(out) if out.ndim == 0 else out
 
-def linear_equivalent_force_n(forces_n, track_m, kz_n_m: Array):
-    """The load samples the unchanged linear plant needs on a track: f_d - Kz w (Eq. 9)."""
-    return [f - kz_n_m * w for f, w in zip(forces_n, track_m)]
 
-
-def nonlinear_track_step(
-    position_m: Array, velocity_m_s: Array, current_a: Array, forces_n: list, track_m: list,
-    dt_s: float, params,
-) -> tuple[Array, Array]:
-    """``physics.nonlinear_step`` on a track: Eq. 1 with the gap y - w, current held (ZOH).
-
-    ``forces_n`` and ``track_m`` hold 2 n + 1 samples at t + j dt / (2 n). Returns the position
-    and velocity; the gap is position - w(t + dt).
-    """
-    n = (len(forces_n) - 1) // 2
-    h = dt_s / n
-    y, v = position_m, velocity_m_s
-    for s in range(n):
-        f0, fm, f1 = forces_n[2 * s], forces_n[2 * s + 1], forces_n[2 * s + 2]
-        w0, wm, w1 = track_m[2 * s], track_m[2 * s + 1], track_m[2 * s + 2]
-        k1y, k1v = v, nonlinear_acceleration_m_s2(y - w0, current_a, f0, params)
-        y2, v2 = y + 0.5 * h * k1y, v + 0.5 * h * k1v
-        k2y, k2v = v2, nonlinear_acceleration_m_s2(y2 - wm, current_a, fm, params)
-        y3, v3 = y + 0.5 * h * k2y, v + 0.5 * h * k2v
-        k3y, k3v = v3, nonlinear_acceleration_m_s2(y3 - wm, current_a, fm, params)
-        y4, v4 = y + h * k3y, v + h * k3v
-        k4y, k4v = v4, nonlinear_acceleration_m_s2(y4 - w1, current_a, f1, params)
-        y = y + h / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
-        v = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-    return y, v
+def gap_frame_force_n(forces_n: Sequence, track_accel_m_s2: Sequence, mass_kg: Array) -> list:
+    """The load samples that move Eq. 1 (and Eq. 9) into the gap's frame on a track:
+    ``f_d - m w''``. With z = y - w the plant ``m y'' = m g - F(i, z) + f_d`` becomes
+    ``m z'' = m g - F(i, z) + f_d - m w''`` (and Eq. 9 ``m dz'' = -Ki di + Kz dz + f_d - m w''``),
+    so every plant and the coil (whose back-EMF already depends on z and z') integrate the gap
+    directly."""
+    return [f - mass_kg * a for f, a in zip(forces_n, track_accel_m_s2)]

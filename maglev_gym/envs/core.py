@@ -1,271 +1,255 @@
-"""What the single env and the batched env share: validated options and the per-step rules.
+"""The functional core of ``MaglevEMS-v0``: one step, written once, over an explicit state.
 
-``EnvSetup.build`` validates the constructor options of ``MaglevEMS-v0`` once, for
-``MaglevEMSEnv`` and ``MaglevEMSVectorEnv`` alike. Its step rules (action -> coil current,
-reward, observation, info) are written with plain arithmetic plus a ``minimum`` / ``maximum``
-pair, so they take Python floats with the builtins ``min`` / ``max`` (the single env's fast path)
-and numpy arrays with ``np.minimum`` / ``np.maximum`` (the batched env), giving the same numbers.
-
-The realism options (``actuator``, ``sensor``, ``mismatch``, ``track``; all off by default) add
-the rules ``actuator_command``, ``advance``, ``gap_and_rate`` and ``sense``, and the per-episode
-draws ``draw_realism`` / ``episode_plant``; with none of them on, both envs run their unchanged
-default step.
+``Core.build(options, batched)`` validates ``EnvOptions`` and chooses the realism stages once:
+the actuator (current, voltage or current loop), the load the plant feels (load share of a
+mismatched magnet, the guideway's inertial force in the gap's frame), and the sensor; a stage
+that is off is the identity. ``Core.step`` advances a ``State`` by one control period: actuator
+-> plant (``dynamics``) -> finite guard -> sensor -> integral, reward and episode-end flags;
+``observation`` and ``info`` read a state. The state's entries are Python floats for the single
+env and (N,) arrays for the batched env; the only difference is the elementwise ``Ops`` the core
+is built with (conditional expressions for floats, ``np.minimum``/``np.maximum`` for arrays,
+the same numbers). The shells (``single``, ``vector``) own the random generators and episode
+draws, the sample buffers, autoreset and info masks.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
+from maglev_gym.common.validate import (
+    check_bool,
+    check_int,
+    check_keys,
+    check_positive,
+    check_range,
+    is_number,
+    option_object,
+)
 from maglev_gym.dynamics.coil import CoilParams, CoilPlant, CurrentLoop
 from maglev_gym.dynamics.loads import Load, make_load
-from maglev_gym.dynamics.mismatch import Mismatch, apply
+from maglev_gym.dynamics.mismatch import BatchParams, Mismatch, apply
 from maglev_gym.dynamics.params import MagnetParams
-from maglev_gym.dynamics.plants import LinearPlant, NonlinearPlant, make_plant
+from maglev_gym.dynamics.plants import LinearPlant, Plant, make_plant, with_params
 from maglev_gym.dynamics.sensors import Sensor, SensorOptions, difference_rate_m_s
-from maglev_gym.dynamics.track import (
-    TrackIrregularity,
-    TrackProfile,
-    linear_equivalent_force_n,
-    nonlinear_track_step,
-)
+from maglev_gym.dynamics.track import TrackIrregularity, TrackProfile, gap_frame_force_n
+from maglev_gym.envs.options import ACTUATORS, INFO_KEYS, RESET_OPTIONS, EnvOptions
 from maglev_gym.envs.spec import ControlSpec, ObservationLayout
 
-CONTROL_PERIOD_S = 0.001
-"""The paper's control period T (Table 2)."""
 
-MAX_EPISODE_STEPS = 10_000
-"""The registered time limit of ``MaglevEMS-v0`` (10 s at 1 kHz)."""
+class FloatOps:
+    """Elementwise rules on Python floats (conditional expressions: no calls into numpy)."""
 
-RESET_OPTIONS = ("gap_m", "velocity_m_s")
-"""Keys ``reset(options=...)`` accepts besides the batched env's ``reset_mask``."""
+    @staticmethod
+    def clip(x: float, lo: float, hi: float) -> float:
+        return lo if x < lo else (hi if x > hi else x)
 
-INFO_KEYS = ("gap_m", "velocity_m_s", "acceleration_m_s2", "current_a", "disturbance_n", "time_s",
-             "gap_constraint_violated", "current_saturated", "touchdown", "levitation_lost")
-"""The keys of ``info`` on every reset and step (arrays of shape (N,) in the batched env)."""
+    @staticmethod
+    def cap(x: float, hi: float) -> float:
+        return x if x < hi else hi
 
-ACTUATORS = ("current", "voltage", "voltage_loop")
-"""``actuator=``: the action commands the coil current (the paper's assumption), the coil
-voltage, or the current through an inner current loop of finite bandwidth."""
+    @staticmethod
+    def finite(x: float) -> bool:
+        return math.isfinite(x)
 
-MinMax = Callable[[Any, Any], Any]
-Plant = LinearPlant | NonlinearPlant | CoilPlant
-
-
-def _option_object(name: str, cls: type, value) -> Any:
-    """A dataclass option given as a dict (unknown keys: a ValueError naming the allowed ones)."""
-    if value is None or isinstance(value, cls):
-        return value
-    allowed = [f.name for f in dataclasses.fields(cls)]
-    if not isinstance(value, dict):
-        raise ValueError(f"{name} must be None or a dict with keys from {allowed}, got {value!r}")
-    unknown = sorted(set(value) - set(allowed))
-    if unknown:
-        raise ValueError(f"unknown {name} key(s) {unknown}; allowed: {allowed}")
-    try:
-        return cls(**value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: {exc}") from None
+    @staticmethod
+    def put(old: Any, idx: Any, new: Any) -> Any:
+        return new
 
 
-def check_range(name: str, value) -> tuple[float, float]:
-    """A half-width ``w`` (-> (-w, w)) or an explicit ``(low, high)``, both finite."""
-    if isinstance(value, (list, tuple)):
-        if len(value) != 2:
-            raise ValueError(f"{name} must be a number or (low, high), got {value!r}")
-        lo, hi = (float(v) for v in value)
-    elif isinstance(value, (int, float)) and not isinstance(value, bool):
-        if value < 0:
-            raise ValueError(f"{name} half-width must be >= 0, got {value!r}")
-        lo, hi = -float(value), float(value)
-    else:
-        raise ValueError(f"{name} must be a number or (low, high), got {value!r}")
-    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
-        raise ValueError(f"{name} needs finite low <= high, got {value!r}")
-    return lo, hi
+class ArrayOps:
+    """The same rules on (N,) arrays (``np.minimum(np.maximum(...))``: the same numbers)."""
+
+    @staticmethod
+    def clip(x: np.ndarray, lo: Any, hi: Any) -> np.ndarray:
+        return np.minimum(np.maximum(x, lo), hi)
+
+    cap = staticmethod(np.minimum)
+
+    @staticmethod
+    def finite(x: np.ndarray) -> bool:
+        return math.isfinite(np.add.reduce(x)) or bool(np.isfinite(x).all())
+
+    @staticmethod
+    def put(old: np.ndarray, idx: np.ndarray | None, new: Any) -> np.ndarray:
+        """``old`` with entries ``idx`` (None: all) set to ``new``; in place unless ``old`` is
+        read-only (handed out in an ``info``), then in a copy."""
+        if idx is None:
+            return np.array(np.broadcast_to(new, old.shape), dtype=old.dtype)
+        if not old.flags.writeable:
+            old = old.copy()
+        old[idx] = new
+        return old
 
 
-def check_render_mode(render_mode: str | None, allowed: list[str]) -> None:
-    """ValueError unless ``render_mode`` is None or one of ``allowed``."""
-    if render_mode is not None and render_mode not in allowed:
-        raise ValueError(f"render_mode must be None or one of {allowed}, got {render_mode!r}")
+class State:
+    """The state of one env (floats) or N envs ((N,) arrays) between two control periods.
 
-
-def check_positive(name: str, value) -> float:
-    """``value`` as a float, or a ValueError unless it is a finite number > 0."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
-
-
-def load_sample_times_s(first_step, n_periods: int, n_samples: int, dt_s: float,
-                        first_sample: int = 0) -> np.ndarray:
-    """Times [s] at which the integrator needs the load over ``n_periods`` control periods.
-
-    Period k needs ``n_samples`` evenly spaced times ``(k + s / (n_samples - 1)) dt``; neighbours
-    share their boundary, so periods ``first_step ...`` give ``n_periods (n_samples - 1) + 1``
-    times (from index ``first_sample`` on). ``first_step`` is an int, or an (N,) integer array
-    giving an (n_times, N) array, one column per env. Both envs use this, so their times agree
-    to the last bit whatever the chunking.
+    ``gap_m`` / ``velocity_m_s`` are the true gap and gap rate, ``reading_m`` /
+    ``observed_rate_m_s`` what the sensor gives (the truth without a sensor); ``plant`` and
+    ``load_share`` are the episode's (mismatched) magnet and the share of the load it feels
+    (None: all of it).
     """
-    per = n_samples - 1
-    j = np.arange(first_sample, n_periods * per + 1)
-    if np.ndim(first_step):
-        j = j[:, None]
-    return (first_step + j // per + (j % per) / per) * dt_s
+
+    __slots__ = ("gap_m", "velocity_m_s", "current_a", "integrator_v", "voltage_v", "reading_m",
+                 "observed_rate_m_s", "disturbance_n", "integral_m_s", "steps", "track_offset_m",
+                 "plant", "load_share")
+
+    def __init__(self, **values: Any) -> None:
+        for name in self.__slots__:
+            setattr(self, name, values[name])
 
 
 @dataclass(frozen=True)
-class EnvSetup:
-    """The validated options of ``MaglevEMS-v0`` and the rules every step follows."""
+class EpisodeDraw:
+    """What one reset draws from an env's generator, in this order: the initial-gap uniform
+    (None when the offset is fixed), the load's parameters, the mismatch factors and the track
+    profile (None when off)."""
 
-    params: MagnetParams
-    dt_s: float
-    plant: LinearPlant | NonlinearPlant
-    load: Load
-    observe_disturbance: bool
-    observe_integral: bool
-    initial_gap_range_m: tuple[float, float]
-    reward_gap_scale_m: float
-    reward_effort_weight: float
-    control_spec: ControlSpec
-    actuator: str = "current"
-    sensor: SensorOptions | None = None
-    mismatch: Mismatch | None = None
-    track: TrackIrregularity | None = None
-    _inv_scales: tuple[float, ...] = field(init=False, repr=False)
-    _bounds: tuple[float, ...] = field(init=False, repr=False)
+    gap_uniform: float | None
+    load_params: dict[str, float]
+    factors: dict[str, float] | None
+    profile: TrackProfile | None
 
-    def __post_init__(self) -> None:
-        layout = self.control_spec.observation  # plain floats for the hot path
-        object.__setattr__(self, "_inv_scales", tuple(1.0 / s for s in layout.scales))
-        object.__setattr__(self, "_bounds", tuple(float(b) for b in layout.bounds))
 
-    @property
-    def realistic(self) -> bool:
-        """True if a realism option is on (then the envs take their option-aware step)."""
-        return (self.actuator != "current" or self.sensor is not None
-                or self.mismatch is not None or self.track is not None)
+def _resolve_load(options: EnvOptions) -> Load:
+    kwargs = options.load_kwargs
+    if kwargs is not None and not isinstance(kwargs, dict):
+        raise ValueError(f"load_kwargs must be a dict, got {kwargs!r}")
+    if not isinstance(options.load, (str, Load)):
+        raise ValueError(f"load must be a load name or a Load, got {options.load!r}")
+    return make_load(options.load, **(kwargs or {}))
 
-    @property
-    def info_keys(self) -> tuple[str, ...]:
-        """``INFO_KEYS`` plus the options' keys: ``coil_voltage_v`` (voltage actuators: the
-        mean applied coil voltage over the period), ``measured_gap_m`` (``sensor``: the reading
-        the observation shows), ``track_offset_m`` (``track``: the guideway offset w)."""
-        extra = (("coil_voltage_v",) if self.actuator != "current" else ()) \
-            + (("measured_gap_m",) if self.sensor is not None else ()) \
-            + (("track_offset_m",) if self.track is not None else ())
-        return INFO_KEYS + extra
 
-    @classmethod
-    def build(
-        cls,
-        plant: str = "nonlinear",
-        load: str | Load = "steady",
-        load_kwargs: dict[str, Any] | None = None,
-        observe_disturbance: bool = False,
-        observe_integral: bool = False,
-        params: MagnetParams | dict | None = None,
-        dt_s: float = CONTROL_PERIOD_S,
-        substeps: int = 2,
-        initial_gap_offset_m: float | tuple[float, float] = 0.0005,
-        reward_gap_scale_m: float = 0.002,
-        reward_effort_weight: float = 0.1,
-        actuator: str = "current",
-        current_loop_bandwidth_hz: float = 200.0,
-        voltage_max_v: float = 440.0,
-        sensor: dict | SensorOptions | None = None,
-        mismatch: dict | Mismatch | None = None,
-        track: dict | TrackIrregularity | None = None,
-    ) -> EnvSetup:
-        """Validate the env options (see ``MaglevEMSEnv``); a clear ValueError for bad ones."""
+def _resolve_plant(options: EnvOptions, params: MagnetParams) -> Plant:
+    if not isinstance(options.actuator, str) or options.actuator not in ACTUATORS:
+        raise ValueError(f"actuator must be one of {list(ACTUATORS)}, got {options.actuator!r}")
+    bandwidth = check_positive("current_loop_bandwidth_hz", options.current_loop_bandwidth_hz)
+    coil = CoilParams(check_positive("voltage_max_v", options.voltage_max_v))
+    dt_s = check_positive("dt_s", options.dt_s)
+    check_int("substeps", options.substeps, 1)
+    if options.actuator == "current":
+        return make_plant(options.plant, params, dt_s, options.substeps)
+    loop = CurrentLoop(bandwidth) if options.actuator == "voltage_loop" else None
+    return make_plant(options.plant, params, dt_s, options.substeps, coil, loop, nominal=params)
+
+
+class Core:
+    """The validated options of an env and the rules of its step (module docstring)."""
+
+    def __init__(self, options: EnvOptions, batched: bool) -> None:
+        """Validate ``options`` (a ``ValueError`` for a bad one) and choose the stages."""
+        self.options = options
+        self.batched = batched
+        self.ops = ops = ArrayOps if batched else FloatOps
+        params = options.params
         if not isinstance(params, MagnetParams):
             if params is not None and not isinstance(params, dict):
                 raise ValueError(f"params must be a MagnetParams or a dict, got {params!r}")
             params = MagnetParams.from_overrides(params)
-        dt_s = check_positive("dt_s", dt_s)
-        if not isinstance(actuator, str) or actuator not in ACTUATORS:
-            raise ValueError(f"actuator must be one of {list(ACTUATORS)}, got {actuator!r}")
-        bandwidth = check_positive("current_loop_bandwidth_hz", current_loop_bandwidth_hz)
-        coil = CoilParams(check_positive("voltage_max_v", voltage_max_v))
-        sensor_obj = None if sensor is None else SensorOptions.from_dict(sensor)
-        mismatch_obj = _option_object("mismatch", Mismatch, mismatch)
-        if mismatch_obj is not None and mismatch_obj.is_identity:
-            mismatch_obj = None  # no mismatch: the default path, bit for bit
-        track_obj = _option_object("track", TrackIrregularity, track)
-        if actuator == "current":
-            plant_obj = make_plant(plant, params, dt_s, substeps)
-        else:
-            loop = CurrentLoop(bandwidth) if actuator == "voltage_loop" else None
-            plant_obj = make_plant(plant, params, dt_s, substeps, coil, loop, nominal=params)
-        if load_kwargs is not None and not isinstance(load_kwargs, dict):
-            raise ValueError(f"load_kwargs must be a dict, got {load_kwargs!r}")
-        load_obj = make_load(load, **(load_kwargs or {}))
-        down, up = load_obj.max_abs_force_n()
-        cap_down, cap_up = plant_obj.load_capacity_n()
+        self.params = p = params
+        self.dt_s = check_positive("dt_s", options.dt_s)
+        self.plant = plant = _resolve_plant(options, params)
+        self.load = load = _resolve_load(options)
+        down, up = load.max_abs_force_n()
+        cap_down, cap_up = plant.load_capacity_n()
         if down > cap_down or up > cap_up:
             raise ValueError(
-                f"load {load_obj!r} reaches {down:.0f} N down / {up:.0f} N up, but the "
-                f"{plant_obj.name} magnet holds at most {cap_down:.0f} N down / {cap_up:.0f} N "
-                f"up at {params.nominal_gap_m} m with currents in [0, {params.current_max_a}] A")
-        for flag_name, flag in (("observe_disturbance", observe_disturbance),
-                                ("observe_integral", observe_integral)):
-            if not isinstance(flag, bool):
-                raise ValueError(f"{flag_name} must be True or False, got {flag!r}")
-        lo, hi = check_range("initial_gap_offset_m", initial_gap_offset_m)
-        z0 = params.nominal_gap_m
-        if not (params.gap_min_m < z0 + lo and z0 + hi < params.gap_max_m):
+                f"load {load!r} reaches {down:.0f} N down / {up:.0f} N up, but the "
+                f"{plant.name} magnet holds at most {cap_down:.0f} N down / {cap_up:.0f} N "
+                f"up at {p.nominal_gap_m} m with currents in [0, {p.current_max_a}] A")
+        observe_disturbance = check_bool("observe_disturbance", options.observe_disturbance)
+        observe_integral = check_bool("observe_integral", options.observe_integral)
+        lo, hi = check_range("initial_gap_offset_m", options.initial_gap_offset_m)
+        if not (p.gap_min_m < p.nominal_gap_m + lo and p.nominal_gap_m + hi < p.gap_max_m):
             raise ValueError("initial_gap_offset_m must keep the gap inside the mechanical limits")
-        reward_gap_scale_m = check_positive("reward_gap_scale_m", reward_gap_scale_m)
-        w = reward_effort_weight
-        if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0 <= w <= 1:
-            raise ValueError(f"reward_effort_weight must be in [0, 1], got {reward_effort_weight!r}")
-        spec = ControlSpec(
-            dt_s=dt_s, model=plant_obj.model,
-            operating_current_a=plant_obj.operating_current_a,
-            action_scale_a=params.action_scale_a, current_max_a=params.current_max_a,
-            reference_gap_m=z0, gap_band_m=params.gap_band_m,
-            gap_min_m=params.gap_min_m, gap_max_m=params.gap_max_m,
+        self.initial_gap_range_m = (lo, hi)
+        self.reward_gap_scale_m = check_positive("reward_gap_scale_m", options.reward_gap_scale_m)
+        w = options.reward_effort_weight
+        if not is_number(w) or not 0 <= w <= 1:
+            raise ValueError(f"reward_effort_weight must be in [0, 1], got {w!r}")
+        self.reward_effort_weight = float(w)
+        self.actuator = options.actuator
+        self.sensor_options = None if options.sensor is None \
+            else SensorOptions.from_dict(options.sensor)
+        mismatch = option_object("mismatch", Mismatch, options.mismatch)
+        self.mismatch = None if mismatch is None or mismatch.is_identity else mismatch
+        self.track = option_object("track", TrackIrregularity, options.track)
+        self.control_spec = ControlSpec(
+            dt_s=self.dt_s, model=plant.model, operating_current_a=plant.operating_current_a,
+            action_scale_a=p.action_scale_a, current_max_a=p.current_max_a,
+            reference_gap_m=p.nominal_gap_m, gap_band_m=p.gap_band_m,
+            gap_min_m=p.gap_min_m, gap_max_m=p.gap_max_m,
             observation=ObservationLayout.build(observe_disturbance, observe_integral))
-        return cls(params, dt_s, plant_obj, load_obj, observe_disturbance, observe_integral,
-                   (lo, hi), reward_gap_scale_m, float(reward_effort_weight), spec,
-                   actuator, sensor_obj, mismatch_obj, track_obj)
+        layout = self.control_spec.observation
+        self._scaling = tuple((1.0 / s, float(b)) for s, b in zip(layout.scales, layout.bounds))
+        self._observe = (observe_disturbance, observe_integral)
+        self.n_force_samples = plant.n_force_samples
+        # the stages, chosen once
+        self._coil = coil = isinstance(plant, CoilPlant)
+        self.integrator0_v = float(plant.initial_integrator_v(plant.operating_current_a)) \
+            if coil else 0.0
+        self.voltage0_v = plant.operating_voltage_v if coil else 0.0
+        self.actuate = self._voltage_command if options.actuator == "voltage" \
+            else self._current_command
+        self.felt_forces: Callable[[State, Sequence, Sequence | None], Sequence] = \
+            self._felt_forces if self.mismatch is not None or self.track is not None \
+            else _unchanged
+        self.sensor: Sensor | None = None if self.sensor_options is None \
+            else self.sensor_options.gap_sensor()
+        self._alpha = 0.0 if self.sensor_options is None \
+            else self.sensor_options.smoothing(self.dt_s)
+        self.sense = self._sense if self.sensor is not None else _truth
+        self.info_keys = INFO_KEYS + (("coil_voltage_v",) if coil else ()) \
+            + (("measured_gap_m",) if self.sensor is not None else ()) \
+            + (("track_offset_m",) if self.track is not None else ())
+
+    @property
+    def realistic(self) -> bool:
+        """True if a realism option (actuator, sensor, mismatch, track) is on."""
+        return (self.actuator != "current" or self.sensor is not None
+                or self.mismatch is not None or self.track is not None)
 
     # -- spaces ------------------------------------------------------------------------------
     def observation_space(self) -> spaces.Box:
+        """The single env's observation space (float32, finite bounds)."""
         bounds = self.control_spec.observation.bounds
         return spaces.Box(-bounds, bounds, dtype=np.float32)
 
-    def action_space(self) -> spaces.Box:
+    @staticmethod
+    def action_space() -> spaces.Box:
+        """The single env's action space: the normalized command in [-1, 1]."""
         return spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
 
-    # -- reset -------------------------------------------------------------------------------
-    def draw_initial_gap_m(self, rng: np.random.Generator) -> float:
-        """The episode's initial gap, from one uniform draw of ``rng`` (none if it is fixed)."""
+    # -- episodes ----------------------------------------------------------------------------
+    def draw_episode(self, rng: np.random.Generator) -> EpisodeDraw:
+        """One reset's draws from ``rng`` in the fixed order of ``EpisodeDraw``."""
         lo, hi = self.initial_gap_range_m
-        return self.initial_gap_m(rng.random()) if hi > lo else self.params.nominal_gap_m + lo
+        u = rng.random() if hi > lo else None
+        load_params = self.load.draw(rng)
+        factors = None if self.mismatch is None else self.mismatch.draw(rng)
+        profile = None if self.track is None else self.track.draw(rng)
+        return EpisodeDraw(u, load_params, factors, profile)
 
-    def initial_gap_m(self, uniform):
-        """z0 plus the offset at quantile ``uniform`` in [0, 1) of ``initial_gap_offset_m``:
-        ``lo + (hi - lo) u`` is what ``rng.uniform(lo, hi)`` computes from ``u = rng.random()``.
-        Floats or arrays (the batched env draws its sub-envs' ``u`` ahead, in blocks)."""
+    def initial_gap_m(self, uniform: Any) -> Any:
+        """z0 plus the offset at quantile ``uniform`` in [0, 1) of ``initial_gap_offset_m``
+        (``lo + (hi - lo) u`` is what ``rng.uniform(lo, hi)`` computes from ``u = rng.random()``);
+        None: the fixed offset. Floats or arrays."""
         lo, hi = self.initial_gap_range_m
+        if uniform is None:
+            return self.params.nominal_gap_m + lo
         return self.params.nominal_gap_m + (lo + (hi - lo) * uniform)
 
     def initial_state(self, gap_m: float, options: dict | None) -> tuple[float, float]:
         """(gap_m, velocity_m_s) at reset: the drawn gap at rest unless ``options`` set them."""
         if not options:
             return gap_m, 0.0
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; allowed: {list(RESET_OPTIONS)}")
+        check_keys("reset option", options, list(RESET_OPTIONS))
         p = self.params
         gap = float(options.get("gap_m", gap_m))
         if not p.gap_min_m < gap < p.gap_max_m:
@@ -275,174 +259,193 @@ class EnvSetup:
             raise ValueError("options['velocity_m_s'] must be finite")
         return gap, vel
 
-    def finite_state(self, gap_m, velocity_m_s):
+    def episode_plant(self, factors: dict[str, Any] | None, plants: list | None = None) -> Plant:
+        """The plant of an episode: the nominal one, or the mismatched magnet of ``factors``.
+
+        Floats for one env. For the batched env, ``factors`` holds (N,) arrays and ``plants``
+        the per-env linear plants (a linear plant's coefficients come from its own matrix
+        exponential, so they are stacked; the other plants read ``BatchParams``)."""
+        if factors is None:
+            return self.plant
+        if plants is not None:
+            return LinearPlant.stacked(plants)
+        if self.batched:
+            return with_params(self.plant, BatchParams.build(self.params, factors))
+        return with_params(self.plant, apply(self.params, factors))
+
+    def rest_state(self, n: int | None = None) -> State:
+        """Every env at rest at z0 under the operating current (before the first reset)."""
+        def full(value: float) -> Any:
+            return value if n is None else np.full(n, value)
+
+        state = State(gap_m=full(self.params.nominal_gap_m), velocity_m_s=full(0.0),
+                      current_a=full(self.control_spec.operating_current_a),
+                      integrator_v=full(self.integrator0_v), voltage_v=full(self.voltage0_v),
+                      reading_m=full(self.params.nominal_gap_m), observed_rate_m_s=full(0.0),
+                      disturbance_n=full(0.0), integral_m_s=full(0.0),
+                      steps=0 if n is None else np.zeros(n, dtype=np.int64),
+                      track_offset_m=full(0.0), plant=self.plant, load_share=None)
+        if self.sensor is not None:
+            self.sensor.reset(state.reading_m if n is None else state.reading_m.copy())
+        return state
+
+    def start(self, s: State, idx: Any, gap_m: Any, velocity_m_s: Any, disturbance_n: Any,
+              track_offset_m: Any = 0.0) -> None:
+        """Begin new episodes in ``s``: all of it (``idx`` None) or the batched envs ``idx``,
+        at (gap, velocity) with the operating current, the sensor reading that gap."""
+        put = self.ops.put
+        s.gap_m = put(s.gap_m, idx, gap_m)
+        s.velocity_m_s = put(s.velocity_m_s, idx, velocity_m_s)
+        s.current_a = put(s.current_a, idx, self.control_spec.operating_current_a)
+        s.integrator_v = put(s.integrator_v, idx, self.integrator0_v)
+        s.voltage_v = put(s.voltage_v, idx, self.voltage0_v)
+        s.reading_m = put(s.reading_m, idx, gap_m)
+        s.observed_rate_m_s = put(s.observed_rate_m_s, idx, velocity_m_s)
+        s.disturbance_n = put(s.disturbance_n, idx, disturbance_n)
+        s.integral_m_s = put(s.integral_m_s, idx, 0.0)
+        s.steps = put(s.steps, idx, 0)
+        s.track_offset_m = put(s.track_offset_m, idx, track_offset_m)
+        if self.sensor is not None:
+            if idx is None:
+                self.sensor.reset(gap_m if not self.batched else np.array(gap_m, dtype=float))
+            else:
+                self.sensor.reset_at(idx, gap_m)
+
+    def rest(self, s: State, idx: np.ndarray) -> None:
+        """Put the batched envs ``idx`` at rest at z0 under the operating current (the batched
+        env steps a sub-env that restarts from there; that step's result is discarded)."""
+        put = self.ops.put
+        s.gap_m = put(s.gap_m, idx, self.params.nominal_gap_m)
+        s.velocity_m_s = put(s.velocity_m_s, idx, 0.0)
+        if self._coil:
+            s.current_a = put(s.current_a, idx, self.control_spec.operating_current_a)
+            s.integrator_v = put(s.integrator_v, idx, self.integrator0_v)
+
+    # -- the step ----------------------------------------------------------------------------
+    def step(self, s: State, action: Any, forces_n: Sequence, track: tuple | None,
+             noise: Any) -> tuple[Any, Any, Any, Any]:
+        """Advance ``s`` in place by one control period.
+
+        ``forces_n``: the nominal load at the period's sample times; ``track``: (the guideway's
+        acceleration at those times, its offset at the period's end), or None on a flat
+        guideway; ``noise``: the sensor's standard-normal draw (None without sensor noise).
+        Returns (reward, touchdown, levitation_lost, current_saturated).
+        """
+        command, applied = self.actuate(action)
+        felt = self.felt_forces(s, forces_n, None if track is None else track[0])
+        z0 = self.params.nominal_gap_m
+        gap, vel, current, integrator, voltage = s.plant.step(
+            s.gap_m, s.velocity_m_s, s.current_a, s.integrator_v, applied, felt)
+        if not self.ops.finite(gap + vel):  # guard: never leak NaN or inf
+            gap, vel = self.finite_state(gap, vel)
+        reading, rate = self.sense(s, gap, vel, noise)
+        e = gap - z0
+        s.integral_m_s = s.integral_m_s + 0.5 * ((s.reading_m - z0) + (reading - z0)) * self.dt_s
+        s.gap_m, s.velocity_m_s, s.current_a = gap, vel, current
+        if self._coil:
+            s.integrator_v, s.voltage_v = integrator, voltage
+        s.reading_m, s.observed_rate_m_s = reading, rate
+        s.disturbance_n = forces_n[-1]
+        s.steps = s.steps + 1
+        if track is not None:
+            s.track_offset_m = track[1]
+        p = self.params
+        return self.reward(e, current), gap <= p.gap_min_m, gap >= p.gap_max_m, command != applied
+
+    def _current_command(self, action: Any) -> tuple[Any, Any]:
+        """(commanded, applied) coil current [A]: the action clipped to [-1, 1], the command
+        i_op + 40 A a clipped to [current_min_a, current_max_a]."""
+        spec, clip = self.control_spec, self.ops.clip
+        command = spec.operating_current_a + clip(action, -1.0, 1.0) * spec.action_scale_a
+        return command, clip(command, spec.current_min_a, spec.current_max_a)
+
+    def _voltage_command(self, action: Any) -> tuple[Any, Any]:
+        """(commanded, applied) coil voltage [V]: ``u = R i_op + a V_max`` (a = 0 holds the
+        operating current, a = +-1 reaches the chopper limit), clipped to [-V_max, V_max]."""
+        plant = self.plant
+        assert isinstance(plant, CoilPlant)
+        vmax, clip = plant.coil.voltage_max_v, self.ops.clip
+        command = plant.operating_voltage_v + clip(action, -1.0, 1.0) * vmax
+        return command, clip(command, -vmax, vmax)
+
+    def _felt_forces(self, s: State, forces_n: Sequence, track_accel: Sequence | None) -> Sequence:
+        """The load the episode's magnet feels: ``load_share f_d`` (mismatch), in the gap's
+        frame on a track (``track.gap_frame_force_n``)."""
+        if s.load_share is not None:
+            forces_n = [s.load_share * f for f in forces_n]
+        if track_accel is not None:
+            forces_n = gap_frame_force_n(forces_n, track_accel, s.plant.params.mass_kg)
+        return forces_n
+
+    def _sense(self, s: State, gap_m: Any, rate_m_s: Any, noise: Any) -> tuple[Any, Any]:
+        """(gap reading, observed gap rate): the sensor's reading and the low-passed
+        difference rate of successive readings (``sensors.difference_rate_m_s``)."""
+        assert self.sensor is not None
+        reading = self.sensor.read(gap_m, noise)
+        return reading, difference_rate_m_s(s.observed_rate_m_s, s.reading_m, reading,
+                                            self.dt_s, self._alpha)
+
+    def finite_state(self, gap_m: Any, velocity_m_s: Any) -> tuple[Any, Any]:
         """The state with any non-finite entry (a diverged integration) replaced by rest at the
         limit it crossed: the loss-of-levitation gap if the gap ran off above z0, else the
-        touch-down gap. Floats or arrays in, arrays out (only called when something diverged)."""
+        touch-down gap."""
         p = self.params
         ok = np.isfinite(gap_m) & np.isfinite(velocity_m_s)
         limit = np.where(np.greater(gap_m, p.nominal_gap_m), p.gap_max_m, p.gap_min_m)
-        return np.where(ok, gap_m, limit), np.where(ok, velocity_m_s, 0.0)
+        gap, vel = np.where(ok, gap_m, limit), np.where(ok, velocity_m_s, 0.0)
+        return (gap, vel) if self.batched else (float(gap), float(vel))
 
-    # -- step rules: arrays with np.minimum/np.maximum passed in; one Python float with none
-    # passed (then conditional expressions, the single env's fast path; same numbers) -------
-    def coil_current_a(self, action, minimum: MinMax | None = None,
-                       maximum: MinMax | None = None):
-        """(commanded, applied) coil current [A] for a normalized action: the action is clipped
-        to [-1, 1], the command i_op + 40 A a to [current_min_a, current_max_a]."""
-        spec = self.control_spec
-        lo, hi = spec.current_min_a, spec.current_max_a
-        if minimum is None:  # one Python float: conditional expressions, no calls
-            a = -1.0 if action < -1.0 else (1.0 if action > 1.0 else action)
-            command = spec.operating_current_a + a * spec.action_scale_a
-            return command, (lo if command < lo else (hi if command > hi else command))
-        a = minimum(maximum(action, -1.0), 1.0)
-        command = spec.operating_current_a + a * spec.action_scale_a
-        return command, minimum(maximum(command, lo), hi)
-
-    def reward(self, gap_error_m, current_a, minimum: MinMax | None = None):
+    def reward(self, gap_error_m: Any, current_a: Any) -> Any:
         """1 - (1 - w) min(|e| / gap_scale, 1) - w min(((i - i_op) / 40 A)^2, 1), in [0, 1]."""
-        spec = self.control_spec
+        spec, cap = self.control_spec, self.ops.cap
         w = self.reward_effort_weight
-        gap_term = abs(gap_error_m) / self.reward_gap_scale_m
         effort = (current_a - spec.operating_current_a) / spec.action_scale_a
-        effort = effort * effort
-        if minimum is None:  # Python floats
-            gap_term = gap_term if gap_term < 1.0 else 1.0
-            effort = effort if effort < 1.0 else 1.0
-        else:
-            gap_term, effort = minimum(gap_term, 1.0), minimum(effort, 1.0)
+        gap_term = cap(abs(gap_error_m) / self.reward_gap_scale_m, 1.0)
+        effort = cap(effort * effort, 1.0)
         # Written as a weighted sum of two terms in [0, 1], so rounding never leaves [0, 1].
         return (1.0 - w) * (1.0 - gap_term) + w * (1.0 - effort)
 
-    def observation_values(self, gap_m, velocity_m_s, disturbance_n, integral_m_s,
-                           minimum: MinMax | None = None, maximum: MinMax | None = None) -> list:
-        """The observation entries in layout order: SI value / scale, clipped to the bound."""
-        values = [gap_m - self.params.nominal_gap_m, velocity_m_s]
-        if self.observe_disturbance:
-            values.append(disturbance_n)
-        if self.observe_integral:
-            values.append(integral_m_s)
-        if minimum is None:  # Python floats
-            out = []
-            for v, inv, b in zip(values, self._inv_scales, self._bounds):
-                x = v * inv
-                out.append(-b if x < -b else (b if x > b else x))
-            return out
-        return [minimum(maximum(v * inv, -b), b)
-                for v, inv, b in zip(values, self._inv_scales, self._bounds)]
+    # -- what a state shows ------------------------------------------------------------------
+    def observation(self, s: State) -> list:
+        """The observation entries in layout order: the sensor's gap error and rate (the truth
+        without a sensor), then the optional load and integral; SI value / scale, clipped."""
+        values = [s.reading_m - self.params.nominal_gap_m, s.observed_rate_m_s]
+        if self._observe[0]:
+            values.append(s.disturbance_n)
+        if self._observe[1]:
+            values.append(s.integral_m_s)
+        clip = self.ops.clip
+        return [clip(v * inv, -b, b) for v, (inv, b) in zip(values, self._scaling)]
 
-    def info(self, gap_m, velocity_m_s, current_a, disturbance_n, steps, touchdown, lost,
-             saturated) -> dict[str, Any]:
-        """The physical truth: ``INFO_KEYS`` in that order."""
+    def info(self, s: State, touchdown: Any, lost: Any, saturated: Any) -> dict[str, Any]:
+        """The physical truth: ``info_keys`` in that order."""
         p = self.params
-        return {
-            "gap_m": gap_m,
-            "velocity_m_s": velocity_m_s,
-            "acceleration_m_s2": self.plant.acceleration_m_s2(gap_m, current_a, disturbance_n),
-            "current_a": current_a,
-            "disturbance_n": disturbance_n,
-            "time_s": steps * self.dt_s,
-            "gap_constraint_violated": abs(gap_m - p.nominal_gap_m) > p.gap_band_m,
+        felt = s.disturbance_n if s.load_share is None else s.load_share * s.disturbance_n
+        info = {
+            "gap_m": s.gap_m,
+            "velocity_m_s": s.velocity_m_s,
+            "acceleration_m_s2": s.plant.acceleration_m_s2(s.gap_m, s.current_a, felt),
+            "current_a": s.current_a,
+            "disturbance_n": s.disturbance_n,
+            "time_s": s.steps * self.dt_s,
+            "gap_constraint_violated": abs(s.gap_m - p.nominal_gap_m) > p.gap_band_m,
             "current_saturated": saturated,
             "touchdown": touchdown,
             "levitation_lost": lost,
         }
-
-
-    # -- realism options (shared by both envs; floats or (N,) arrays) ------------------------
-    def draw_realism(self, rng: np.random.Generator
-                     ) -> tuple[dict[str, float] | None, TrackProfile | None]:
-        """An episode's mismatch factors and track profile, drawn from ``rng`` after the
-        initial gap and the load (in this order; fixed values draw nothing)."""
-        factors = None if self.mismatch is None else self.mismatch.draw(rng)
-        profile = None if self.track is None else self.track.draw(rng)
-        return factors, profile
-
-    def episode_plant(self, factors: dict[str, float] | None) -> Plant:
-        """The plant of an episode: the nominal one, or the mismatched magnet of ``factors``
-        (scalar factors; the batched env stacks these, or passes ``BatchParams``)."""
-        if factors is None:
-            return self.plant
-        return dataclasses.replace(self.plant, params=apply(self.params, factors))
-
-    def make_sensor(self) -> Sensor | None:
-        return None if self.sensor is None else self.sensor.gap_sensor()
-
-    def actuator_command(self, action, minimum: MinMax | None = None,
-                         maximum: MinMax | None = None):
-        """(commanded, applied) actuator input for a normalized action.
-
-        ``"current"`` and ``"voltage_loop"``: the current command of ``coil_current_a`` [A]
-        (through the inner loop for the latter). ``"voltage"``: the coil voltage
-        ``u = R i_op + a V_max`` [V] (a in [-1, 1], so a = 0 holds the operating current and
-        a = +-1 reaches the chopper limit), clipped to [-V_max, V_max].
-        """
-        if self.actuator != "voltage":
-            return self.coil_current_a(action, minimum, maximum)
-        vmax = self.plant.coil.voltage_max_v
-        if minimum is None:  # one Python float
-            a = -1.0 if action < -1.0 else (1.0 if action > 1.0 else action)
-            command = self.plant.operating_voltage_v + a * vmax
-            return command, (-vmax if command < -vmax else (vmax if command > vmax else command))
-        a = minimum(maximum(action, -1.0), 1.0)
-        command = self.plant.operating_voltage_v + a * vmax
-        return command, minimum(maximum(command, -vmax), vmax)
-
-    def advance(self, plant: Plant, position_m, velocity_m_s, current_a, integrator_v, applied,
-                forces_n, track_m, track_rate_m_s, load_share):
-        """One control period under the options: (position_m, velocity_m_s, current_a,
-        integrator_v, voltage_v). The position is the magnet's below the guideway's design line
-        (the gap itself on a flat guideway, ``track_m`` None); the plant feels
-        ``load_share * f_d`` (None: f_d). Without a coil the current is ``applied`` and the
-        voltage None."""
-        if load_share is not None:
-            forces_n = [load_share * f for f in forces_n]
-        if isinstance(plant, CoilPlant):
-            return plant.step(position_m, velocity_m_s, current_a, integrator_v, applied,
-                              forces_n, track_m, track_rate_m_s)
-        if track_m is None:
-            y, v = plant.step(position_m, velocity_m_s, applied, forces_n)
-        elif isinstance(plant, LinearPlant):
-            y, v = plant.step(position_m, velocity_m_s, applied,
-                              linear_equivalent_force_n(forces_n, track_m, plant.model.kz_n_m))
-        else:
-            y, v = nonlinear_track_step(position_m, velocity_m_s, applied, forces_n, track_m,
-                                        self.dt_s, plant.params)
-        return y, v, applied, integrator_v, None
-
-    def gap_and_rate(self, position_m, velocity_m_s, track_m, track_rate_m_s):
-        """(gap, gap rate) at the end of the period: position and velocity relative to the
-        guideway (its last sample), with a diverged state replaced as ``finite_state`` does."""
-        if track_m is None:
-            gap, rate = position_m, velocity_m_s
-        else:
-            gap, rate = position_m - track_m[-1], velocity_m_s - track_rate_m_s[-1]
-        if not math.isfinite(np.add.reduce(np.atleast_1d(gap + rate))):
-            gap, rate = self.finite_state(gap, rate)
-            if np.ndim(gap) == 0:
-                gap, rate = float(gap), float(rate)
-        return gap, rate
-
-    def sense(self, sensor: Sensor | None, gap_m, gap_rate_m_s, previous_reading_m,
-              previous_rate_m_s, standard_normal):
-        """(gap reading, observed gap rate): the truth without a sensor; else the sensor's
-        reading (noise from ``standard_normal``) and the low-passed difference rate."""
-        if sensor is None:
-            return gap_m, gap_rate_m_s
-        reading = sensor.read(gap_m, standard_normal)
-        return reading, difference_rate_m_s(previous_rate_m_s, previous_reading_m, reading,
-                                            self.dt_s, self.sensor.smoothing(self.dt_s))
-
-    def realism_info(self, info: dict[str, Any], acceleration_m_s2, voltage_v, reading_m,
-                     track_m) -> dict:
-        """A step's info under the options: the episode plant's acceleration (under the load it
-        feels) replaces the nominal one, and the options' keys (``info_keys``) are added."""
-        info["acceleration_m_s2"] = acceleration_m_s2
-        if self.actuator != "current":
-            info["coil_voltage_v"] = voltage_v
-        if self.sensor is not None:
-            info["measured_gap_m"] = reading_m
-        if self.track is not None:
-            info["track_offset_m"] = track_m
+        if len(self.info_keys) > len(INFO_KEYS):
+            if self.actuator != "current":
+                info["coil_voltage_v"] = s.voltage_v
+            if self.sensor is not None:
+                info["measured_gap_m"] = s.reading_m
+            if self.track is not None:
+                info["track_offset_m"] = s.track_offset_m
         return info
+
+
+def _unchanged(s: State, forces_n: Sequence, track_accel: Sequence | None) -> Sequence:
+    return forces_n
+
+
+def _truth(s: State, gap_m: Any, rate_m_s: Any, noise: Any) -> tuple[Any, Any]:
+    return gap_m, rate_m_s

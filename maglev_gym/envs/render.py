@@ -38,3 +38,9 @@ def draw_magnet(gap_m: float, reference_gap_m: float, gap_max_m: float, band_m: 
     elif load_px < 0:
         img[max(0, top - 2 + load_px):top - 2, mid - 4:mid + 4] = _OK
     return img
+
+
+def check_render_mode(render_mode: str | None, allowed: list[str]) -> None:
+    """ValueError unless ``render_mode`` is None or one of ``allowed``."""
+    if render_mode is not None and render_mode not in allowed:
+        raise ValueError(f"render_mode must be None or one of {allowed}, got {render_mode!r}")

@@ -51,7 +51,7 @@ class MaglevSB3VecEnv(VecEnv):
 
     @staticmethod
     def _info_key_names() -> list[str]:
-        from maglev_gym.envs.core import INFO_KEYS
+        from maglev_gym.envs.options import INFO_KEYS
         return list(INFO_KEYS)
 
     def _env_infos(self, info: dict[str, np.ndarray]) -> list[dict[str, Any]]:

@@ -1,4 +1,5 @@
-"""The single-magnet EMS suspension environment ``MaglevEMS-v0``."""
+"""The single-magnet EMS suspension environment ``MaglevEMS-v0``: a thin shell around
+``envs.core`` that owns the random generator, the episode draws and the load samples."""
 
 from __future__ import annotations
 
@@ -8,17 +9,17 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from maglev_gym.dynamics.loads import Load
-from maglev_gym.dynamics.params import MagnetParams
 from maglev_gym.dynamics.track import TrackProfile
-from maglev_gym.envs.core import CONTROL_PERIOD_S, EnvSetup, check_render_mode, load_sample_times_s
-from maglev_gym.envs.render import draw_magnet
+from maglev_gym.envs.core import Core, State
+from maglev_gym.envs.options import EnvOptions
+from maglev_gym.envs.render import check_render_mode, draw_magnet
+from maglev_gym.envs.samples import load_sample_times_s
 
 _CHUNK_STEPS_MIN = 64
 _CHUNK_STEPS_MAX = 1024
 
 
-def _action_value(action) -> float:
+def action_value(action: Any) -> float:
     """The one entry of a (1,) action as a float; ValueError for another shape or non-finite."""
     if len(action) != 1:
         raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
@@ -80,11 +81,13 @@ class MaglevEMSEnv(gym.Env):
     (gap >= 20 mm, ``gap_max_m``). Truncated by the registered time limit: 10 000 steps (10 s).
 
     ## Arguments
-    ``gym.make("MaglevEMS-v0", plant="nonlinear", load="steady", load_kwargs=None,
+    ``gym.make("MaglevEMS-v0", render_mode=None, **options)`` with the options of
+    ``maglev_gym.envs.options.EnvOptions`` (listed there once, for this env, the batched env
+    and the scenarios): ``plant="nonlinear", load="steady", load_kwargs=None,
     observe_disturbance=False, observe_integral=False, params=None, dt_s=0.001, substeps=2,
     initial_gap_offset_m=0.0005, reward_gap_scale_m=0.002, reward_effort_weight=0.1,
-    render_mode=None, actuator="current", current_loop_bandwidth_hz=200.0, voltage_max_v=440.0,
-    sensor=None, mismatch=None, track=None)``
+    actuator="current", current_loop_bandwidth_hz=200.0, voltage_max_v=440.0, sensor=None,
+    mismatch=None, track=None``.
 
     * ``load``: ``"steady"`` (0 -> 8 kN over 0-5 s, then held), ``"harmonic"`` (3 kN at 1 Hz),
       ``"step"`` (4 kN at 1 s), ``"mixed"`` (a ramp-and-hold plus a harmonic, all ranged: for
@@ -113,84 +116,41 @@ class MaglevEMSEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
-    def __init__(
-        self,
-        plant: str = "nonlinear",
-        load: str | Load = "steady",
-        load_kwargs: dict[str, Any] | None = None,
-        observe_disturbance: bool = False,
-        observe_integral: bool = False,
-        params: MagnetParams | dict | None = None,
-        dt_s: float = CONTROL_PERIOD_S,
-        substeps: int = 2,
-        initial_gap_offset_m: float | tuple[float, float] = 0.0005,
-        reward_gap_scale_m: float = 0.002,
-        reward_effort_weight: float = 0.1,
-        render_mode: str | None = None,
-        actuator: str = "current",
-        current_loop_bandwidth_hz: float = 200.0,
-        voltage_max_v: float = 440.0,
-        sensor: dict[str, Any] | None = None,
-        mismatch: dict[str, Any] | None = None,
-        track: dict[str, Any] | None = None,
-    ) -> None:
-        self.setup = setup = EnvSetup.build(
-            plant=plant, load=load, load_kwargs=load_kwargs,
-            observe_disturbance=observe_disturbance, observe_integral=observe_integral,
-            params=params, dt_s=dt_s, substeps=substeps,
-            initial_gap_offset_m=initial_gap_offset_m, reward_gap_scale_m=reward_gap_scale_m,
-            reward_effort_weight=reward_effort_weight, actuator=actuator,
-            current_loop_bandwidth_hz=current_loop_bandwidth_hz, voltage_max_v=voltage_max_v,
-            sensor=sensor, mismatch=mismatch, track=track)
+    def __init__(self, render_mode: str | None = None, **options: Any) -> None:
+        self.options = EnvOptions.from_kwargs(options)
+        self.core = core = Core(self.options, batched=False)
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.render_mode = render_mode
-        self.params = setup.params
-        self.dt_s = setup.dt_s
-        self.plant = setup.plant
-        self.load = setup.load
-        self.initial_gap_range_m = setup.initial_gap_range_m
-        self.reward_gap_scale_m = setup.reward_gap_scale_m
-        self.reward_effort_weight = setup.reward_effort_weight
-        self.control_spec = setup.control_spec
-        self.observation_space = setup.observation_space()
-        self.action_space = setup.action_space()
-
-        self._n_forces = self.plant.n_force_samples
+        self.params = core.params
+        self.dt_s = core.dt_s
+        self.load = core.load
+        self.control_spec = core.control_spec
+        self.observation_space = core.observation_space()
+        self.action_space = core.action_space()
+        self.state: State = core.rest_state()
+        self._started = False
+        self._n_forces = core.n_force_samples
         self._load_params: dict[str, float] = {}
         self._forces: list[float] = []
         self._first_chunk_key: tuple | None = None  # reset cache: the first chunk of the last
         self._first_chunk: list[float] = []          # episode, reused when the load draw repeats
         self._chunk_start = 0
         self._chunk_steps = 0
-        self._gap_m = self.params.nominal_gap_m
-        self._velocity_m_s = 0.0
-        self._current_a = self.plant.operating_current_a
-        self._disturbance_n = 0.0
-        self._integral_m_s = 0.0
-        self._steps = 0
-        # realism options (used only when setup.realistic)
-        self._realistic = setup.realistic
-        self._sensor = setup.make_sensor()
         self._profile: TrackProfile | None = None
-        self._track: list[float] = []
-        self._track_rate: list[float] = []
-        self._load_share: float | None = None
-        self._position_m = self._gap_m
-        self._magnet_velocity_m_s = 0.0
-        self._integrator_v = 0.0
-        self._reading_m = self._gap_m
-        self._observed_rate_m_s = 0.0
-        self._voltage_v = 0.0
-        if self._realistic:  # the option-aware step replaces the default one (kept branch-free)
-            self.step = self._step_options
+        self._track_accel: list[float] = []
+        self._track_offset: list[float] = []
+        self._noisy = core.sensor is not None and core.sensor.noisy
 
-    # -- loads -------------------------------------------------------------------------------
-    def _fill_forces(self, first_step: int) -> None:
-        """Sample the load at every time the integrator needs for the next chunk of periods.
+    @property
+    def plant(self):
+        """The plant of the current episode (the nominal one unless ``mismatch`` is on)."""
+        return self.state.plant
 
-        Chunks grow from _CHUNK_STEPS_MIN to _CHUNK_STEPS_MAX periods, so a reset stays cheap
-        and long episodes rarely refill.
-        """
+    # -- samples -----------------------------------------------------------------------------
+    def _fill(self, first_step: int) -> None:
+        """Sample the load (and the guideway) at every time the integrator needs for the next
+        chunk of periods; chunks grow from _CHUNK_STEPS_MIN to _CHUNK_STEPS_MAX periods, so a
+        reset stays cheap and long episodes rarely refill."""
         n_steps = min(_CHUNK_STEPS_MAX, max(_CHUNK_STEPS_MIN, first_step))
         t = None
         key = (first_step, tuple(self._load_params.items()))
@@ -205,151 +165,56 @@ class MaglevEMSEnv(gym.Env):
         if self._profile is not None:
             if t is None:
                 t = load_sample_times_s(first_step, n_steps, self._n_forces, self.dt_s)
-            self._track = np.asarray(self._profile.offset_m(t), dtype=float).tolist()
-            self._track_rate = np.asarray(self._profile.rate_m_s(t), dtype=float).tolist()
+            self._track_accel = np.asarray(self._profile.acceleration_m_s2(t), float).tolist()
+            self._track_offset = np.asarray(self._profile.offset_m(t), float).tolist()
         self._chunk_start = first_step
         self._chunk_steps = n_steps
 
-    def _forces_for_step(self, k: int) -> list[float]:
+    def _samples(self, k: int) -> tuple[list[float], tuple | None]:
+        """The load samples of period k and the guideway's (acceleration samples, end offset)."""
         local = k - self._chunk_start
         if local >= self._chunk_steps:
-            self._fill_forces(k)
+            self._fill(k)
             local = 0
         per = self._n_forces - 1
-        return self._forces[local * per: local * per + self._n_forces]
-
-    def _track_for_step(self, k: int) -> tuple[list[float] | None, list[float] | None]:
-        """The guideway samples of period k (call after ``_forces_for_step(k)``)."""
+        j = local * per
+        forces = self._forces[j: j + self._n_forces]
         if self._profile is None:
-            return None, None
-        per = self._n_forces - 1
-        j = (k - self._chunk_start) * per
-        return self._track[j: j + self._n_forces], self._track_rate[j: j + self._n_forces]
+            return forces, None
+        return forces, (self._track_accel[j: j + self._n_forces], self._track_offset[j + per])
 
     # -- API ---------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        setup = self.setup
-        gap = setup.draw_initial_gap_m(self.np_random)
-        self._gap_m, self._velocity_m_s = setup.initial_state(gap, options)
-        self._load_params = self.load.draw(self.np_random)
-        if self._realistic:
-            return self._reset_options()
-        self._fill_forces(0)
-        self._current_a = self.plant.operating_current_a
-        self._disturbance_n = self._forces[0]
-        self._integral_m_s = 0.0
-        self._steps = 0
-        return self._observation(), self._info(False, False, False)
+        core = self.core
+        draw = core.draw_episode(self.np_random)
+        gap, vel = core.initial_state(core.initial_gap_m(draw.gap_uniform), options)
+        self._load_params, self._profile = draw.load_params, draw.profile
+        s = self.state
+        s.plant = core.episode_plant(draw.factors)
+        s.load_share = None if draw.factors is None else draw.factors["load_share"]
+        self._fill(0)
+        core.start(s, None, gap, vel, self._forces[0],
+                   0.0 if self._profile is None else self._track_offset[0])
+        self._started = True
+        return np.array(core.observation(s), dtype=np.float32), core.info(s, False, False, False)
 
     def step(self, action):
-        a = _action_value(action)
-        setup = self.setup
-        command, current = setup.coil_current_a(a)
-        k = self._steps
-        forces = self._forces_for_step(k)
-        z0 = self.params.nominal_gap_m
-        e_prev = self._gap_m - z0
-        gap, vel = self.plant.step(self._gap_m, self._velocity_m_s, current, forces)
-        if not (math.isfinite(gap) and math.isfinite(vel)):  # guard: never leak NaN or inf
-            gap, vel = (float(x) for x in setup.finite_state(gap, vel))
-        self._gap_m, self._velocity_m_s = gap, vel
-        self._current_a = current
-        self._disturbance_n = forces[-1]
-        self._steps = k + 1
-        e = gap - z0
-        self._integral_m_s += 0.5 * (e_prev + e) * self.dt_s
-        touchdown = gap <= self.params.gap_min_m
-        lost = gap >= self.params.gap_max_m
-        reward = setup.reward(e, current)
-        info = self._info(touchdown, lost, command != current)
-        return self._observation(), reward, touchdown or lost, False, info
-
-    # -- the option-aware reset and step (actuator, sensor, mismatch, track) -------------------
-    def _reset_options(self):
-        setup = self.setup
-        factors, self._profile = setup.draw_realism(self.np_random)
-        self.plant = setup.episode_plant(factors)
-        self._load_share = None if factors is None else factors["load_share"]
-        self._fill_forces(0)
-        w, wd = self._track_for_step(0)
-        self._position_m = self._gap_m + (0.0 if w is None else w[0])
-        self._magnet_velocity_m_s = self._velocity_m_s + (0.0 if wd is None else wd[0])
-        i_op = self.control_spec.operating_current_a
-        self._current_a = i_op
-        self._integrator_v = float(self.plant.initial_integrator_v(i_op)) \
-            if setup.actuator != "current" else 0.0
-        self._voltage_v = self.plant.operating_voltage_v if setup.actuator != "current" else 0.0
-        self._reading_m = self._gap_m if self._sensor is None else self._sensor.reset(self._gap_m)
-        self._observed_rate_m_s = self._velocity_m_s
-        self._disturbance_n = self._forces[0]
-        self._integral_m_s = 0.0
-        self._steps = 0
-        return self._observation_options(), self._info_options(False, False, False)
-
-    def _step_options(self, action):
-        a = _action_value(action)
-        setup = self.setup
-        command, applied = setup.actuator_command(a)
-        k = self._steps
-        forces = self._forces_for_step(k)
-        w, wd = self._track_for_step(k)
-        z0 = self.params.nominal_gap_m
-        e_prev = self._reading_m - z0
-        y, vy, i, ui, u = setup.advance(self.plant, self._position_m, self._magnet_velocity_m_s,
-                                        self._current_a, self._integrator_v, applied, forces,
-                                        w, wd, self._load_share)
-        gap, rate = setup.gap_and_rate(y, vy, w, wd)
-        if not math.isfinite(i):
-            i = 0.0
-        sensor = self._sensor
-        noise = float(self.np_random.standard_normal()) if sensor is not None and sensor.noisy \
-            else None
-        reading, observed_rate = setup.sense(sensor, gap, rate, self._reading_m,
-                                             self._observed_rate_m_s, noise)
-        self._position_m = gap + (0.0 if w is None else w[-1])
-        self._magnet_velocity_m_s = rate + (0.0 if wd is None else wd[-1])
-        self._gap_m, self._velocity_m_s = gap, rate
-        self._current_a, self._integrator_v = i, ui
-        self._voltage_v = u if u is not None else 0.0
-        self._reading_m, self._observed_rate_m_s = reading, observed_rate
-        self._disturbance_n = forces[-1]
-        self._steps = k + 1
-        self._integral_m_s += 0.5 * (e_prev + reading - z0) * self.dt_s
-        touchdown = gap <= self.params.gap_min_m
-        lost = gap >= self.params.gap_max_m
-        reward = setup.reward(gap - z0, i)
-        info = self._info_options(touchdown, lost, command != applied)
-        return self._observation_options(), reward, touchdown or lost, False, info
-
-    def _info_options(self, touchdown: bool, lost: bool, saturated: bool) -> dict[str, Any]:
-        felt = self._disturbance_n if self._load_share is None \
-            else self._load_share * self._disturbance_n
-        info = self.setup.info(self._gap_m, self._velocity_m_s, self._current_a,
-                               self._disturbance_n, self._steps, touchdown, lost, saturated)
-        w = None if self._profile is None else self._position_m - self._gap_m
-        return self.setup.realism_info(
-            info, self.plant.acceleration_m_s2(self._gap_m, self._current_a, felt),
-            self._voltage_v, self._reading_m, w)
-
-    def _observation_options(self) -> np.ndarray:
-        """The observation reads the sensor (its reading and the observed rate)."""
-        return np.array(self.setup.observation_values(
-            self._reading_m, self._observed_rate_m_s, self._disturbance_n, self._integral_m_s),
-            dtype=np.float32)
-
-    def _observation(self) -> np.ndarray:
-        return np.array(self.setup.observation_values(
-            self._gap_m, self._velocity_m_s, self._disturbance_n, self._integral_m_s),
-            dtype=np.float32)
-
-    def _info(self, touchdown: bool, lost: bool, saturated: bool) -> dict[str, Any]:
-        return self.setup.info(self._gap_m, self._velocity_m_s, self._current_a,
-                               self._disturbance_n, self._steps, touchdown, lost, saturated)
+        a = action_value(action)
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        s = self.state
+        forces, track = self._samples(s.steps)
+        noise = float(self.np_random.standard_normal()) if self._noisy else None
+        core = self.core
+        reward, touchdown, lost, saturated = core.step(s, a, forces, track, noise)
+        return (np.array(core.observation(s), dtype=np.float32), reward, touchdown or lost, False,
+                core.info(s, touchdown, lost, saturated))
 
     def render(self):
+        """An RGB frame of the magnet and the gap with ``render_mode="rgb_array"``, else None."""
         if self.render_mode != "rgb_array":
             return None
         p = self.params
-        return draw_magnet(self._gap_m, p.nominal_gap_m, p.gap_max_m, p.gap_band_m,
-                           self._disturbance_n)
+        return draw_magnet(self.state.gap_m, p.nominal_gap_m, p.gap_max_m, p.gap_band_m,
+                           self.state.disturbance_n)

@@ -1,0 +1,82 @@
+"""The number and option validators every layer uses: one of each kind, each raising a
+``ValueError`` that names the value and what is allowed."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+def is_number(value: Any) -> bool:
+    """True for an int or float that is not a bool."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def check_positive(name: str, value: Any) -> float:
+    """``value`` as a float, or a ValueError unless it is a finite number > 0."""
+    if not is_number(value) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def check_nonnegative(name: str, value: Any) -> float:
+    """``value`` as a float, or a ValueError unless it is a finite number >= 0."""
+    if not is_number(value) or not math.isfinite(value) or value < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+def check_int(name: str, value: Any, minimum: int) -> int:
+    """``value`` as an int, or a ValueError unless it is an integer >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def check_bool(name: str, value: Any) -> bool:
+    """``value``, or a ValueError unless it is True or False."""
+    if not isinstance(value, bool):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return value
+
+
+def check_range(name: str, value: Any) -> tuple[float, float]:
+    """A half-width ``w`` (-> (-w, w)) or an explicit ``(low, high)``, both finite."""
+    if isinstance(value, (list, tuple)):
+        if len(value) != 2 or not all(is_number(v) for v in value):
+            raise ValueError(f"{name} must be a number or (low, high), got {value!r}")
+        lo, hi = (float(v) for v in value)
+    elif is_number(value):
+        if value < 0:
+            raise ValueError(f"{name} half-width must be >= 0, got {value!r}")
+        lo, hi = -float(value), float(value)
+    else:
+        raise ValueError(f"{name} must be a number or (low, high), got {value!r}")
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+        raise ValueError(f"{name} needs finite low <= high, got {value!r}")
+    return lo, hi
+
+
+def check_keys(name: str, value: Any, allowed: list[str]) -> dict:
+    """``value`` if it is a dict whose keys are all in ``allowed``, else a ValueError."""
+    if not isinstance(value, dict):
+        raise ValueError(f"{name} must be None or a dict with keys from {allowed}, got {value!r}")
+    unknown = sorted(set(value) - set(allowed), key=str)
+    if unknown:
+        raise ValueError(f"unknown {name} key(s) {unknown}; allowed: {allowed}")
+    return value
+
+
+def option_object(name: str, cls: type[T], value: Any) -> T | None:
+    """A dataclass option given as an instance, None, or a dict of its fields (unknown keys, and
+    the dataclass's own ValueError or TypeError, raise a ValueError naming ``name``)."""
+    if value is None or isinstance(value, cls):
+        return value
+    check_keys(name, value, [f.name for f in dataclasses.fields(cls)])  # type: ignore[arg-type]
+    try:
+        return cls(**value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: {exc}") from None

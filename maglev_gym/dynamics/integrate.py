@@ -1,0 +1,129 @@
+"""The integrators every model uses: classical RK4 over sampled inputs, and the exact
+zero-order-hold step of a linear system.
+
+Sampling convention (shared by plants, coil and loads): over one control period of length T
+split into n RK4 steps, an input such as the load force is given at the 2 n + 1 times
+``t + j T / (2 n)``, j = 0..2n, so step s reads its start, middle and end at 2 s, 2 s + 1, 2 s + 2.
+
+``rk4`` is the scheme for any state tuple. ``rk4_levitation`` is the same scheme written out for
+the levitated magnet ``z'' = a(t) - c / z^2`` (Eq. 1 with Eq. 4 at a held current), the hot path
+of the nonlinear plant; it performs the very operations ``rk4`` performs on that system, so the
+two agree to the last bit (tested). Both take Python floats or numpy arrays of one shape.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.linalg import expm
+
+Array = Any  # a Python float or a numpy array; the functions here take either
+Derivative = Callable[[tuple, Any], tuple]
+
+
+def rk4(deriv: Derivative, state: tuple, samples: Sequence, dt_s: float,
+        project: Callable[[tuple], tuple] | None = None) -> tuple:
+    """Advance ``state`` over ``dt_s`` by ``(len(samples) - 1) // 2`` RK4 steps.
+
+    ``deriv(state, sample)`` returns the time derivative of each state entry; ``samples`` are
+    the inputs at the step's start, middle and end (module docstring). ``project`` (optional)
+    maps the state after each step back onto its admissible set (e.g. a current >= 0).
+    """
+    n = (len(samples) - 1) // 2
+    h = dt_s / n
+    hh, h6 = 0.5 * h, h / 6.0
+    for s in range(n):
+        s0, sm, s1 = samples[2 * s], samples[2 * s + 1], samples[2 * s + 2]
+        k1 = deriv(state, s0)
+        k2 = deriv(tuple(x + hh * k for x, k in zip(state, k1)), sm)
+        k3 = deriv(tuple(x + hh * k for x, k in zip(state, k2)), sm)
+        k4 = deriv(tuple(x + h * k for x, k in zip(state, k3)), s1)
+        state = tuple(x + h6 * (a + 2.0 * (b + c) + d)
+                      for x, a, b, c, d in zip(state, k1, k2, k3, k4))
+        if project is not None:
+            state = project(state)
+    return state
+
+
+def rk4_levitation(gap_m: Array, velocity_m_s: Array, c_m3_s2: Array, accel_samples: Sequence,
+                   dt_s: float) -> tuple[Array, Array]:
+    """``rk4`` on ``z'' = a(t) - c / z^2`` with state (z, z') and the samples ``a(t)``.
+
+    ``c = k i^2 / m`` is fixed over the period (the current is held); ``accel_samples`` hold
+    ``g + f(t) / m`` at the sample times.
+    """
+    n = (len(accel_samples) - 1) // 2
+    h = dt_s / n
+    hh, h6 = 0.5 * h, h / 6.0
+    z, v = gap_m, velocity_m_s
+    for s in range(n):
+        a0, am, a1 = accel_samples[2 * s], accel_samples[2 * s + 1], accel_samples[2 * s + 2]
+        k1 = a0 - c_m3_s2 / (z * z)
+        z2 = z + hh * v
+        v2 = v + hh * k1
+        k2 = am - c_m3_s2 / (z2 * z2)
+        z3 = z + hh * v2
+        v3 = v + hh * k2
+        k3 = am - c_m3_s2 / (z3 * z3)
+        z4 = z + h * v3
+        v4 = v + h * k3
+        k4 = a1 - c_m3_s2 / (z4 * z4)
+        z = z + h6 * (v + 2.0 * (v2 + v3) + v4)
+        v = v + h6 * (k1 + 2.0 * (k2 + k3) + k4)
+    return z, v
+
+
+@dataclass(frozen=True)
+class ZOHStep:
+    """One control period of ``x' = A x + B u + G f``, x = (x0, x1), u held, f sampled.
+
+    Exact zero-order-hold discretization for ``u``; the convolution integral
+    ``int_0^T e^{A (T - s)} G f(t + s) ds`` by Simpson's rule on f at t, t + T/2, t + T (exact
+    for inputs quadratic within a period, error O(T^5) otherwise). Coefficients are plain floats,
+    or (N,) arrays for N systems stacked (``stacked``).
+    """
+
+    ad: tuple[Any, Any, Any, Any]
+    bd: tuple[Any, Any]
+    g0: tuple[Any, Any]
+    gm: tuple[Any, Any]
+    g1: tuple[Any, Any]
+
+    @classmethod
+    def exact(cls, a: np.ndarray, b: np.ndarray, g: np.ndarray, dt_s: float) -> ZOHStep:
+        """The step of the continuous system (A (2, 2), B (2, 1), G (2, 1)) over ``dt_s``."""
+        aug = np.zeros((3, 3))
+        aug[:2, :2] = a * dt_s
+        aug[:2, 2:] = b * dt_s
+        e = expm(aug)
+        ad, bd = e[:2, :2], e[:2, 2]
+        half = expm(a * dt_s / 2.0)
+        w0 = dt_s / 6.0 * (ad @ g)[:, 0]
+        wm = 4.0 * dt_s / 6.0 * (half @ g)[:, 0]
+        w1 = dt_s / 6.0 * g[:, 0]
+
+        def floats(x: np.ndarray) -> tuple:  # plain floats keep the scalar hot path fast
+            return tuple(float(v) for v in x.ravel())
+
+        return cls(floats(ad), floats(bd), floats(w0), floats(wm), floats(w1))  # type: ignore[arg-type]
+
+    @classmethod
+    def stacked(cls, steps: Sequence[ZOHStep]) -> ZOHStep:
+        """N steps as one with (N,) array coefficients; column j computes what step j does."""
+        def column(name: str) -> tuple:
+            return tuple(np.array(x) for x in zip(*(getattr(s, name) for s in steps)))
+
+        return cls(*(column(n) for n in ("ad", "bd", "g0", "gm", "g1")))
+
+    def __call__(self, x0: Array, x1: Array, u: Array, f0: Array, fm: Array,
+                 f1: Array) -> tuple[Array, Array]:
+        """(x0, x1) after one period under the held input ``u`` and the samples f0, fm, f1."""
+        a, b = self.ad, self.bd
+        y0 = (a[0] * x0 + a[1] * x1 + b[0] * u
+              + self.g0[0] * f0 + self.gm[0] * fm + self.g1[0] * f1)
+        y1 = (a[2] * x0 + a[3] * x1 + b[1] * u
+              + self.g0[1] * f0 + self.gm[1] * fm + self.g1[1] * f1)
+        return y0, y1

@@ -1,0 +1,76 @@
+"""The constructor options of ``MaglevEMS-v0``, listed once for the single env, the batched env
+and the scenarios (``EnvOptions``), and the env's fixed constants."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+from maglev_gym.dynamics.loads import Load
+from maglev_gym.dynamics.mismatch import Mismatch
+from maglev_gym.dynamics.params import MagnetParams
+from maglev_gym.dynamics.sensors import SensorOptions
+from maglev_gym.dynamics.track import TrackIrregularity
+
+CONTROL_PERIOD_S = 0.001
+"""The paper's control period T (Table 2)."""
+
+MAX_EPISODE_STEPS = 10_000
+"""The registered time limit of ``MaglevEMS-v0`` (10 s at 1 kHz)."""
+
+RESET_OPTIONS = ("gap_m", "velocity_m_s")
+"""Keys ``reset(options=...)`` accepts besides the batched env's ``reset_mask``."""
+
+INFO_KEYS = ("gap_m", "velocity_m_s", "acceleration_m_s2", "current_a", "disturbance_n", "time_s",
+             "gap_constraint_violated", "current_saturated", "touchdown", "levitation_lost")
+"""The keys of ``info`` on every reset and step (arrays of shape (N,) in the batched env)."""
+
+ACTUATORS = ("current", "voltage", "voltage_loop")
+"""``actuator=``: the action commands the coil current (the paper's assumption), the coil
+voltage, or the current through an inner current loop of finite bandwidth."""
+
+Range = float | tuple[float, float]
+
+
+@dataclass(frozen=True)
+class EnvOptions:
+    """The options of ``gym.make("MaglevEMS-v0", ...)`` and ``gym.make_vec`` (see
+    ``MaglevEMSEnv`` for what each does). Values are kept as given; ``envs.core.Core.build``
+    validates them (a ``ValueError`` naming the option and what is allowed)."""
+
+    plant: str = "nonlinear"
+    load: str | Load = "steady"
+    load_kwargs: dict[str, Range] | None = None
+    observe_disturbance: bool = False
+    observe_integral: bool = False
+    params: MagnetParams | dict[str, float] | None = None
+    dt_s: float = CONTROL_PERIOD_S
+    substeps: int = 2
+    initial_gap_offset_m: Range = 0.0005
+    reward_gap_scale_m: float = 0.002
+    reward_effort_weight: float = 0.1
+    actuator: str = "current"
+    current_loop_bandwidth_hz: float = 200.0
+    voltage_max_v: float = 440.0
+    sensor: SensorOptions | dict[str, int | float] | None = None
+    mismatch: Mismatch | dict[str, Range] | None = None
+    track: TrackIrregularity | dict[str, str | int | float] | None = None
+
+    @classmethod
+    def names(cls) -> list[str]:
+        """Every option's name, in the documented order."""
+        return [f.name for f in fields(cls)]
+
+    @classmethod
+    def from_kwargs(cls, kwargs: dict[str, Any]) -> EnvOptions:
+        """Options from keyword arguments; an unknown name raises ``ValueError`` listing them."""
+        unknown = sorted(set(kwargs) - set(cls.names()))
+        if unknown:
+            raise ValueError(f"unknown MaglevEMS-v0 option(s) {unknown}; allowed: {cls.names()}")
+        return cls(**kwargs)
+
+    def changed(self) -> dict[str, Any]:
+        """The options that differ from their defaults (what a scenario passes to ``gym.make``)."""
+        default = EnvOptions()
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if getattr(self, f.name) != getattr(default, f.name)}
