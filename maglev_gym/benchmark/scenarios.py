@@ -10,17 +10,24 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
 
 from maglev_gym.benchmark.metrics import SETTLING_BAND_M
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.paths import config_dir
+from maglev_gym.envs.options import EnvOptions
 
 
 def scenario_dir() -> Path:
     return config_dir() / "scenarios"
+
+
+SCENARIO_DEFAULTS: dict[str, Any] = {"initial_gap_offset_m": 0.0}
+"""Where a scenario's default differs from the env's: scenarios start at the equilibrium gap
+(as the paper's do) unless they say otherwise. (``load_kwargs`` and ``params`` default to an
+empty mapping.)"""
 
 
 @dataclass(frozen=True)
@@ -29,55 +36,38 @@ class Scenario:
 
     Attributes:
         name: the scenario's name (the YAML file's stem).
+        options: the env's options (``maglev_gym.envs.options.EnvOptions``: plant, load,
+            load_kwargs, realism options, ...); a ``(low, high)`` pair draws the value per seed.
+            In a scenario file they sit at the top level beside the fields below; an empty
+            mapping (``sensor: {}``) leaves that option off.
         description: one line for tables.
-        plant, load, load_kwargs, observe_disturbance, observe_integral, params, substeps,
-            initial_gap_offset_m: passed to the env (see ``MaglevEMSEnv``); a ``(low, high)``
-            pair draws the value per seed.
-        actuator, current_loop_bandwidth_hz, sensor, mismatch, track: the realism options of
-            the env (see ``MaglevEMSEnv``); an empty mapping leaves that option off. ``mismatch``
-            factors given as ``[low, high]`` are drawn per seed.
         steps: episode length in control periods (10 000 = 10 s at 1 kHz).
         settling_band_m: band of the settling-time metric.
+
+    The options are also readable as attributes (``scenario.plant``).
     """
 
     name: str
+    options: EnvOptions = field(default_factory=lambda: EnvOptions(**SCENARIO_DEFAULTS))
     description: str = ""
-    plant: Literal["linear", "nonlinear"] = "nonlinear"
-    load: str = "steady"
-    load_kwargs: dict[str, float | tuple[float, float]] = field(default_factory=dict)
-    observe_disturbance: bool = False
-    observe_integral: bool = False
-    initial_gap_offset_m: float | tuple[float, float] = 0.0
-    params: dict[str, float] = field(default_factory=dict)
-    substeps: int = 2
-    actuator: Literal["current", "voltage", "voltage_loop"] = "current"
-    current_loop_bandwidth_hz: float = 200.0
-    sensor: dict[str, int | float] = field(default_factory=dict)
-    mismatch: dict[str, float | tuple[float, float]] = field(default_factory=dict)
-    track: dict[str, str | int | float] = field(default_factory=dict)
     steps: int = 10_000
     settling_band_m: float = SETTLING_BAND_M
 
     def __post_init__(self) -> None:
         if self.steps < 1:
             raise ValueError(f"field 'steps' must be >= 1, got {self.steps}")
-        if self.settling_band_m <= 0:
+        if not self.settling_band_m > 0:
             raise ValueError(f"field 'settling_band_m' must be > 0, got {self.settling_band_m}")
 
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__") or name == "options":
+            raise AttributeError(name)
+        return getattr(self.options, name)
+
     def env_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of ``gym.make("MaglevEMS-v0", ...)`` (the realism options only
-        where the scenario sets them, so that a default scenario builds the default env)."""
-        kwargs = {"plant": self.plant, "load": self.load, "load_kwargs": dict(self.load_kwargs),
-                  "observe_disturbance": self.observe_disturbance,
-                  "observe_integral": self.observe_integral, "params": dict(self.params),
-                  "substeps": self.substeps, "initial_gap_offset_m": self.initial_gap_offset_m}
-        if self.actuator != "current":
-            kwargs["actuator"] = self.actuator
-            kwargs["current_loop_bandwidth_hz"] = self.current_loop_bandwidth_hz
-        for name in ("sensor", "mismatch", "track"):
-            if getattr(self, name):
-                kwargs[name] = dict(getattr(self, name))
-        return kwargs
+        """Keyword arguments of ``gym.make("MaglevEMS-v0", ...)``: the options that differ
+        from the env's defaults (so that a default scenario builds the default env)."""
+        return self.options.changed()
 
     def make_env(self) -> gym.Env:
         """A fresh env of this scenario, truncated after ``steps`` periods."""
@@ -86,22 +76,31 @@ class Scenario:
         return gym.make("MaglevEMS-v0", max_episode_steps=self.steps, **self.env_kwargs())
 
     def with_steps(self, steps: int) -> Scenario:
+        """The same scenario with another episode length."""
         return dataclasses.replace(self, steps=steps)
 
     @property
     def randomized(self) -> bool:
         """True if some env value is drawn per seed (otherwise every seed gives the same episode
         for a deterministic agent, and confidence intervals have zero width)."""
-        offset = self.initial_gap_offset_m  # a number is a half-width: +-offset
+        o = self.options
+        offset = o.initial_gap_offset_m  # a number is a half-width: +-offset
         if (offset[0] != offset[1]) if isinstance(offset, tuple) else offset != 0:
             return True
-        if self.sensor.get("gap_noise_std_m", 0) or self.track:
+        if (o.sensor or {}).get("gap_noise_std_m", 0) or o.track:  # type: ignore[union-attr]
             return True  # sensor noise and the guideway profile are drawn per seed
         return any(isinstance(v, tuple) and v[0] != v[1]
-                   for v in (*self.load_kwargs.values(), *self.mismatch.values()))
+                   for v in (*(o.load_kwargs or {}).values(), *(o.mismatch or {}).values()))
 
     def as_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The scenario as one flat mapping (a scenario file's fields plus ``name``)."""
+        return {"name": self.name, "description": self.description,
+                **dataclasses.asdict(self.options), "steps": self.steps,
+                "settling_band_m": self.settling_band_m}
+
+
+_SCENARIO_KEYS = ("description", "steps", "settling_band_m")
+_OPTIONAL_MAPPINGS = ("sensor", "mismatch", "track")
 
 
 def available_scenarios() -> list[str]:
@@ -114,12 +113,30 @@ def scenario_from_mapping(data: dict[str, Any], name: str, source: str) -> Scena
         raise ConfigError(f"{source}: expected a mapping, got {data!r}")
     if "name" in data:
         raise ConfigError(f"{source}: field 'name' is not allowed (the file name is the name)")
-    scenario = from_dict(Scenario, {**data, "name": name}, source)
+    allowed = [*_SCENARIO_KEYS, *EnvOptions.names()]
+    unknown = sorted(set(data) - set(allowed), key=str)
+    if unknown:
+        raise ConfigError(f"{source}: unknown field(s) {unknown}; allowed: {sorted(allowed)}")
+    values = {**SCENARIO_DEFAULTS, "load_kwargs": {}, "params": {},
+              **{k: v for k, v in data.items() if k not in _SCENARIO_KEYS}}
+    options = from_dict(EnvOptions, values, source)
+    options = dataclasses.replace(options, **{  # an empty mapping leaves that option off
+        k: None for k in _OPTIONAL_MAPPINGS if getattr(options, k) == {}})
+    fields = from_dict(_ScenarioFields, {k: v for k, v in data.items() if k in _SCENARIO_KEYS},
+                       source)
     try:
+        scenario = Scenario(name, options, **dataclasses.asdict(fields))
         scenario.make_env().close()  # the env validates loads, ranges and params
     except ValueError as exc:
         raise ConfigError(f"{source}: {exc}") from None
     return scenario
+
+
+@dataclass(frozen=True)
+class _ScenarioFields:
+    description: str = ""
+    steps: int = 10_000
+    settling_band_m: float = SETTLING_BAND_M
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

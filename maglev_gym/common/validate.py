@@ -60,13 +60,26 @@ def check_range(name: str, value: Any) -> tuple[float, float]:
     return lo, hi
 
 
-def check_keys(name: str, value: Any, allowed: list[str]) -> dict:
-    """``value`` if it is a dict whose keys are all in ``allowed``, else a ValueError."""
-    if not isinstance(value, dict):
-        raise ValueError(f"{name} must be None or a dict with keys from {allowed}, got {value!r}")
+def check_number_or_range(name: str, value: Any) -> tuple[float, float]:
+    """(low, high) of a finite number (low = high) or a finite ``(low, high)`` with low <= high."""
+    if isinstance(value, (list, tuple)):
+        if len(value) != 2 or not all(is_number(v) for v in value):
+            raise ValueError(f"{name} range must be (low, high), got {value!r}")
+        lo, hi = float(value[0]), float(value[1])
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+            raise ValueError(f"{name} range needs finite low <= high, got {value!r}")
+        return lo, hi
+    if not is_number(value) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a number or (low, high), both finite, got {value!r}")
+    return float(value), float(value)
+
+
+def check_keys(what: str, value: Any, allowed: list[str], where: str = "") -> dict:
+    """``value`` (a dict) if its keys are all in ``allowed``, else a ValueError
+    ``unknown <what>(s) [...]<where>; allowed: [...]``."""
     unknown = sorted(set(value) - set(allowed), key=str)
     if unknown:
-        raise ValueError(f"unknown {name} key(s) {unknown}; allowed: {allowed}")
+        raise ValueError(f"unknown {what}(s) {unknown}{where}; allowed: {allowed}")
     return value
 
 
@@ -75,7 +88,10 @@ def option_object(name: str, cls: type[T], value: Any) -> T | None:
     the dataclass's own ValueError or TypeError, raise a ValueError naming ``name``)."""
     if value is None or isinstance(value, cls):
         return value
-    check_keys(name, value, [f.name for f in dataclasses.fields(cls)])  # type: ignore[arg-type]
+    allowed = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
+    if not isinstance(value, dict):
+        raise ValueError(f"{name} must be None or a dict with keys from {allowed}, got {value!r}")
+    check_keys(f"{name} key", value, allowed)
     try:
         return cls(**value)
     except (TypeError, ValueError) as exc:

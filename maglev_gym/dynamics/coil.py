@@ -41,8 +41,9 @@ from typing import Any
 
 import numpy as np
 
-from maglev_gym.dynamics.magnet import LinearModel, nonlinear_acceleration_m_s2
+from maglev_gym.common.validate import check_int, check_positive
 from maglev_gym.dynamics.integrate import rk4
+from maglev_gym.dynamics.magnet import LinearModel, nonlinear_acceleration_m_s2
 from maglev_gym.dynamics.params import MU0_H_M, MagnetParams
 
 Array = np.ndarray | float
@@ -63,13 +64,6 @@ def current_rate_a_s(gap_m: Array, gap_rate_m_s: Array, current_a: Array, voltag
             + current_a * gap_rate_m_s / gap_m)
 
 
-def _check_positive(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
-
-
 @dataclass(frozen=True)
 class CoilParams:
     """Electrical coil data (assumptions, see the module docstring).
@@ -84,7 +78,7 @@ class CoilParams:
     voltage_max_v: float = 440.0
 
     def __post_init__(self) -> None:
-        _check_positive("CoilParams.voltage_max_v", self.voltage_max_v)
+        check_positive("CoilParams.voltage_max_v", self.voltage_max_v)
 
     @staticmethod
     def time_constant_s(params: MagnetParams, gap_m: float | None = None) -> float:
@@ -105,7 +99,7 @@ class CurrentLoop:
     bandwidth_hz: float = 200.0
 
     def __post_init__(self) -> None:
-        _check_positive("CurrentLoop.bandwidth_hz", self.bandwidth_hz)
+        check_positive("CurrentLoop.bandwidth_hz", self.bandwidth_hz)
 
     def gains(self, params: MagnetParams) -> tuple[float, float]:
         """(kp [V/A], ki [V/(A s)]) for the coil of ``params`` (the nominal one: the loop is
@@ -232,13 +226,11 @@ class CoilPlant:
     resolved_electrical_substeps: int = field(init=False)
 
     def __post_init__(self) -> None:
-        _check_positive("dt_s", self.dt_s)
+        check_positive("dt_s", self.dt_s)
         for name in ("substeps", "electrical_substeps"):
             value = getattr(self, name)
-            if value is None and name == "electrical_substeps":
-                continue
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+            if value is not None or name != "electrical_substeps":
+                check_int(name, value, 1)
         p = self.params if self.nominal is None else self.nominal
         object.__setattr__(self, "model", LinearModel.at(p, p.balance_current_a, p.nominal_gap_m))
         gains = None if self.current_loop is None else self.current_loop.gains(p)

@@ -48,19 +48,21 @@ def rk4(deriv: Derivative, state: tuple, samples: Sequence, dt_s: float,
     return state
 
 
-def rk4_levitation(gap_m: Array, velocity_m_s: Array, c_m3_s2: Array, accel_samples: Sequence,
-                   dt_s: float) -> tuple[Array, Array]:
-    """``rk4`` on ``z'' = a(t) - c / z^2`` with state (z, z') and the samples ``a(t)``.
+def rk4_levitation(gap_m: Array, velocity_m_s: Array, c_m3_s2: Array, g_m_s2: float,
+                   inv_mass_1_kg: Array, forces_n: Sequence, dt_s: float) -> tuple[Array, Array]:
+    """``rk4`` on ``z'' = g + f(t) / m - c / z^2`` with state (z, z') and the samples ``f(t)``.
 
-    ``c = k i^2 / m`` is fixed over the period (the current is held); ``accel_samples`` hold
-    ``g + f(t) / m`` at the sample times.
+    ``c = k i^2 / m`` is fixed over the period (the current is held); the sampled acceleration
+    ``a(t) = g + f(t) / m`` is formed as ``g + f * (1 / m)``.
     """
-    n = (len(accel_samples) - 1) // 2
+    n = (len(forces_n) - 1) // 2
     h = dt_s / n
     hh, h6 = 0.5 * h, h / 6.0
     z, v = gap_m, velocity_m_s
     for s in range(n):
-        a0, am, a1 = accel_samples[2 * s], accel_samples[2 * s + 1], accel_samples[2 * s + 2]
+        a0 = g_m_s2 + forces_n[2 * s] * inv_mass_1_kg
+        am = g_m_s2 + forces_n[2 * s + 1] * inv_mass_1_kg
+        a1 = g_m_s2 + forces_n[2 * s + 2] * inv_mass_1_kg
         k1 = a0 - c_m3_s2 / (z * z)
         z2 = z + hh * v
         v2 = v + hh * k1

@@ -14,18 +14,9 @@ from typing import ClassVar
 
 import numpy as np
 
+from maglev_gym.common.validate import check_keys, check_number_or_range
+
 Param = float | tuple[float, float]
-
-
-def _check_param(cls_name: str, name: str, value: object) -> None:
-    if isinstance(value, (list, tuple)):
-        if len(value) != 2 or not all(isinstance(v, (int, float)) for v in value):
-            raise ValueError(f"{cls_name}.{name} range must be (low, high), got {value!r}")
-        lo, hi = value
-        if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
-            raise ValueError(f"{cls_name}.{name} range needs finite low <= high, got {value!r}")
-    elif isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{cls_name}.{name} must be a finite number or (low, high), got {value!r}")
 
 
 def _bounds(value: Param) -> tuple[float, float]:
@@ -45,7 +36,7 @@ class Load:
         cls = type(self).__name__
         for f in fields(self):
             value = getattr(self, f.name)
-            _check_param(cls, f.name, value)
+            check_number_or_range(f"{cls}.{f.name}", value)
             if isinstance(value, list):
                 object.__setattr__(self, f.name, tuple(value))
             if f.name in self.positive and _bounds(value)[0] <= 0:
@@ -189,8 +180,5 @@ def make_load(name: str | Load, **kwargs) -> Load:
     if name not in LOADS:
         raise ValueError(f"unknown load {name!r}; allowed: {sorted(LOADS)}")
     cls = LOADS[name]
-    allowed = [f.name for f in fields(cls)]
-    unknown = sorted(set(kwargs) - set(allowed))
-    if unknown:
-        raise ValueError(f"unknown parameter(s) {unknown} for load {name!r}; allowed: {allowed}")
+    check_keys("parameter", kwargs, [f.name for f in fields(cls)], where=f" for load {name!r}")
     return cls(**kwargs)

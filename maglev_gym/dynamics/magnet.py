@@ -118,6 +118,5 @@ def nonlinear_step(
     ``c = k i^2 / m`` fixed over the period: ``integrate.rk4_levitation``.
     """
     inv_m = 1.0 / params.mass_kg
-    g = params.gravity_m_s2
     c = params.force_constant_n_m2_a2 * inv_m * (current_a * current_a)
-    return rk4_levitation(gap_m, velocity_m_s, c, [g + f * inv_m for f in forces_n], dt_s)
+    return rk4_levitation(gap_m, velocity_m_s, c, params.gravity_m_s2, inv_m, forces_n, dt_s)

@@ -23,11 +23,11 @@ physics functions read, so ``physics.nonlinear_step`` and ``coil.coil_step`` run
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, fields
 
 import numpy as np
 
+from maglev_gym.common.validate import check_keys, check_number_or_range
 from maglev_gym.dynamics.params import MU0_H_M, MagnetParams
 
 Factor = float | tuple[float, float]
@@ -36,19 +36,10 @@ FACTOR_LIMITS = (0.2, 5.0)
 """Every factor (and range end) must lie in this interval: a sanity bound, not physics."""
 
 
-def _bounds(name: str, value) -> tuple[float, float]:
+def _bounds(name: str, value: Factor) -> tuple[float, float]:
+    lo, hi = check_number_or_range(f"Mismatch.{name}", value)
     lo_ok, hi_ok = FACTOR_LIMITS
-    if isinstance(value, (list, tuple)):
-        if len(value) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                      for v in value):
-            raise ValueError(f"Mismatch.{name} range must be (low, high), got {value!r}")
-        lo, hi = float(value[0]), float(value[1])
-    elif isinstance(value, (int, float)) and not isinstance(value, bool):
-        lo = hi = float(value)
-    else:
-        raise ValueError(f"Mismatch.{name} must be a number or (low, high), got {value!r}")
-    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi \
-            or not (lo_ok <= lo and hi <= hi_ok):
+    if not (lo_ok <= lo and hi <= hi_ok):
         raise ValueError(f"Mismatch.{name} needs {lo_ok} <= low <= high <= {hi_ok}, got {value!r}")
     return lo, hi
 
@@ -73,10 +64,7 @@ class Mismatch:
     def from_dict(cls, values: dict | None) -> Mismatch:
         """Build from a config mapping, rejecting unknown names with the allowed ones."""
         values = dict(values or {})
-        allowed = [f.name for f in fields(cls)]
-        unknown = sorted(set(values) - set(allowed))
-        if unknown:
-            raise ValueError(f"unknown mismatch parameter(s) {unknown}; allowed: {allowed}")
+        check_keys("mismatch parameter", values, [f.name for f in fields(cls)])
         return cls(**values)
 
     @property

@@ -21,6 +21,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from maglev_gym.common.validate import check_keys
+
 MU0_H_M = 4.0e-7 * math.pi
 """Vacuum permeability mu0 [H/m] (Eq. 2-4)."""
 
@@ -100,8 +102,5 @@ class MagnetParams:
     def from_overrides(cls, overrides: dict | None) -> MagnetParams:
         """Build from keyword overrides, rejecting unknown names with a clear message."""
         overrides = dict(overrides or {})
-        allowed = [f.name for f in fields(cls)]
-        unknown = sorted(set(overrides) - set(allowed))
-        if unknown:
-            raise ValueError(f"unknown magnet parameter(s) {unknown}; allowed: {allowed}")
+        check_keys("magnet parameter", overrides, [f.name for f in fields(cls)])
         return cls(**overrides)

@@ -15,8 +15,9 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal, get_args
 
+from maglev_gym.common.validate import check_int
 from maglev_gym.dynamics.coil import CoilParams, CoilPlant, CurrentLoop
 from maglev_gym.dynamics.integrate import ZOHStep
 from maglev_gym.dynamics.magnet import (
@@ -27,7 +28,8 @@ from maglev_gym.dynamics.magnet import (
 )
 from maglev_gym.dynamics.params import MagnetParams
 
-PLANTS = ("linear", "nonlinear")
+PlantName = Literal["linear", "nonlinear"]
+PLANTS: tuple[str, ...] = get_args(PlantName)
 
 
 @dataclass(frozen=True)
@@ -111,9 +113,7 @@ class NonlinearPlant:
     model: LinearModel = field(init=False)
 
     def __post_init__(self) -> None:
-        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) \
-                or self.substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {self.substeps!r}")
+        check_int("substeps", self.substeps, 1)
         p = getattr(self.params, "nominal", self.params)
         object.__setattr__(self, "model",
                            LinearModel.at(p, p.balance_current_a, p.nominal_gap_m))

@@ -27,14 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from maglev_gym.common.validate import check_keys, check_nonnegative, check_positive
+
 Array = np.ndarray | float
-
-
-def _check_nonneg_number(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or value < 0:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return float(value)
 
 
 @dataclass
@@ -65,7 +60,7 @@ class Sensor:
             raise ValueError(f"delay of {n} must be a whole number of control periods >= 0 "
                              f"(an int), got {d!r}")
         self.delay_steps = int(d)
-        self.quantization_step = _check_nonneg_number(f"quantization step of {n}",
+        self.quantization_step = check_nonnegative(f"quantization step of {n}",
                                                       self.quantization_step)
         std = self.noise_std
         if isinstance(std, bool):
@@ -73,7 +68,7 @@ class Sensor:
                              f"got {std!r}")
         arr = np.asarray(std, dtype=float) if not isinstance(std, (int, float)) else None
         if arr is None:
-            self.noise_std = _check_nonneg_number(f"noise std of {n}", std)
+            self.noise_std = check_nonnegative(f"noise std of {n}", std)
             self._noisy = self.noise_std > 0
         else:
             if arr.ndim > 1 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
@@ -198,9 +193,7 @@ class SensorOptions:
             raise ValueError(f"sensor gap_noise_std_m must be one number >= 0 [m] (the same for "
                              f"every env), got {std!r}")
         gap_sensor(std, self.gap_quantization_m, self.delay_steps)  # validates, clear messages
-        f = self.rate_filter_hz
-        if isinstance(f, bool) or not isinstance(f, (int, float)) or not math.isfinite(f) or f <= 0:
-            raise ValueError(f"sensor rate_filter_hz must be a finite number > 0, got {f!r}")
+        check_positive("sensor rate_filter_hz", self.rate_filter_hz)
 
     @classmethod
     def from_dict(cls, values) -> SensorOptions:
@@ -210,9 +203,7 @@ class SensorOptions:
         if not isinstance(values, dict):
             raise ValueError(f"sensor must be None or a dict with keys {list(SENSOR_KEYS)}, "
                              f"got {values!r}")
-        unknown = sorted(set(values) - set(SENSOR_KEYS))
-        if unknown:
-            raise ValueError(f"unknown sensor key(s) {unknown}; allowed: {list(SENSOR_KEYS)}")
+        check_keys("sensor key", values, list(SENSOR_KEYS))
         return cls(**values)
 
     def smoothing(self, dt_s: float) -> float:

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from maglev_gym.common.validate import check_int, check_nonnegative, check_positive
 
 Array = np.ndarray | float
 
@@ -50,10 +51,7 @@ class TrackSpectrum:
 
     def __post_init__(self) -> None:
         for name in ("roughness_m_rad", "cutoff_rad_m", "roll_off_rad_m"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or v <= 0:
-                raise ValueError(f"TrackSpectrum.{name} must be a finite number > 0, got {v!r}")
+            check_positive(f"TrackSpectrum.{name}", getattr(self, name))
         if self.roll_off_rad_m >= self.cutoff_rad_m:
             raise ValueError("TrackSpectrum needs roll_off_rad_m < cutoff_rad_m")
 
@@ -77,13 +75,6 @@ class TrackSpectrum:
 GERMAN_LOW = TrackSpectrum(4.032e-7)
 GERMAN_HIGH = TrackSpectrum(1.080e-6)
 SPECTRA = {"german-low": GERMAN_LOW, "german-high": GERMAN_HIGH}
-
-
-def _check_positive(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -113,19 +104,13 @@ class TrackIrregularity:
             object.__setattr__(self, "spectrum", SPECTRA[self.spectrum])
         elif not isinstance(self.spectrum, TrackSpectrum):
             raise ValueError(f"spectrum must be a name or a TrackSpectrum, got {self.spectrum!r}")
-        _check_positive("speed_m_s", self.speed_m_s)
-        _check_positive("wavelength_min_m", self.wavelength_min_m)
-        _check_positive("wavelength_max_m", self.wavelength_max_m)
+        check_positive("speed_m_s", self.speed_m_s)
+        check_positive("wavelength_min_m", self.wavelength_min_m)
+        check_positive("wavelength_max_m", self.wavelength_max_m)
         if self.wavelength_min_m >= self.wavelength_max_m:
             raise ValueError("wavelength_min_m must be < wavelength_max_m")
-        if isinstance(self.amplitude_scale, bool) or not isinstance(self.amplitude_scale,
-                                                                    (int, float)) \
-                or not math.isfinite(self.amplitude_scale) or self.amplitude_scale < 0:
-            raise ValueError(f"amplitude_scale must be a finite number >= 0, "
-                             f"got {self.amplitude_scale!r}")
-        k = self.n_components
-        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
-            raise ValueError(f"n_components must be an integer >= 1, got {k!r}")
+        check_nonnegative("amplitude_scale", self.amplitude_scale)
+        check_int("n_components", self.n_components, 1)
 
     @property
     def band_rad_m(self) -> tuple[float, float]:

@@ -58,6 +58,15 @@ class FloatOps:
         return math.isfinite(x)
 
     @staticmethod
+    def clip_scaled(values: list, scaling: tuple) -> list:
+        """``[clip(v * inv, -b, b)]`` for ``(inv, b)`` in ``scaling``."""
+        out = []
+        for v, (inv, b) in zip(values, scaling):
+            x = v * inv
+            out.append(-b if x < -b else (b if x > b else x))
+        return out
+
+    @staticmethod
     def put(old: Any, idx: Any, new: Any) -> Any:
         return new
 
@@ -74,6 +83,11 @@ class ArrayOps:
     @staticmethod
     def finite(x: np.ndarray) -> bool:
         return math.isfinite(np.add.reduce(x)) or bool(np.isfinite(x).all())
+
+    @staticmethod
+    def clip_scaled(values: list, scaling: tuple) -> list:
+        """``[clip(v * inv, -b, b)]`` for ``(inv, b)`` in ``scaling``."""
+        return [np.minimum(np.maximum(v * inv, -b), b) for v, (inv, b) in zip(values, scaling)]
 
     @staticmethod
     def put(old: np.ndarray, idx: np.ndarray | None, new: Any) -> np.ndarray:
@@ -186,7 +200,13 @@ class Core:
             reference_gap_m=p.nominal_gap_m, gap_band_m=p.gap_band_m,
             gap_min_m=p.gap_min_m, gap_max_m=p.gap_max_m,
             observation=ObservationLayout.build(observe_disturbance, observe_integral))
-        layout = self.control_spec.observation
+        spec = self.control_spec
+        self._i_op, self._action_scale = spec.operating_current_a, spec.action_scale_a
+        self._current_limits = (spec.current_min_a, spec.current_max_a)
+        self._gap_limits = (p.gap_min_m, p.nominal_gap_m, p.gap_max_m)
+        self._clip, self._cap, self._finite = ops.clip, ops.cap, ops.finite
+        self._clip_scaled = ops.clip_scaled
+        layout = spec.observation
         self._scaling = tuple((1.0 / s, float(b)) for s, b in zip(layout.scales, layout.bounds))
         self._observe = (observe_disturbance, observe_integral)
         self.n_force_samples = plant.n_force_samples
@@ -208,6 +228,7 @@ class Core:
         self.info_keys = INFO_KEYS + (("coil_voltage_v",) if coil else ()) \
             + (("measured_gap_m",) if self.sensor is not None else ()) \
             + (("track_offset_m",) if self.track is not None else ())
+        self._extra_info = len(self.info_keys) > len(INFO_KEYS)
 
     @property
     def realistic(self) -> bool:
@@ -249,6 +270,9 @@ class Core:
         """(gap_m, velocity_m_s) at reset: the drawn gap at rest unless ``options`` set them."""
         if not options:
             return gap_m, 0.0
+        if not isinstance(options, dict):
+            raise ValueError(f"reset options must be None or a dict with keys from "
+                             f"{list(RESET_OPTIONS)}, got {options!r}")
         check_keys("reset option", options, list(RESET_OPTIONS))
         p = self.params
         gap = float(options.get("gap_m", gap_m))
@@ -333,13 +357,12 @@ class Core:
         """
         command, applied = self.actuate(action)
         felt = self.felt_forces(s, forces_n, None if track is None else track[0])
-        z0 = self.params.nominal_gap_m
+        z_min, z0, z_max = self._gap_limits
         gap, vel, current, integrator, voltage = s.plant.step(
             s.gap_m, s.velocity_m_s, s.current_a, s.integrator_v, applied, felt)
-        if not self.ops.finite(gap + vel):  # guard: never leak NaN or inf
+        if not self._finite(gap + vel):  # guard: never leak NaN or inf
             gap, vel = self.finite_state(gap, vel)
         reading, rate = self.sense(s, gap, vel, noise)
-        e = gap - z0
         s.integral_m_s = s.integral_m_s + 0.5 * ((s.reading_m - z0) + (reading - z0)) * self.dt_s
         s.gap_m, s.velocity_m_s, s.current_a = gap, vel, current
         if self._coil:
@@ -349,22 +372,22 @@ class Core:
         s.steps = s.steps + 1
         if track is not None:
             s.track_offset_m = track[1]
-        p = self.params
-        return self.reward(e, current), gap <= p.gap_min_m, gap >= p.gap_max_m, command != applied
+        return self.reward(gap - z0, current), gap <= z_min, gap >= z_max, command != applied
 
     def _current_command(self, action: Any) -> tuple[Any, Any]:
         """(commanded, applied) coil current [A]: the action clipped to [-1, 1], the command
         i_op + 40 A a clipped to [current_min_a, current_max_a]."""
-        spec, clip = self.control_spec, self.ops.clip
-        command = spec.operating_current_a + clip(action, -1.0, 1.0) * spec.action_scale_a
-        return command, clip(command, spec.current_min_a, spec.current_max_a)
+        clip = self._clip
+        command = self._i_op + clip(action, -1.0, 1.0) * self._action_scale
+        lo, hi = self._current_limits
+        return command, clip(command, lo, hi)
 
     def _voltage_command(self, action: Any) -> tuple[Any, Any]:
         """(commanded, applied) coil voltage [V]: ``u = R i_op + a V_max`` (a = 0 holds the
         operating current, a = +-1 reaches the chopper limit), clipped to [-V_max, V_max]."""
         plant = self.plant
         assert isinstance(plant, CoilPlant)
-        vmax, clip = plant.coil.voltage_max_v, self.ops.clip
+        vmax, clip = plant.coil.voltage_max_v, self._clip
         command = plant.operating_voltage_v + clip(action, -1.0, 1.0) * vmax
         return command, clip(command, -vmax, vmax)
 
@@ -397,9 +420,8 @@ class Core:
 
     def reward(self, gap_error_m: Any, current_a: Any) -> Any:
         """1 - (1 - w) min(|e| / gap_scale, 1) - w min(((i - i_op) / 40 A)^2, 1), in [0, 1]."""
-        spec, cap = self.control_spec, self.ops.cap
-        w = self.reward_effort_weight
-        effort = (current_a - spec.operating_current_a) / spec.action_scale_a
+        cap, w = self._cap, self.reward_effort_weight
+        effort = (current_a - self._i_op) / self._action_scale
         gap_term = cap(abs(gap_error_m) / self.reward_gap_scale_m, 1.0)
         effort = cap(effort * effort, 1.0)
         # Written as a weighted sum of two terms in [0, 1], so rounding never leaves [0, 1].
@@ -414,12 +436,11 @@ class Core:
             values.append(s.disturbance_n)
         if self._observe[1]:
             values.append(s.integral_m_s)
-        clip = self.ops.clip
-        return [clip(v * inv, -b, b) for v, (inv, b) in zip(values, self._scaling)]
+        return self._clip_scaled(values, self._scaling)
 
     def info(self, s: State, touchdown: Any, lost: Any, saturated: Any) -> dict[str, Any]:
         """The physical truth: ``info_keys`` in that order."""
-        p = self.params
+        z0, band = self.params.nominal_gap_m, self.params.gap_band_m
         felt = s.disturbance_n if s.load_share is None else s.load_share * s.disturbance_n
         info = {
             "gap_m": s.gap_m,
@@ -428,12 +449,12 @@ class Core:
             "current_a": s.current_a,
             "disturbance_n": s.disturbance_n,
             "time_s": s.steps * self.dt_s,
-            "gap_constraint_violated": abs(s.gap_m - p.nominal_gap_m) > p.gap_band_m,
+            "gap_constraint_violated": abs(s.gap_m - z0) > band,
             "current_saturated": saturated,
             "touchdown": touchdown,
             "levitation_lost": lost,
         }
-        if len(self.info_keys) > len(INFO_KEYS):
+        if self._extra_info:
             if self.actuator != "current":
                 info["coil_voltage_v"] = s.voltage_v
             if self.sensor is not None:

@@ -4,11 +4,12 @@ and the scenarios (``EnvOptions``), and the env's fixed constants."""
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, Literal, get_args
 
 from maglev_gym.dynamics.loads import Load
 from maglev_gym.dynamics.mismatch import Mismatch
 from maglev_gym.dynamics.params import MagnetParams
+from maglev_gym.dynamics.plants import PlantName
 from maglev_gym.dynamics.sensors import SensorOptions
 from maglev_gym.dynamics.track import TrackIrregularity
 
@@ -25,7 +26,8 @@ INFO_KEYS = ("gap_m", "velocity_m_s", "acceleration_m_s2", "current_a", "disturb
              "gap_constraint_violated", "current_saturated", "touchdown", "levitation_lost")
 """The keys of ``info`` on every reset and step (arrays of shape (N,) in the batched env)."""
 
-ACTUATORS = ("current", "voltage", "voltage_loop")
+Actuator = Literal["current", "voltage", "voltage_loop"]
+ACTUATORS: tuple[str, ...] = get_args(Actuator)
 """``actuator=``: the action commands the coil current (the paper's assumption), the coil
 voltage, or the current through an inner current loop of finite bandwidth."""
 
@@ -38,23 +40,23 @@ class EnvOptions:
     ``MaglevEMSEnv`` for what each does). Values are kept as given; ``envs.core.Core.build``
     validates them (a ``ValueError`` naming the option and what is allowed)."""
 
-    plant: str = "nonlinear"
+    plant: PlantName = "nonlinear"
     load: str | Load = "steady"
     load_kwargs: dict[str, Range] | None = None
     observe_disturbance: bool = False
     observe_integral: bool = False
-    params: MagnetParams | dict[str, float] | None = None
+    params: dict[str, float] | MagnetParams | None = None
     dt_s: float = CONTROL_PERIOD_S
     substeps: int = 2
     initial_gap_offset_m: Range = 0.0005
     reward_gap_scale_m: float = 0.002
     reward_effort_weight: float = 0.1
-    actuator: str = "current"
+    actuator: Actuator = "current"
     current_loop_bandwidth_hz: float = 200.0
     voltage_max_v: float = 440.0
-    sensor: SensorOptions | dict[str, int | float] | None = None
-    mismatch: Mismatch | dict[str, Range] | None = None
-    track: TrackIrregularity | dict[str, str | int | float] | None = None
+    sensor: dict[str, int | float] | SensorOptions | None = None
+    mismatch: dict[str, Range] | Mismatch | None = None
+    track: dict[str, str | int | float] | TrackIrregularity | None = None
 
     @classmethod
     def names(cls) -> list[str]:

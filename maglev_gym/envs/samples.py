@@ -95,9 +95,9 @@ Sampler = Callable[[np.ndarray, np.ndarray | None], np.ndarray]
 
 
 class SampleChunks:
-    """Per-episode samples (the load with per-episode parameters, or the guideway offset and
-    acceleration or offset under ``track``): one column per sub-env, computed for _CHUNK_STEPS periods at a time
-    and recomputed from the next period on at a reset. ``sample(t, idx)`` gives the values at
+    """Per-episode samples (the load with per-episode parameters, or the guideway's acceleration
+    or offset under ``track``): one column per sub-env, computed for _CHUNK_STEPS periods at a
+    time and recomputed from the next period on at a reset. ``sample(t, idx)`` gives the values at
     the times ``t`` (one column per sub-env of ``idx``; None: all)."""
 
     def __init__(self, sample: Sampler, n_forces: int, dt_s: float, num_envs: int) -> None:

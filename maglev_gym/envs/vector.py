@@ -17,7 +17,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from maglev_gym.dynamics.plants import LinearPlant, with_params
+from maglev_gym.dynamics.plants import LinearPlant
 from maglev_gym.dynamics.track import TrackProfile
 from maglev_gym.envs.core import Core, State
 from maglev_gym.envs.options import MAX_EPISODE_STEPS, RESET_OPTIONS, EnvOptions

@@ -1,0 +1,66 @@
+"""The one integrator module: RK4 against closed forms, its levitation fast path against the
+generic scheme (bit for bit), and the ZOH step against the matrix exponential."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from maglev_gym.dynamics.integrate import ZOHStep, rk4, rk4_levitation
+from maglev_gym.dynamics.params import MagnetParams
+
+
+def test_rk4_is_fourth_order_on_an_exponential():
+    """x' = x: one RK4 step of size h gives the Taylor polynomial of e^h to 4th order."""
+    for n in (1, 2, 4):
+        (x,) = rk4(lambda s, _: (s[0],), (1.0,), [0.0] * (2 * n + 1), 0.1)
+        h = 0.1 / n
+        assert x == pytest.approx((1 + h + h**2 / 2 + h**3 / 6 + h**4 / 24) ** n, rel=1e-15)
+    errors = [abs(rk4(lambda s, _: (s[0],), (1.0,), [0.0] * (2 * n + 1), 1.0)[0] - math.e)
+              for n in (32, 64)]
+    assert errors[0] / errors[1] == pytest.approx(16.0, rel=0.05)
+
+
+def test_rk4_uses_start_middle_and_end_samples():
+    """x' = f(t) with f sampled: RK4 is Simpson's rule, exact for quadratics."""
+    samples = [t * t for t in np.linspace(0.0, 1.0, 5)]
+    (x,) = rk4(lambda s, f: (f,), (0.0,), samples, 1.0)
+    assert x == pytest.approx(1.0 / 3.0, rel=1e-15)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_levitation_fast_path_is_the_generic_scheme_bit_for_bit(n):
+    p = MagnetParams()
+    inv_m, g = 1.0 / p.mass_kg, p.gravity_m_s2
+    c = p.force_constant_n_m2_a2 * inv_m * 22.0**2
+    forces = list(np.linspace(0.0, 800.0, 2 * n + 1))
+
+    def deriv(s, f):
+        return s[1], (g + f * inv_m) - c / (s[0] * s[0])
+
+    generic = rk4(deriv, (0.0103, 0.02), forces, 1e-3)
+    fast = rk4_levitation(0.0103, 0.02, c, g, inv_m, forces, 1e-3)
+    assert fast == generic
+    z = np.array([0.0103, 0.0097])
+    arrays = rk4_levitation(z, np.array([0.02, -0.01]), c, g, inv_m, forces, 1e-3)
+    assert arrays[0][0] == fast[0] and arrays[1][0] == fast[1]
+
+
+def test_zoh_step_is_the_matrix_exponential():
+    a = np.array([[0.0, 1.0], [1600.0, 0.0]])
+    b = np.array([[0.0], [-0.8]])
+    g = np.array([[0.0], [0.003]])
+    step = ZOHStep.exact(a, b, g, 1e-3)
+    x = np.array([1e-4, 0.01])
+    z, v = step(x[0], x[1], 2.0, 0.0, 0.0, 0.0)
+    # zero load: x(T) = e^{AT} x + int_0^T e^{As} ds B u, from the augmented exponential
+    aug = np.zeros((3, 3))
+    aug[:2, :2], aug[:2, 2:] = a * 1e-3, b * 1e-3
+    expected = expm(aug) @ np.array([x[0], x[1], 2.0])
+    assert (z, v) == pytest.approx(tuple(expected[:2]), rel=1e-12)
+    stacked = ZOHStep.stacked([step, step])
+    zs, _ = stacked(np.array([x[0], 0.0]), np.array([x[1], 0.0]), 2.0, 0.0, 0.0, 0.0)
+    assert zs[0] == z
