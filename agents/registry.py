@@ -8,25 +8,27 @@
 A class with a ``settings_type`` dataclass is built as ``Class(control_spec, settings)``, the
 settings validated by ``maglev_gym.common.config.from_dict`` (unknown keys and wrong types raise
 ``ConfigError`` naming the file and the field); overrides are validated the same way. Any other
-class is built as ``Class(env, **overrides)``.
+class is built as ``Class(env, **overrides)``, the overrides checked against its signature first.
+Every bad name, file or override raises a ``UserInputError`` (``ConfigError`` is one).
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from agents.base import INFORMATION_LEVELS, control_spec_of
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
+from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.paths import config_dir
 
 
 def agent_config_dir() -> Path:
     """``configs/agents`` (found by ``maglev_gym.common.paths.config_dir``)."""
     return config_dir() / "agents"
-
 
 
 @dataclass(frozen=True)
@@ -47,15 +49,16 @@ def load_entry_point(entry_point: str) -> type:
     """The class named by ``"package.module:Class"``."""
     module_name, sep, attr = entry_point.partition(":")
     if not sep or not module_name or not attr:
-        raise ValueError(f"entry point must look like 'package.module:Class', got {entry_point!r}")
+        raise UserInputError(f"entry point must look like 'package.module:Class', got "
+                             f"{entry_point!r}")
     try:
         obj = importlib.import_module(module_name)
     except ImportError as exc:
-        raise ValueError(f"entry point {entry_point!r}: cannot import {module_name!r} ({exc})") \
-            from None
+        raise UserInputError(f"entry point {entry_point!r}: cannot import {module_name!r} "
+                             f"({exc})") from None
     for part in attr.split("."):
         if not hasattr(obj, part):
-            raise ValueError(f"entry point {entry_point!r}: {module_name!r} has no {attr!r}")
+            raise UserInputError(f"entry point {entry_point!r}: {module_name!r} has no {attr!r}")
         obj = getattr(obj, part)
     return obj
 
@@ -63,8 +66,8 @@ def load_entry_point(entry_point: str) -> type:
 def resolve(name_or_entry_point: str) -> tuple[AgentConfig, str]:
     """(config, source) for a name, a YAML path or an entry point."""
     if not isinstance(name_or_entry_point, str):
-        raise ValueError(f"agent must be a name or an entry point string, got "
-                         f"{name_or_entry_point!r}")
+        raise UserInputError(f"agent must be a name or an entry point string, got "
+                             f"{name_or_entry_point!r}")
     spec = name_or_entry_point
     if spec.endswith((".yaml", ".yml")):
         path = Path(spec)
@@ -73,8 +76,8 @@ def resolve(name_or_entry_point: str) -> tuple[AgentConfig, str]:
     elif spec in agent_names():
         path = agent_config_dir() / f"{spec}.yaml"
     else:
-        raise ValueError(f"unknown agent {spec!r}; allowed names: {agent_names()}, a path to an "
-                         "agent YAML file, or an entry point 'package.module:Class'")
+        raise UserInputError(f"unknown agent {spec!r}; allowed names: {agent_names()}, a path to "
+                             "an agent YAML file, or an entry point 'package.module:Class'")
     return from_dict(AgentConfig, load_yaml(path), str(path)), str(path)
 
 
@@ -87,6 +90,7 @@ def make(name_or_entry_point: str, env: Any, **overrides: Any):
         if config.settings:
             raise ConfigError(f"{source}: {config.entry_point} has no settings_type, so "
                               "'settings' cannot be given")
+        _check_overrides(cls, config.entry_point, overrides)
         agent = cls(env, **overrides)
     else:
         where = source + (f" with overrides {sorted(overrides)}" if overrides else "")
@@ -94,6 +98,14 @@ def make(name_or_entry_point: str, env: Any, **overrides: Any):
         agent = cls(control_spec_of(env), settings)
     info = getattr(agent, "information", None)
     if info not in INFORMATION_LEVELS:
-        raise ValueError(f"{config.entry_point}: attribute 'information' must be one of "
-                         f"{list(INFORMATION_LEVELS)}, got {info!r}")
+        raise UserInputError(f"{config.entry_point}: attribute 'information' must be one of "
+                             f"{list(INFORMATION_LEVELS)}, got {info!r}")
     return agent
+
+
+def _check_overrides(cls: type, entry_point: str, overrides: dict[str, Any]) -> None:
+    """Overrides of a class without ``settings_type`` must fit ``cls(env, **overrides)``."""
+    try:
+        inspect.signature(cls).bind(None, **overrides)
+    except TypeError as exc:
+        raise ConfigError(f"{entry_point}: bad overrides {sorted(overrides)} ({exc})") from None

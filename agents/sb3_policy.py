@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import StateReader, control_spec_of, measured_disturbance_n
+from maglev_gym.common.errors import UserInputError
 from maglev_gym.envs.spec import OBSERVATION_FIELDS
 
 
@@ -82,8 +83,8 @@ def _policy_files(path: str | Path) -> tuple[Path, Path, Path]:
     files = (model, folder / "obs_normalization.json", folder / "training.json")
     for f in files:
         if not f.exists():
-            raise FileNotFoundError(f"SB3 policy: {f} not found (a policy folder holds policy.zip, "
-                                    "obs_normalization.json and training.json)")
+            raise UserInputError(f"SB3 policy: {f} not found (a policy folder holds policy.zip, "
+                                 "obs_normalization.json and training.json)")
     return files
 
 
@@ -95,7 +96,11 @@ class SB3Policy:
 
     def __init__(self, env: Any, settings: SB3PolicySettings) -> None:
         """``env``: a MaglevEMS env (wrapped or not) or its ``ControlSpec``."""
-        import stable_baselines3 as sb3
+        try:
+            import stable_baselines3 as sb3
+        except ImportError:
+            raise UserInputError("SB3 policies need stable-baselines3: pip install "
+                                 "'maglev-gym[rl]'") from None
 
         from maglev_gym.training.pipeline import ALGOS
 
@@ -106,7 +111,7 @@ class SB3Policy:
         self.names = tuple(self.record["observation_names"])
         unknown = sorted(set(self.names) - set(OBSERVATION_FIELDS))
         if unknown:
-            raise ValueError(f"SB3 policy {settings.path}: unknown observation fields {unknown}")
+            raise UserInputError(f"SB3 policy {settings.path}: unknown observation fields {unknown}")
         self.information = "measured" if "disturbance" in self.names else "none"
         self.model = getattr(sb3, ALGOS[self.record["algo"]]).load(str(model_path), device="cpu")
         self._layers = deterministic_actor(self.model) if settings.deterministic else None

@@ -17,6 +17,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from maglev_gym.common.errors import UserInputError
+
 INFORMATION_TIERS = ("none", "estimated", "measured")
 """What an agent knows of the disturbance: nothing, an estimate from the gap signals, or the
 measured (privileged) force."""
@@ -24,7 +26,7 @@ measured (privileged) force."""
 SB3_NAME = "sb3"
 
 
-class AgentSpecError(ValueError):
+class AgentSpecError(UserInputError):
     """An agent SPEC that cannot be resolved; reported as one line by the CLI."""
 
 

@@ -1,8 +1,9 @@
 """``maglev-bench``: evaluate, reproduce, leaderboard, bench, train.
 
-Bad input (unknown agent, scenario, seed syntax, malformed config) prints one line
-``maglev-bench <command>: error: ...`` to stderr and exits with code 2, without a traceback
-(set ``MAGLEV_BENCH_TRACEBACK=1`` to see one).
+Bad input (unknown agent, scenario, seed syntax, malformed config: a ``UserInputError``) prints
+one line ``maglev-bench <command>: error: ...`` to stderr and exits with code 2, without a
+traceback (set ``MAGLEV_BENCH_TRACEBACK=1`` to see one). Any other exception is a bug: it
+propagates with its traceback (exit code 1).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import importlib
 import os
 import sys
 
-from maglev_gym.common.config import ConfigError
+from maglev_gym.common.errors import UserInputError
 
 SUBCOMMANDS = {
     "evaluate": "maglev_gym.cli.evaluate",
@@ -21,10 +22,6 @@ SUBCOMMANDS = {
     "bench": "maglev_gym.cli.bench",
     "train": "maglev_gym.cli.train",
 }
-
-
-class UsageError(ValueError):
-    """Bad command-line input; reported as one line with exit code 2."""
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -58,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(modules[args.command].run(args) or 0)
-    except (ConfigError, UsageError, ValueError, FileNotFoundError) as exc:
+    except UserInputError as exc:
         if os.environ.get("MAGLEV_BENCH_TRACEBACK"):
             raise
         message = " ".join(str(exc).split()) or type(exc).__name__

@@ -11,10 +11,12 @@ from typing import Any, TypeVar
 
 import yaml
 
+from maglev_gym.common.errors import UserInputError
+
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
+class ConfigError(UserInputError):
     """A configuration file or mapping is malformed; the message names the source and field."""
 
 
