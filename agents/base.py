@@ -3,7 +3,9 @@
 An agent is built from the env's ``ControlSpec`` (``env.unwrapped.control_spec``) and a typed,
 frozen settings dataclass. It reads the measured state from the observation; only privileged
 agents (``information == "measured"``) also read the measured disturbance, from
-``info["disturbance_n"]``, so they work whatever the env's observation settings are.
+``info["disturbance_n"]``, so they work whatever the env's observation settings are. An agent
+may also state, as a class attribute ``paper_choices`` (a tuple of sentences), the choices it
+makes where the paper is silent; ``maglev-bench reproduce`` lists them in its report.
 """
 
 from __future__ import annotations

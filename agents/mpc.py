@@ -12,11 +12,7 @@ Per control period k (paper Fig. 2):
    reference (Eq. 15), subject to Eq. 17 on the predicted gap and on the current.
 4. Apply the first element of U_k (receding horizon).
 
-Units and weights (the paper fixes neither): outputs in millimetres, inputs in amperes (the
-current deviation u = i - i_op). Q = q I_P with q = 1 per mm^2 (Table 2: Q = I). W = w I_P with
-w = 0.005 per A^2, calibrated once: on the paper's steady scenario (linear plant) it makes the
-conventional MPC's peak gap deviation 40 % below our PID's, close to the paper's one relative
-figure used for it (-36.4 %, Section 4); MPC-fd and both harmonic figures were not used.
+Units and weights, which the paper fixes neither of (W calibrated once): ``MPC.paper_choices``.
 
 Constraints (Eq. 17): gap within reference +- ``spec.gap_band_m`` (6-14 mm) on every predicted
 output, current within [current_min_a, current_max_a]. The gap constraint is softened with one
@@ -51,7 +47,7 @@ class MPCSettings:
         horizon: prediction = control horizon P (Table 2: 20).
         correction: feedback correction coefficient delta (Table 2: 0.8; Eq. 14).
         output_weight: q of Q = q I_P per mm^2 (Table 2: Q = I).
-        control_weight: w of W = w I_P per A^2 (not in the paper; calibrated, module doc).
+        control_weight: w of W = w I_P per A^2 (not in the paper; calibrated, ``MPC.paper_choices``).
         gap_band_m: half-width of the gap constraint of Eq. 17 around the reference
             (None: the env's ``gap_band_m``, 4 mm: 6-14 mm).
         slack_weight: rho1, linear price of the gap-constraint slack per mm.
@@ -98,6 +94,14 @@ class MPC:
 
     information: ClassVar[Information] = "none"
     settings_type: ClassVar[type] = MPCSettings
+    paper_choices: ClassVar[tuple[str, ...]] = (
+        "Units and weights (the paper fixes neither): outputs in millimetres, inputs in amperes "
+        "(the current deviation u = i - i_op). Q = q I_P with q = 1 per mm^2 (Table 2: Q = I). "
+        "W = w I_P with w = 0.005 per A^2, calibrated once: on the paper's steady scenario "
+        "(linear plant) it makes the conventional MPC's peak gap deviation 40 % below our PID's, "
+        "close to the paper's one relative figure used for it (-36.4 %, Section 4); MPC-fd and "
+        "both harmonic figures were not used.",)
+    """Choices made where the paper is silent (listed in the reproduction report)."""
 
     def __init__(self, spec: ControlSpec, settings: MPCSettings | None = None) -> None:
         self.settings = s = settings or MPCSettings()

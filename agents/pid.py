@@ -3,11 +3,7 @@
 e is the gap error z - z_ref in metres, the current in amperes (gains of Fig. 3: KP = 7000 A/m,
 KI = 1000 A/(m s), KD = 800 A s/m). The derivative is the measured gap rate (no differentiation
 of a noisy signal). The output is limited to the env's current range [current_min_a,
-current_max_a].
-
-Anti-windup (the paper gives none): conditional integration (clamping). The integrator takes
-the step e dt only if the output it would give is not saturated, or if the step moves the
-output back towards the allowed range; otherwise it holds its value.
+current_max_a]. Anti-windup, which the paper does not give: ``PID.paper_choices``.
 """
 
 from __future__ import annotations
@@ -41,6 +37,11 @@ class PID:
 
     information: ClassVar[Information] = "none"
     settings_type: ClassVar[type] = PIDSettings
+    paper_choices: ClassVar[tuple[str, ...]] = (
+        "Anti-windup (the paper gives none): conditional integration (clamping). The integrator "
+        "takes the step e dt only if the output it would give is not saturated, or if the step "
+        "moves the output back towards the allowed range; otherwise it holds its value.",)
+    """Choices made where the paper is silent (listed in the reproduction report)."""
 
     def __init__(self, spec: ControlSpec, settings: PIDSettings | None = None) -> None:
         self.settings = settings or PIDSettings()

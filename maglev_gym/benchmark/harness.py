@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from maglev_gym.benchmark.agent_spec import Agent, diagnostics, information_tier
+from maglev_gym.benchmark.agent_spec import Agent, AgentSpec, diagnostics, information_tier
 from maglev_gym.benchmark.metrics import EpisodeArrays, aggregate, episode_metrics
 from maglev_gym.benchmark.scenarios import Scenario
 
@@ -55,6 +55,8 @@ class EpisodeTask:
 
 @dataclass
 class EpisodeResult:
+    """One episode's metric row, the agent's diagnostics and (if asked for) its trace."""
+
     row: Row
     diagnostics: dict[str, Any] = field(default_factory=dict)
     trace: Trace | None = None
@@ -120,7 +122,21 @@ def _pool(workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
 
 
+ProgressFactory = Callable[[int], Callable[[EpisodeResult], None]]
+"""Called once with the number of episodes; returns the callback for each finished episode."""
+
+
+def check_agent(spec: AgentSpec, scenario: Scenario) -> Agent:
+    """Build the agent once on ``scenario`` (so bad input fails before any episode runs)."""
+    env = scenario.make_env()
+    try:
+        return spec.build(env)
+    finally:
+        env.close()
+
+
 def default_workers(n_tasks: int) -> int:
+    """One worker per CPU core, at most one per task."""
     return max(1, min(n_tasks, os.cpu_count() or 1))
 
 

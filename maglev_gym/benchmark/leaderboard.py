@@ -1,36 +1,45 @@
-"""The leaderboard suite (``configs/leaderboard.yaml``) and its ranking rule.
-
-Ranking rule (``ScoreRule``, defaults): an episode's score is its peak gap deviation [mm]; an
-episode that fails (touch-down or loss of levitation) scores ``failure_value`` = 10 mm instead
-(the full clearance to the loss-of-levitation limit), whatever it reached before. For each seed
-the episode scores are averaged over the suite's scenarios; an agent's score is the mean of
-these per-seed scores, with a 95 % Student-t CI over the seeds. Lower ranks first; ties go to the
-lower mean of ``tie_break`` (RMS gap error).
-
-Robustness (beyond the paper): the suite's ``robustness`` scenarios (sensor noise and delay,
-plant mismatch, voltage drive, track irregularity) are ranked in a separate table by the same
-rule, so the main score stays the paper-comparable one; the ``rejection_curve`` scenarios (one
-harmonic load frequency each) give each agent's peak gap deviation against load frequency, shown
-as a curve and not ranked.
+"""The leaderboard: its suite (``configs/leaderboard.yaml``), the ranking rule (``RANKING_RULE``,
+implemented by ``ScoreRule``, ``summarize_agent`` and ``rank``) and ``run_leaderboard``, which
+runs a suite and returns a ``LeaderboardResult`` (``maglev_gym.benchmark.report`` renders it).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from maglev_gym.benchmark.agent_spec import AgentSpec, AgentSpecError, registered_baselines
+from maglev_gym.benchmark.harness import EpisodeTask, ProgressFactory, Row, check_agent, run_episodes
 from maglev_gym.benchmark.metrics import aggregate, mean_ci95, metric_names
-from maglev_gym.common.config import from_dict, load_yaml
-from maglev_gym.common.paths import config_dir
+from maglev_gym.benchmark.scenarios import Scenario, load_scenario
+from maglev_gym.common import files
+from maglev_gym.common.config import ConfigError, from_dict, load_yaml
+from maglev_gym.common.errors import UserInputError
+from maglev_gym.common.paths import config_dir, resolve_suite_path
 
 MIN_SEEDS = 5
+"""The fewest seeds of a full run (fewer make a quick run, flagged in the report)."""
 BASELINES = "baselines"
 """The entry of ``agents`` that stands for every registered baseline."""
+
+RANKING_RULE = (
+    "Ranking rule (``ScoreRule``, defaults): an episode's score is its peak gap deviation [mm]; "
+    "an episode that fails (touch-down or loss of levitation) scores ``failure_value`` = 10 mm "
+    "instead (the full clearance to the loss-of-levitation limit), whatever it reached before. "
+    "For each seed the episode scores are averaged over the suite's scenarios; an agent's score "
+    "is the mean of these per-seed scores, with a 95 % Student-t CI over the seeds. Lower ranks "
+    "first; ties go to the lower mean of ``tie_break`` (RMS gap error). Robustness (beyond the "
+    "paper): the suite's ``robustness`` scenarios (sensor noise and delay, plant mismatch, "
+    "voltage drive, track irregularity) are ranked in a separate table by the same rule, so the "
+    "main score stays the paper-comparable one; the ``rejection_curve`` scenarios (one harmonic "
+    "load frequency each) give each agent's peak gap deviation against load frequency, shown as "
+    "a curve and not ranked.")
+"""How agents are scored and ranked (printed in ``leaderboard.md``)."""
 
 MAIN_METRICS = ("peak_gap_deviation_mm", "rms_gap_error_mm", "iae_gap_error_mm_s",
                 "rms_current_a", "coil_energy_j", "rms_acceleration_m_s2",
@@ -41,12 +50,13 @@ _NON_SCORES = ("failure", "settled", "failed")
 
 
 def default_suite_path() -> Path:
+    """``configs/leaderboard.yaml`` (found by ``maglev_gym.common.paths.config_dir``)."""
     return config_dir() / "leaderboard.yaml"
 
 
 @dataclass(frozen=True)
 class ScoreRule:
-    """How an episode is scored (lower is better); see the module docstring."""
+    """How an episode is scored (lower is better); see ``RANKING_RULE``."""
 
     metric: str = "peak_gap_deviation_mm"
     failure_value: float = 10.0
@@ -60,6 +70,7 @@ class ScoreRule:
                                  f"got {getattr(self, name)!r}")
 
     def episode_score(self, row: Mapping[str, Any]) -> float:
+        """The score of one episode's metric row."""
         return self.failure_value if row["failed"] else float(row[self.metric])
 
 
@@ -81,7 +92,7 @@ class RejectionCurve:
 
 @dataclass(frozen=True)
 class Suite:
-    """Scenarios x seeds x agents, the score rule, and the robustness part (module docstring)."""
+    """Scenarios x seeds x agents, the score rule, and the robustness part (``RANKING_RULE``)."""
 
     scenarios: list[str]
     seeds: list[int]
@@ -126,11 +137,13 @@ def rejection_curve(rows: Sequence[Mapping[str, Any]], frequencies_hz: Mapping[s
 
 
 def load_suite(path: str | Path | None = None) -> Suite:
+    """Read and validate a suite YAML (default: ``configs/leaderboard.yaml``)."""
     path = Path(path) if path else default_suite_path()
     return from_dict(Suite, load_yaml(path), str(path))
 
 
-def _per_seed_mean(rows: Sequence[Mapping[str, Any]], value) -> list[float]:
+def _per_seed_mean(rows: Sequence[Mapping[str, Any]],
+                   value: Callable[[Mapping[str, Any]], Any]) -> list[float]:
     """For each seed, the mean over scenarios of ``value(row)`` (NaNs ignored)."""
     by_seed: dict[int, list[float]] = {}
     for r in rows:
@@ -175,7 +188,7 @@ def summarize_agent(rows: Sequence[Mapping[str, Any]], rule: ScoreRule) -> dict[
 
 def rank(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Sort by score, then tie-break (NaN last), and number the ranks from 1."""
-    def key(e):
+    def key(e: dict[str, Any]) -> tuple[bool, float, bool, float]:
         s, t = e["score"]["mean"], e["tie_break"]["mean"]
         return (math.isnan(s), s, math.isnan(t), t)
 
@@ -183,3 +196,136 @@ def rank(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for i, e in enumerate(ordered, 1):
         e["rank"] = i
     return ordered
+
+
+@dataclass(frozen=True)
+class LeaderboardResult:
+    """One run of a suite: what ran (scenarios loaded, with any ``steps`` override), the ranked
+    entries of the main and robustness parts, the rejection curve and every episode row."""
+
+    suite: Suite
+    agents: list[AgentSpec]
+    scenarios: list[Scenario]
+    robustness: list[Scenario]
+    curve_scenarios: list[Scenario]
+    seeds: list[int]
+    curve_seeds: list[int]
+    quick: bool
+    """True unless the whole suite ran as configured (fewer seeds, steps or other scenarios)."""
+    entries: list[dict[str, Any]]
+    rows: list[Row]
+    robustness_entries: list[dict[str, Any]]
+    robustness_rows: list[Row]
+    curve_rows: list[Row]
+    curve: dict[str, Any] | None
+    versions: dict[str, str]
+    hardware: dict[str, Any]
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The resolved configuration of the run (for ``run.json``)."""
+        curve_names = [s.name for s in self.curve_scenarios]
+        return {"suite": {"scenarios": [s.name for s in self.scenarios],
+                          "robustness": [s.name for s in self.robustness],
+                          "rejection_curve": {"scenarios": curve_names, "seeds": self.curve_seeds},
+                          "seeds": self.seeds, "agents": [s.spec for s in self.agents],
+                          "score": self.suite.score, "description": self.suite.description},
+                "scenarios": {s.name: s.as_dict()
+                              for s in self.scenarios + self.robustness + self.curve_scenarios},
+                "quick": self.quick}
+
+
+def agent_specs(suite: Suite, extra: Sequence[str] = (), only: bool = False) -> list[AgentSpec]:
+    """The agents to rank: the suite's (``baselines`` expanded; committed policy paths found by
+    ``resolve_suite_path``) unless ``only``, then ``extra``; labels must be distinct."""
+    names: list[str] = []
+    for entry in ([] if only else suite.agents):
+        if entry == BASELINES:
+            baselines = registered_baselines()
+            if not baselines:
+                raise AgentSpecError("no registered baselines (the 'agents' package has none)")
+            names.extend(baselines)
+        else:
+            names.append(resolve_suite_path(entry))
+    names.extend(extra)
+    if not names:
+        raise AgentSpecError("no agents to rank")
+    specs = [AgentSpec(n) for n in dict.fromkeys(names)]
+    labels = [s.label for s in specs]
+    if len(set(labels)) != len(labels):
+        raise AgentSpecError(f"two agents share a label: {labels}")
+    return specs
+
+
+def _load(names: Sequence[str], steps: int | None) -> list[Scenario]:
+    loaded = [load_scenario(n) for n in names]
+    return [s.with_steps(steps) for s in loaded] if steps else loaded
+
+
+def _curve_frequencies(scenarios: Sequence[Scenario]) -> dict[str, float]:
+    """The load frequency [Hz] of each rejection-curve scenario (a fixed harmonic load)."""
+    frequencies = {}
+    for sc in scenarios:
+        f = sc.load_kwargs.get("frequency_hz")
+        if sc.load != "harmonic" or not isinstance(f, (int, float)):
+            raise ConfigError(f"rejection-curve scenario {sc.name!r} needs a harmonic load with a "
+                              "fixed frequency_hz")
+        frequencies[sc.name] = float(f)
+    return frequencies
+
+
+def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = False,
+                    seeds: Sequence[int] | None = None, scenarios: Sequence[str] | None = None,
+                    robustness: Sequence[str] | None = None, curve: Sequence[str] | None = None,
+                    steps: int | None = None, workers: int | None = None,
+                    progress: ProgressFactory | None = None) -> LeaderboardResult:
+    """Run ``suite`` and rank its agents (see ``RANKING_RULE``).
+
+    ``agents`` adds SPECs to the suite's agents (``only``: ranks just these); ``seeds`` and the
+    scenario names ``scenarios``, ``robustness`` and ``curve`` replace the suite's; ``steps``
+    shortens every episode. Anything but the suite as configured makes a quick run. Every
+    scenario is loaded and every agent built once before the first episode runs, so bad input
+    raises a ``UserInputError`` early.
+    """
+    main_names = list(suite.scenarios if scenarios is None else scenarios)
+    robust_names = list(suite.robustness if robustness is None else robustness)
+    suite_curve = list(suite.rejection_curve.scenarios) if suite.rejection_curve else []
+    curve_names = suite_curve if curve is None else list(curve)
+    if not main_names:
+        raise UserInputError("the leaderboard needs at least one scenario")
+    main, robust, swept = (_load(names, steps) for names in (main_names, robust_names, curve_names))
+    frequencies = _curve_frequencies(swept)
+    run_seeds = list(suite.seeds if seeds is None else seeds)
+    if not run_seeds:
+        raise UserInputError("the leaderboard needs at least one seed")
+    if seeds is not None:
+        curve_seeds = run_seeds[:1]
+    else:
+        curve_seeds = list(suite.rejection_curve.seeds) if suite.rejection_curve else [0]
+    specs = agent_specs(suite, agents, only)
+    for spec in specs:
+        check_agent(spec, main[0])
+
+    groups = [[EpisodeTask(spec.label, spec, sc, seed)
+               for spec in specs for sc in group for seed in group_seeds]
+              for group, group_seeds in ((main, run_seeds), (robust, run_seeds),
+                                         (swept, curve_seeds))]
+    tasks = [t for group in groups for t in group]
+    results = [r.row for r in run_episodes(tasks, workers, progress(len(tasks)) if progress else None)]
+    n_main, n_robust = len(groups[0]), len(groups[1])
+    rows, robust_rows = results[:n_main], results[n_main:n_main + n_robust]
+    curve_rows = results[n_main + n_robust:]
+
+    def ranked(group_rows: list[Row]) -> list[dict[str, Any]]:
+        return rank([summarize_agent([r for r in group_rows if r["agent"] == s.label], suite.score)
+                     for s in specs])
+
+    quick = (len(run_seeds) < MIN_SEEDS or bool(steps) or main_names != list(suite.scenarios)
+             or robust_names != list(suite.robustness) or curve_names != suite_curve)
+    return LeaderboardResult(
+        suite=suite, agents=specs, scenarios=main, robustness=robust, curve_scenarios=swept,
+        seeds=run_seeds, curve_seeds=curve_seeds, quick=quick, entries=ranked(rows), rows=rows,
+        robustness_entries=ranked(robust_rows) if robust else [], robustness_rows=robust_rows,
+        curve_rows=curve_rows,
+        curve=rejection_curve(curve_rows, frequencies, suite.score) if swept else None,
+        versions=files.versions(), hardware=files.hardware())

@@ -1,22 +1,25 @@
-"""Helpers shared by the evaluate, reproduce and leaderboard commands."""
+"""Helpers shared by the commands: option types, run options, the progress bar, README sections."""
 
 from __future__ import annotations
 
 import argparse
-import math
+import os
 import re
 import sys
-from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-import maglev_gym
-from maglev_gym.benchmark.agent_spec import AgentSpec, AgentSpecError
 from maglev_gym.benchmark.harness import EpisodeResult
-from maglev_gym.benchmark.scenarios import Scenario
 from maglev_gym.common import files as io
+from maglev_gym.common.errors import UserInputError
+from maglev_gym.common.paths import results_dir
+
+
+class UsageError(UserInputError):
+    """Bad command-line input that argparse cannot check; one line and exit code 2."""
+
 
 _SEED_ITEM = re.compile(r"^(\d+)(?:-(\d+))?$")
 
@@ -40,6 +43,7 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def positive_int(text: str) -> int:
+    """An integer >= 1."""
     try:
         value = int(text)
     except ValueError:
@@ -60,102 +64,89 @@ def parse_assignment(text: str) -> tuple[str, Any]:
         raise argparse.ArgumentTypeError(f"bad value in {text!r}") from None
 
 
-def add_run_options(parser: argparse.ArgumentParser, default_out: str | None) -> None:
-    parser.add_argument("--out", metavar="DIR", default=default_out,
-                        help="output folder" + (f" (default: {default_out})" if default_out else ""))
+def default_out(kind: str) -> Path:
+    """The default output folder of a command: ``./results/<kind>`` (``results_dir()``)."""
+    return results_dir() / kind
+
+
+def shown(path: Path) -> str:
+    """``path`` as help texts show it: relative to the current directory."""
+    return os.path.join(".", os.path.relpath(path))
+
+
+def add_out_option(parser: argparse.ArgumentParser, kind: str | None) -> None:
+    """``--out DIR``, by default ``default_out(kind)``; with ``kind`` None there is no default
+    and nothing is written without it."""
+    if kind is None:
+        parser.add_argument("--out", metavar="DIR", type=Path, default=None,
+                            help="also write the results and run.json into this folder")
+    else:
+        parser.add_argument("--out", metavar="DIR", type=Path, default=default_out(kind),
+                            help=f"output folder (default: {shown(default_out(kind))})")
+
+
+def add_run_options(parser: argparse.ArgumentParser, kind: str | None) -> None:
+    """``--out`` (see ``add_out_option``), ``--workers`` and ``--steps``."""
+    add_out_option(parser, kind)
     parser.add_argument("--workers", type=positive_int, default=None, metavar="N",
                         help="worker processes (default: one per CPU core; 1 = serial)")
     parser.add_argument("--steps", type=positive_int, default=None, metavar="N",
                         help="override the episode length in steps (quick runs)")
 
 
-def check_agent(spec: AgentSpec, scenario: Scenario) -> Any:
-    """Build the agent once on ``scenario`` (fails fast, before any output is written)."""
-    env = scenario.make_env()
+class ProgressBar:
+    """A tqdm bar on stderr (hidden when stderr is not a terminal): pass ``start`` as a
+    library function's ``progress``; leaving the ``with`` block closes the bar."""
+
+    def __init__(self, desc: str) -> None:
+        self.desc = desc
+        self._bar: Any = None
+
+    def start(self, total: int) -> Any:
+        """Open the bar for ``total`` episodes; returns the per-episode callback."""
+        from tqdm import tqdm
+
+        self._bar = tqdm(total=total, desc=self.desc, unit="episode", file=sys.stderr,
+                         disable=None, dynamic_ncols=True)
+        return self._advance
+
+    def _advance(self, result: EpisodeResult) -> None:
+        self._bar.set_postfix_str(f"{result.row['agent']} {result.row['scenario']} "
+                                  f"seed {result.row['seed']}", refresh=False)
+        self._bar.update(1)
+
+    def __enter__(self) -> ProgressBar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _markers(mark: str) -> tuple[str, str]:
+    return f"<!-- {mark}:start -->", f"<!-- {mark}:end -->"
+
+
+def _marked_text(path: str | Path, mark: str) -> tuple[str, int, int]:
+    """The file's text and the positions of its start and end markers."""
+    start, end = _markers(mark)
     try:
-        return spec.build(env)
-    except AgentSpecError:
-        raise
-    except (TypeError, ValueError) as exc:
-        raise AgentSpecError(f"cannot build agent {spec.spec!r}: {exc}") from None
-    finally:
-        env.close()
+        content = Path(path).read_text()
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    i, j = content.find(start), content.find(end)
+    if i < 0 or j < i:
+        raise UsageError(f"{path}: no '{start}' ... '{end}' markers to update")
+    return content, i + len(start), j
 
 
-def progress_bar(total: int, desc: str) -> tuple[Callable[[EpisodeResult], None], Any]:
-    """A tqdm bar on stderr (hidden when stderr is not a terminal) and its per-episode callback."""
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, desc=desc, unit="episode", file=sys.stderr, disable=None,
-               dynamic_ncols=True)
-
-    def advance(result: EpisodeResult) -> None:
-        bar.set_postfix_str(f"{result.row['agent']} {result.row['scenario']} "
-                            f"seed {result.row['seed']}", refresh=False)
-        bar.update(1)
-
-    return advance, bar
-
-
-def json_safe(obj: Any) -> Any:
-    """Replace NaN and infinities with None (strict JSON), recursively; round floats to 9
-    significant digits for readable, stable files."""
-    if isinstance(obj, float):
-        return None if not math.isfinite(obj) else float(f"{obj:.9g}")
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if hasattr(obj, "item") and getattr(obj, "ndim", 1) == 0:
-        return json_safe(obj.item())
-    if hasattr(obj, "tolist"):
-        return json_safe(obj.tolist())
-    return obj
-
-
-def env_info() -> dict[str, str]:
-    return {"id": maglev_gym.ENV_ID, "maglev_gym": maglev_gym.__version__}
-
-
-def run_record(config: Any, argv: Sequence[str] | None = None) -> dict[str, Any]:
-    """What every output carries: command line, resolved config, env, versions, hardware."""
-    return {"command": list(sys.argv if argv is None else argv), "config": json_safe(config),
-            "env": env_info(), "versions": io.versions(), "hardware": io.hardware()}
-
-
-def write_outputs(out_dir: str | Path, files: dict[str, Any], config: Any) -> list[Path]:
-    """Write ``files`` (name -> JSON object, str or bytes) and ``run.json`` atomically."""
-    out = Path(out_dir)
-    written = []
-    for name, content in files.items():
-        path = out / name
-        if isinstance(content, bytes):
-            written.append(io.atomic_write_bytes(path, content))
-        elif isinstance(content, str):
-            written.append(io.atomic_write_text(path, content))
-        else:
-            written.append(io.atomic_write_json(path, json_safe(content)))
-    written.append(io.write_run_record(out, json_safe(config)))
-    return written
-
-
-def fmt_ci(mean: float | None, ci: float | None, digits: int = 2) -> str:
-    """``1.23 ± 0.04`` (``1.23`` when the CI is undefined, ``n/a`` when the mean is)."""
-    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
-        return "n/a"
-    if ci is None or (isinstance(ci, float) and math.isnan(ci)):
-        return f"{mean:.{digits}f}"
-    return f"{mean:.{digits}f} ± {ci:.{digits}f}"
+def check_marked_section(path: str | Path, mark: str) -> None:
+    """Fail early (``UsageError``) unless ``path`` holds the markers of section ``mark``."""
+    _marked_text(path, mark)
 
 
 def update_marked_section(path: str | Path, mark: str, text: str) -> Path:
     """Replace what lies between ``<!-- mark:start -->`` and ``<!-- mark:end -->`` in a file
     (such as README.md) with ``text``; the markers must already be there."""
-    path = Path(path)
-    start, end = f"<!-- {mark}:start -->", f"<!-- {mark}:end -->"
-    content = path.read_text()
-    i, j = content.find(start), content.find(end)
-    if i < 0 or j < i:
-        raise ValueError(f"{path}: no '{start}' ... '{end}' markers to update")
-    new = content[:i + len(start)] + "\n" + text.rstrip("\n") + "\n" + content[j:]
-    return io.atomic_write_text(path, new)
+    content, i, j = _marked_text(path, mark)
+    return io.atomic_write_text(path, content[:i] + "\n" + text.rstrip("\n") + "\n" + content[j:])

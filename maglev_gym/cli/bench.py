@@ -10,7 +10,8 @@ from __future__ import annotations
 import argparse
 import sys
 from dataclasses import asdict, replace
-from pathlib import Path
+
+from maglev_gym.cli._common import add_out_option, positive_int
 
 HELP = "measure env, vector-env and agent speed and the reproduce wall time (benchmarks.md/json)"
 
@@ -26,15 +27,15 @@ def _sizes(text: str) -> tuple[int, ...]:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", metavar="DIR", default="results/benchmarks",
-                        help="output folder (default: results/benchmarks)")
+    """Add the command's options to ``parser``."""
+    add_out_option(parser, "benchmarks")
     parser.add_argument("--quick", action="store_true",
                         help="a few seconds of tiny runs, for smoke tests (numbers meaningless)")
     parser.add_argument("--sizes", type=_sizes, default=None, metavar="N,N,...",
                         help="vector-env sizes (default: 16,256,4096)")
     parser.add_argument("--plants", choices=("nonlinear", "linear", "both"), default="both",
                         help="plants to measure (default: both)")
-    parser.add_argument("--repeats", type=int, default=None, metavar="K",
+    parser.add_argument("--repeats", type=positive_int, default=None, metavar="K",
                         help="timed runs per figure, best kept (default: 3; 1 with --quick)")
     parser.add_argument("--no-agents", action="store_true", help="skip the agent timings")
     parser.add_argument("--no-reproduce", action="store_true",
@@ -42,6 +43,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Measure, write benchmarks.json, benchmarks.md and run.json, print the tables."""
     from tqdm import tqdm
 
     from maglev_gym.benchmark import speed as bench
@@ -49,8 +51,6 @@ def run(args: argparse.Namespace) -> int:
 
     settings = bench.BenchSettings.quick() if args.quick else bench.BenchSettings()
     if args.repeats is not None:
-        if args.repeats < 1:
-            raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
         settings = replace(settings, repeats=args.repeats)
     if args.sizes is not None:
         settings = replace(settings, vector_sizes=args.sizes)
@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         settings = replace(settings, agents=False)
     if args.no_reproduce:
         settings = replace(settings, reproduce=False)
-    out = Path(args.out)
+    out = args.out
 
     bar = tqdm(total=len(bench.tasks(settings)), desc="bench", unit="measurement",
                file=sys.stderr, disable=None, dynamic_ncols=True)

@@ -6,20 +6,11 @@ import argparse
 import sys
 
 from maglev_gym.benchmark.agent_spec import AgentSpec, information_tier
-from maglev_gym.benchmark.harness import EpisodeTask, run_episodes
+from maglev_gym.benchmark.harness import EpisodeTask, check_agent, run_episodes
 from maglev_gym.benchmark.metrics import aggregate
+from maglev_gym.benchmark.report import fmt_ci
 from maglev_gym.benchmark.scenarios import load_scenario
-from maglev_gym.cli._common import (
-    add_run_options,
-    check_agent,
-    fmt_ci,
-    json_safe,
-    parse_assignment,
-    parse_seeds,
-    progress_bar,
-    run_record,
-    write_outputs,
-)
+from maglev_gym.cli._common import ProgressBar, add_run_options, parse_assignment, parse_seeds
 from maglev_gym.common import files as io
 
 HELP = "evaluate one agent on one scenario over seeds (metrics per episode, mean and 95 % CI)"
@@ -30,6 +21,7 @@ SUMMARY = ("peak_gap_deviation_mm", "rms_gap_error_mm", "iae_gap_error_mm_s", "s
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
+    """Add the command's options to ``parser``."""
     parser.add_argument("--agent", required=True, metavar="SPEC",
                         help="registered name (pid, mpc, ...), entry point module:Class, "
                              "or a saved SB3 model .zip")
@@ -40,10 +32,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", dest="overrides", type=parse_assignment, action="append",
                         default=[], metavar="KEY=VALUE", help="agent constructor override")
     parser.add_argument("--json", metavar="FILE", help="write the results as JSON to FILE")
-    add_run_options(parser, default_out=None)
+    add_run_options(parser, None)
 
 
 def run(args: argparse.Namespace) -> int:
+    """Evaluate the agent, write the JSON asked for, print the summary."""
     scenario = load_scenario(args.scenario)
     if args.steps:
         scenario = scenario.with_steps(args.steps)
@@ -51,21 +44,20 @@ def run(args: argparse.Namespace) -> int:
     information = information_tier(check_agent(spec, scenario))
 
     tasks = [EpisodeTask(spec.label, spec, scenario, s) for s in args.seeds]
-    advance, bar = progress_bar(len(tasks), f"evaluate {spec.label}")
-    with bar:
-        results = run_episodes(tasks, args.workers, advance)
+    with ProgressBar(f"evaluate {spec.label}") as bar:
+        results = run_episodes(tasks, args.workers, bar.start(len(tasks)))
     rows = [r.row for r in results]
     config = {"agent": {"spec": spec.spec, "overrides": dict(spec.overrides),
                         "information": information},
               "scenario": scenario.as_dict(), "seeds": list(args.seeds)}
     report = {"agent": spec.label, "scenario": scenario.name, "information": information,
               "seeds": list(args.seeds), "aggregate": aggregate(rows), "rows": rows,
-              "diagnostics": [r.diagnostics for r in results], "run": run_record(config)}
+              "diagnostics": [r.diagnostics for r in results], "run": io.run_record(config)}
 
     if args.json:
-        io.atomic_write_json(args.json, json_safe(report))
+        io.atomic_write_json(args.json, io.json_safe(report))
     if args.out:
-        write_outputs(args.out, {"evaluate.json": report}, config)
+        io.write_outputs(args.out, {"evaluate.json": report}, config)
     agg = report["aggregate"]
     print(f"{spec.label} on {scenario.name}, seeds {args.seeds} (information: {information})")
     for key in SUMMARY:

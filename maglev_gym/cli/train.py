@@ -7,16 +7,21 @@ import json
 import sys
 from pathlib import Path
 
+from maglev_gym.cli._common import UsageError, default_out, shown
 from maglev_gym.common.paths import config_dir
 
 HELP = "train a learned controller (PPO, SAC or TD3) with Stable-Baselines3"
+OUT_KIND = "train"
+"""Run folders go to ``./results/train/<algo>`` unless ``--out`` says otherwise."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
+    """Add the command's options to ``parser``."""
     parser.add_argument("--algo", required=True, help="ppo, sac or td3")
     parser.add_argument("--config", type=Path, default=None,
                         help="training YAML (default: configs/train/<algo>.yaml)")
-    parser.add_argument("--out", type=Path, default=None, help="run folder (default: runs/<algo>)")
+    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+                        help=f"run folder (default: {shown(default_out(OUT_KIND))}/<algo>)")
     parser.add_argument("--seed", type=int, default=None, help="override the config's seed")
     parser.add_argument("--timesteps", type=int, default=None, help="override n_timesteps")
     parser.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
@@ -24,13 +29,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Train, export the policy into the run folder, print the training record's summary."""
     from maglev_gym.training.pipeline import ALGOS, load_train_config, train
 
     if args.algo not in ALGOS:
-        raise ValueError(f"unknown algorithm {args.algo!r}; allowed: {sorted(ALGOS)}")
+        raise UsageError(f"unknown algorithm {args.algo!r}; allowed: {sorted(ALGOS)}")
     path = args.config or config_dir() / "train" / f"{args.algo}.yaml"
     config = load_train_config(path, args.algo, {"seed": args.seed, "n_timesteps": args.timesteps})
-    out = args.out or Path("runs") / args.algo
+    out = args.out or default_out(OUT_KIND) / args.algo
     record = train(config, out, resume=args.resume, progress=not args.no_progress,
                    argv=["maglev-bench", *sys.argv[1:]])
     print(json.dumps({k: record[k] for k in ("algo", "timesteps", "wall_time_s", "env_steps_per_s",

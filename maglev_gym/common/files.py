@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import sys
@@ -40,10 +41,12 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) atomically, like ``atomic_write_bytes``."""
     return atomic_write_bytes(path, text.encode())
 
 
 def atomic_write_json(path: str | Path, obj: Any) -> Path:
+    """Write ``obj`` as indented JSON atomically (arrays, dataclasses and paths converted)."""
     return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_jsonable)
                              + "\n")
 
@@ -71,6 +74,7 @@ def versions() -> dict[str, str]:
 
 
 def hardware() -> dict[str, Any]:
+    """CPU model, core count, machine and operating system of this computer."""
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -88,3 +92,48 @@ def write_run_record(out_dir: str | Path, config: Any, argv: list[str] | None = 
     record = {"command": list(sys.argv if argv is None else argv), "config": config,
               "versions": versions(), "hardware": hardware()}
     return atomic_write_json(Path(out_dir) / "run.json", record)
+
+
+def json_safe(obj: Any) -> Any:
+    """Replace NaN and infinities with None (strict JSON), recursively; round floats to 9
+    significant digits for readable, stable files."""
+    if isinstance(obj, float):
+        return None if not math.isfinite(obj) else float(f"{obj:.9g}")
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if hasattr(obj, "item") and getattr(obj, "ndim", 1) == 0:
+        return json_safe(obj.item())
+    if hasattr(obj, "tolist"):
+        return json_safe(obj.tolist())
+    return obj
+
+
+def env_info() -> dict[str, str]:
+    """The env id and the maglev-gym version that produced a result."""
+    import maglev_gym
+
+    return {"id": maglev_gym.ENV_ID, "maglev_gym": maglev_gym.__version__}
+
+
+def run_record(config: Any, argv: list[str] | None = None) -> dict[str, Any]:
+    """What every report carries: command line, resolved config, env, versions, hardware."""
+    return {"command": list(sys.argv if argv is None else argv), "config": json_safe(config),
+            "env": env_info(), "versions": versions(), "hardware": hardware()}
+
+
+def write_outputs(out_dir: str | Path, files: dict[str, Any], config: Any) -> list[Path]:
+    """Write ``files`` (name -> JSON object, str or bytes) and ``run.json`` atomically."""
+    out = Path(out_dir)
+    written = []
+    for name, content in files.items():
+        path = out / name
+        if isinstance(content, bytes):
+            written.append(atomic_write_bytes(path, content))
+        elif isinstance(content, str):
+            written.append(atomic_write_text(path, content))
+        else:
+            written.append(atomic_write_json(path, json_safe(content)))
+    written.append(write_run_record(out, json_safe(config)))
+    return written

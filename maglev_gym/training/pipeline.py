@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
-import json
 import re
 import shutil
 import time
@@ -304,10 +303,3 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
     eval_env.close()
     return record
 
-
-def load_training_record(policy_dir: str | Path) -> dict[str, Any]:
-    path = Path(policy_dir) / "training.json"
-    try:
-        return json.loads(path.read_text())
-    except OSError:
-        raise FileNotFoundError(f"{path}: no training record (train with maglev-bench train)") from None

@@ -1,0 +1,289 @@
+"""The renderer: every file the leaderboard and the reproduction write (Markdown, figures, JSON)
+is built here from a ``LeaderboardResult`` or a ``Reproduction``, and nowhere else."""
+
+from __future__ import annotations
+
+import io
+import math
+from typing import Any
+
+from maglev_gym.benchmark.leaderboard import RANKING_RULE, LeaderboardResult
+from maglev_gym.benchmark.paper import (
+    CONTROLLERS,
+    DISPLAY,
+    PAPER_PEAK_MM,
+    SEED,
+    Reproduction,
+    reduction_pct,
+)
+from maglev_gym.common.files import env_info
+
+LEADERBOARD_COLUMNS = (("peak_gap_deviation_mm", "peak gap dev. (mm)", 2),
+                       ("rms_gap_error_mm", "RMS gap error (mm)", 3),
+                       ("rms_current_a", "RMS current (A)", 2),
+                       ("coil_energy_j", "coil energy (kJ)", 1),
+                       ("rms_acceleration_m_s2", "RMS accel. (m/s²)", 3))
+"""(metric, column head, digits) of the main leaderboard table, after the score."""
+
+FIGURES = {"steady": ("fig4_steady.png", "Fig. 4"), "harmonic": ("fig5_harmonic.png", "Fig. 5")}
+"""Per load: the reproduction's figure file and the paper figure it is the analogue of."""
+
+
+def fmt_ci(mean: float | None, ci: float | None, digits: int = 2) -> str:
+    """``1.23 ± 0.04`` (``1.23`` when the CI is undefined, ``n/a`` when the mean is)."""
+    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
+        return "n/a"
+    if ci is None or (isinstance(ci, float) and math.isnan(ci)):
+        return f"{mean:.{digits}f}"
+    return f"{mean:.{digits}f} ± {ci:.{digits}f}"
+
+
+def _fmt(entry_metric: dict[str, Any], digits: int, scale: float = 1.0) -> str:
+    mean, ci = entry_metric["mean"], entry_metric["ci95"]
+    return fmt_ci(None if mean is None else mean * scale, None if ci is None else ci * scale,
+                  digits)
+
+
+def _table(head: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(cells) + " |" for cells in rows]
+    return "\n".join(lines) + "\n"
+
+
+def leaderboard_table(entries: list[dict[str, Any]]) -> str:
+    """The main table: rank, agent, information, score, main metrics, failures, compute time."""
+    head = ["rank", "agent", "privileged info", "score (mm)"] + [c[1] for c in LEADERBOARD_COLUMNS] + [
+        "failures", "compute median / p99 (µs)", "misses of 1 ms (wall / CPU)"]
+    rows = []
+    for e in entries:
+        cells = [str(e["rank"]), f"`{e['agent']}`",
+                 f"yes ({e['information']})" if e["privileged"] else f"no ({e['information']})",
+                 _fmt(e["score"], 3)]
+        cells += [_fmt(e["metrics"][m], d, 1e-3 if m == "coil_energy_j" else 1.0)
+                  for m, _, d in LEADERBOARD_COLUMNS]
+        cells += [f"{e['failures']}/{e['episodes']}",
+                  f"{e['compute_us']['median']:.0f} / {e['compute_us']['p99']:.0f}",
+                  f"{e['deadline_misses']} / {e['deadline_misses_cpu']}"]
+        rows.append(cells)
+    return _table(head, rows)
+
+
+def _scenario_table(entries: list[dict[str, Any]], scenarios: list[str]) -> str:
+    return _table(["agent"] + scenarios, [
+        [f"`{e['agent']}`"] + [_fmt(e["per_scenario"][s]["peak_gap_deviation_mm"], 2)
+                               for s in scenarios] for e in entries])
+
+
+def _robustness_table(entries: list[dict[str, Any]], scenarios: list[str]) -> str:
+    head = ["rank", "agent", "information", "robustness score (mm)"] + scenarios + ["failures"]
+    return _table(head, [
+        [str(e["rank"]), f"`{e['agent']}`", e["information"], _fmt(e["score"], 3)]
+        + [_fmt(e["per_scenario"][s]["peak_gap_deviation_mm"], 2) for s in scenarios]
+        + [f"{e['failures']}/{e['episodes']}"] for e in entries])
+
+
+def _curve_table(curve: dict[str, Any]) -> str:
+    head = ["agent", "information"] + [f"{f:g} Hz" for f in curve["frequency_hz"]]
+    return _table(head, [
+        [f"`{agent}`", c["information"]] + [f"{v:.2f}" + (" (failed)" if failed else "")
+                                            for v, failed in zip(c["peak_gap_deviation_mm"],
+                                                                 c["failed"])]
+        for agent, c in curve["agents"].items()])
+
+
+def _png(fig: Any, **savefig: Any) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", **savefig)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def curve_png(curve: dict[str, Any]) -> bytes:
+    """Peak gap deviation against load frequency, one line per agent (log-log)."""
+    plt = _pyplot()
+    styles = {"none": "-", "estimated": "--", "measured": ":"}
+    fig, ax = plt.subplots(figsize=(7.0, 4.5), dpi=120)
+    f = curve["frequency_hz"]
+    for agent, c in curve["agents"].items():
+        y = c["peak_gap_deviation_mm"]
+        line, = ax.plot(f, y, styles.get(c["information"], "-"), marker="o",
+                        label=f"{agent} ({c['information']})")
+        bad = [(fi, yi) for fi, yi, failed in zip(f, y, c["failed"]) if failed]
+        if bad:
+            ax.plot(*zip(*bad), "x", color=line.get_color(), markersize=10)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("load frequency (Hz)")
+    ax.set_ylabel("peak gap deviation (mm)")
+    ax.set_title("Disturbance rejection: 2 kN harmonic load, nonlinear plant (x: failed)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _provenance(versions: dict[str, str], hardware: dict[str, Any]) -> str:
+    env = env_info()
+    pkgs = ", ".join(f"{k} {v}" for k, v in versions.items() if v != "not installed")
+    return (f"Env {env['id']} (maglev-gym {env['maglev_gym']}); {pkgs}. Hardware: "
+            f"{hardware.get('cpu')} ({hardware.get('cores')} cores, {hardware.get('system')}).")
+
+
+def leaderboard_markdown(result: LeaderboardResult) -> str:
+    """``leaderboard.md``: the tables, the ranking rule, the robustness part and the curve."""
+    names = [s.name for s in result.scenarios]
+    steps = result.scenarios[0].steps
+    md = ("# Leaderboard\n\n"
+          + ("**Quick run: not the full suite (fewer seeds, scenarios or steps).**\n\n"
+             if result.quick else "")
+          + f"Suite: {', '.join(names)}; seeds {result.seeds}; {steps} steps ({steps / 1000:g} s) "
+          "per episode. Generated by `maglev-bench leaderboard`, never edited by hand. Means over "
+          "seeds ± the half-width of the 95 % Student-t CI (scenarios averaged per seed first; "
+          "deterministic scenarios give the same episode for every seed). Compute: wall time of "
+          "`act()` per step, median over episodes of the per-step median, and the worst "
+          "episode's 99th percentile; misses count steps over the 1 ms period, in wall time "
+          "(includes the time the OS gave other processes) and in the thread's CPU time. "
+          "Information tiers: `none` (gap and gap rate only), `estimated` (the agent estimates "
+          "the load itself, e.g. `mpc-dob`), `measured` (reads the measured load: privileged)."
+          "\n\n"
+          + leaderboard_table(result.entries) + "\n## Ranking rule\n\n" + RANKING_RULE
+          + "\n\n## Peak gap deviation per scenario (mm)\n\n"
+          + _scenario_table(result.entries, names))
+    if result.robustness_entries:
+        robust_names = [s.name for s in result.robustness]
+        md += ("\n## Robustness (beyond the paper)\n\n"
+               f"Scenarios: {', '.join(robust_names)}; seeds {result.seeds}; "
+               f"{result.robustness[0].steps} steps per episode. Ranked by the same rule as the "
+               "main table (mean peak gap deviation in mm, a failed episode counting "
+               f"{result.suite.score.failure_value:g} mm), separately from it; columns: peak gap "
+               "deviation per scenario (mm).\n\n"
+               + _robustness_table(result.robustness_entries, robust_names))
+    if result.curve is not None:
+        md += ("\n## Disturbance-rejection curve\n\n"
+               f"Peak gap deviation (mm) against the frequency of a harmonic load "
+               f"({', '.join(result.curve['scenarios'])}; seeds {result.curve_seeds}; "
+               f"{result.curve_scenarios[0].steps} steps). "
+               "![rejection curve](rejection_curve.png)\n\n" + _curve_table(result.curve))
+    return md + "\n## Provenance\n\n" + _provenance(result.versions, result.hardware) + "\n"
+
+
+def leaderboard_files(result: LeaderboardResult, run: dict[str, Any]) -> dict[str, Any]:
+    """File name -> content (JSON object, text or PNG bytes) of a leaderboard run; ``run`` is
+    the run record stored in ``leaderboard.json``."""
+    report = {"entries": result.entries, "rows": result.rows,
+              "robustness_entries": result.robustness_entries,
+              "robustness_rows": result.robustness_rows,
+              "rejection_curve_rows": result.curve_rows, "score_rule": result.suite.score,
+              "env": env_info(), "versions": result.versions, "hardware": result.hardware,
+              "run": run}
+    files: dict[str, Any] = {"leaderboard.md": leaderboard_markdown(result),
+                             "leaderboard.json": report}
+    if result.curve is not None:
+        files["rejection_curve.json"] = {**result.curve, "seeds": result.curve_seeds,
+                                         "env": env_info()}
+        files["rejection_curve.png"] = curve_png(result.curve)
+    return files
+
+
+def paper_table(result: Reproduction) -> str:
+    """Peak gap deviation per load and controller, the paper's beside ours, and vs PID."""
+    head = ("| Load | Controller | Disturbance info | Peak, paper (mm) | Peak, ours (mm) "
+            "| vs PID, paper | vs PID, ours |\n|---|---|---|---:|---:|---:|---:|\n")
+    rows = []
+    for load, peaks in result.ours_peak_mm.items():
+        paper = PAPER_PEAK_MM[load]
+        for c in CONTROLLERS:
+            red_p = "—" if c == "pid" else f"{reduction_pct(paper[c], paper['pid']):+.1f} %"
+            red_o = "—" if c == "pid" else f"{reduction_pct(peaks[c], peaks['pid']):+.1f} %"
+            rows.append(f"| {load} | {DISPLAY[c]} | {result.information[c]} | {paper[c]:.2f} | "
+                        f"{peaks[c]:.2f} | {red_p} | {red_o} |")
+    return head + "\n".join(rows) + "\n"
+
+
+def paper_summary(result: Reproduction) -> str:
+    """The table and the findings as a bullet list (the README's section)."""
+    return paper_table(result) + "\n" + _bullets(result.findings)
+
+
+def _bullets(lines: list[str]) -> str:
+    return "".join(f"- {line}\n" for line in lines)
+
+
+def _choices_markdown(ch: dict[str, Any]) -> str:
+    lines = ["## Choices where the paper is silent", ""]
+    for load, info in ch["loads"].items():
+        lines.append(f"- **{load} load** (`{info['scenario']}`): `{info['load']}`. {info['doc']}")
+    seen: set[str] = set()
+    for c, info in ch["controllers"].items():
+        settings = ", ".join(f"{k} = {v}" for k, v in info["settings"].items())
+        lines.append(f"- **{DISPLAY[c]}** (`{info['class']}`, disturbance information: "
+                     f"{info['information']}): {settings or 'no settings reported'}.")
+        for para in info["documented_choices"]:
+            if para not in seen:
+                seen.add(para)
+                lines.append(f"  - {para}")
+    return "\n".join(lines) + "\n"
+
+
+def paper_figure(result: Reproduction, load: str) -> bytes:
+    """The gap of the three controllers and the load over time (analogue of Fig. 4 or 5)."""
+    plt = _pyplot()
+    trace = result.traces[load]
+    fig, (ax, axf) = plt.subplots(2, 1, figsize=(8.0, 4.8), sharex=True,
+                                  gridspec_kw={"height_ratios": [3, 1]})
+    for c, style in zip(CONTROLLERS, ("-", "--", "-.")):
+        ax.plot(trace["time_s"], trace["gap_mm"][c], style, lw=1.2, label=DISPLAY[c])
+    ax.axhline(10.0, color="0.6", lw=0.8)
+    ax.set_ylabel("gap (mm)")
+    ax.set_title(f"{load} load: gap of the three controllers (analogue of paper "
+                 f"{FIGURES[load][1]})")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    ax.grid(alpha=0.3)
+    axf.plot(trace["time_s"], trace["disturbance_kn"], color="0.3", lw=1.0)
+    axf.set_ylabel("load (kN)")
+    axf.set_xlabel("time (s)")
+    axf.grid(alpha=0.3)
+    fig.tight_layout()
+    return _png(fig, dpi=110)
+
+
+def reproduction_markdown(result: Reproduction) -> str:
+    """``report.md``: the table, the agreement with the paper, the choices and the figures."""
+    return (
+        "# Paper reproduction: PID, MPC and MPC-fd\n\n"
+        "Maximum gap fluctuation amplitude (peak |gap - 10 mm|) over "
+        f"{result.steps / 1000:g} s at 1 kHz, seed {SEED}; generated by `maglev-bench reproduce`, "
+        "never edited by hand. \"vs PID\" is the change of the peak against PID.\n\n"
+        + paper_table(result) + "\n## Agreement with the paper\n\n" + _bullets(result.findings)
+        + "\n" + _choices_markdown(result.choices)
+        + "\n## Figures\n\n" + "".join(f"![{load}]({name})\n" for load, (name, _) in FIGURES.items()))
+
+
+def reproduction_files(result: Reproduction, run: dict[str, Any]) -> dict[str, Any]:
+    """File name -> content of a reproduction run; ``run`` is the run record stored in
+    ``reproduce.json``."""
+    ours = result.ours_peak_mm
+    report = {"paper_peak_mm": PAPER_PEAK_MM, "ours_peak_mm": ours,
+              "reduction_vs_pid_pct": {
+                  load: {"paper": {c: reduction_pct(PAPER_PEAK_MM[load][c],
+                                                    PAPER_PEAK_MM[load]["pid"])
+                                   for c in CONTROLLERS[1:]},
+                         "ours": {c: reduction_pct(p[c], p["pid"]) for c in CONTROLLERS[1:]}}
+                  for load, p in ours.items()},
+              "information": result.information, "findings": result.findings,
+              "choices": result.choices, "rows": result.rows, "diagnostics": result.diagnostics,
+              "traces": result.traces, "run": run}
+    files: dict[str, Any] = {"report.md": reproduction_markdown(result), "reproduce.json": report}
+    files.update({name: paper_figure(result, load) for load, (name, _) in FIGURES.items()})
+    return files
