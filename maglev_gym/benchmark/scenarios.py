@@ -89,8 +89,9 @@ class Scenario:
             return True
         if (o.sensor or {}).get("gap_noise_std_m", 0) or o.track:  # type: ignore[union-attr]
             return True  # sensor noise and the guideway profile are drawn per seed
+        mismatch = o.mismatch if isinstance(o.mismatch, dict) else {}
         return any(isinstance(v, tuple) and v[0] != v[1]
-                   for v in (*(o.load_kwargs or {}).values(), *(o.mismatch or {}).values()))
+                   for v in (*(o.load_kwargs or {}).values(), *mismatch.values()))
 
     def as_dict(self) -> dict[str, Any]:
         """The scenario as one flat mapping (a scenario file's fields plus ``name``)."""
@@ -120,8 +121,8 @@ def scenario_from_mapping(data: dict[str, Any], name: str, source: str) -> Scena
     values = {**SCENARIO_DEFAULTS, "load_kwargs": {}, "params": {},
               **{k: v for k, v in data.items() if k not in _SCENARIO_KEYS}}
     options = from_dict(EnvOptions, values, source)
-    options = dataclasses.replace(options, **{  # an empty mapping leaves that option off
-        k: None for k in _OPTIONAL_MAPPINGS if getattr(options, k) == {}})
+    off: dict[str, Any] = {k: None for k in _OPTIONAL_MAPPINGS if getattr(options, k) == {}}
+    options = dataclasses.replace(options, **off)  # an empty mapping leaves that option off
     fields = from_dict(_ScenarioFields, {k: v for k, v in data.items() if k in _SCENARIO_KEYS},
                        source)
     try:

@@ -170,6 +170,7 @@ def coil_step(
     def deriv(x: tuple, f: Array) -> tuple:
         g, gd, i, ui, _ = x
         i = _nonneg(i)
+        dui: Any
         if u_fixed is not None:
             u, dui = u_fixed, 0.0
         else:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -76,7 +77,7 @@ class Mismatch:
 
         Floats for ``n_envs=None``, else arrays of shape (n_envs,). Fixed factors draw nothing.
         """
-        out = {}
+        out: dict[str, Any] = {}
         for f in fields(self):
             lo, hi = _bounds(f.name, getattr(self, f.name))
             if n_envs is None:

@@ -91,9 +91,11 @@ class LinearPlant:
         for name in ("params", "dt_s", "name"):
             object.__setattr__(obj, name, getattr(first, name))
         m = first.model
-        object.__setattr__(obj, "model", LinearModel(
-            np.array([p.model.mass_kg for p in plants]), np.array([p.model.ki_n_a for p in plants]),
-            np.array([p.model.kz_n_m for p in plants]), m.operating_current_a, m.operating_gap_m))
+        mass, ki, kz = (np.array([getattr(p.model, a) for p in plants])
+                        for a in ("mass_kg", "ki_n_a", "kz_n_m"))
+        model = LinearModel(mass, ki, kz, m.operating_current_a,  # type: ignore[arg-type]
+                            m.operating_gap_m)  # per-env (N,) arrays where floats stand
+        object.__setattr__(obj, "model", model)
         object.__setattr__(obj, "coeffs", ZOHStep.stacked([p.coeffs for p in plants]))
         return obj
 

@@ -121,7 +121,12 @@ class TrackIrregularity:
     def variance_m2(self) -> float:
         """The profile's variance: amplitude_scale^2 x the band integral of S."""
         lo, hi = self.band_rad_m
-        return float(self.amplitude_scale**2 * self.spectrum.band_variance_m2(lo, hi))
+        return float(self.amplitude_scale**2 * self._spectrum.band_variance_m2(lo, hi))
+
+    @property
+    def _spectrum(self) -> TrackSpectrum:
+        assert isinstance(self.spectrum, TrackSpectrum)  # names are resolved on construction
+        return self.spectrum
 
     def draw(self, rng: np.random.Generator, n_envs: int | None = None,
              start_position_m: Array = 0.0) -> TrackProfile:
@@ -129,7 +134,7 @@ class TrackIrregularity:
         lo, hi = self.band_rad_m
         edges = np.geomspace(lo, hi, self.n_components + 1)
         amp = self.amplitude_scale * np.sqrt(
-            2.0 * self.spectrum.band_variance_m2(edges[:-1], edges[1:]))
+            2.0 * self._spectrum.band_variance_m2(edges[:-1], edges[1:]))
         size = (self.n_components,) if n_envs is None else (n_envs, self.n_components)
         omega = rng.uniform(edges[:-1], edges[1:], size)
         phase = rng.uniform(0.0, 2.0 * math.pi, size)

@@ -46,15 +46,15 @@ class FloatOps:
     """Elementwise rules on Python floats (conditional expressions: no calls into numpy)."""
 
     @staticmethod
-    def clip(x: float, lo: float, hi: float) -> float:
+    def clip(x: Any, lo: Any, hi: Any) -> Any:
         return lo if x < lo else (hi if x > hi else x)
 
     @staticmethod
-    def cap(x: float, hi: float) -> float:
+    def cap(x: Any, hi: Any) -> Any:
         return x if x < hi else hi
 
     @staticmethod
-    def finite(x: float) -> bool:
+    def finite(x: Any) -> bool:
         return math.isfinite(x)
 
     @staticmethod
@@ -75,13 +75,13 @@ class ArrayOps:
     """The same rules on (N,) arrays (``np.minimum(np.maximum(...))``: the same numbers)."""
 
     @staticmethod
-    def clip(x: np.ndarray, lo: Any, hi: Any) -> np.ndarray:
+    def clip(x: Any, lo: Any, hi: Any) -> Any:
         return np.minimum(np.maximum(x, lo), hi)
 
     cap = staticmethod(np.minimum)
 
     @staticmethod
-    def finite(x: np.ndarray) -> bool:
+    def finite(x: Any) -> bool:
         return math.isfinite(np.add.reduce(x)) or bool(np.isfinite(x).all())
 
     @staticmethod
@@ -110,9 +110,20 @@ class State:
     (None: all of it).
     """
 
-    __slots__ = ("gap_m", "velocity_m_s", "current_a", "integrator_v", "voltage_v", "reading_m",
-                 "observed_rate_m_s", "disturbance_n", "integral_m_s", "steps", "track_offset_m",
-                 "plant", "load_share")
+    gap_m: Any
+    velocity_m_s: Any
+    current_a: Any
+    integrator_v: Any
+    voltage_v: Any
+    reading_m: Any
+    observed_rate_m_s: Any
+    disturbance_n: Any
+    integral_m_s: Any
+    steps: Any
+    track_offset_m: Any
+    plant: Plant
+    load_share: Any
+    __slots__ = tuple(__annotations__)
 
     def __init__(self, **values: Any) -> None:
         for name in self.__slots__:
@@ -212,9 +223,10 @@ class Core:
         self.n_force_samples = plant.n_force_samples
         # the stages, chosen once
         self._coil = coil = isinstance(plant, CoilPlant)
-        self.integrator0_v = float(plant.initial_integrator_v(plant.operating_current_a)) \
-            if coil else 0.0
-        self.voltage0_v = plant.operating_voltage_v if coil else 0.0
+        self.integrator0_v = self.voltage0_v = 0.0
+        if isinstance(plant, CoilPlant):
+            self.integrator0_v = float(plant.initial_integrator_v(plant.operating_current_a))
+            self.voltage0_v = plant.operating_voltage_v
         self.actuate = self._voltage_command if options.actuator == "voltage" \
             else self._current_command
         self.felt_forces: Callable[[State, Sequence, Sequence | None], Sequence] = \

@@ -161,7 +161,7 @@ class NormalStreams:
     def __init__(self, num_envs: int) -> None:
         self._block = np.zeros((num_envs, UNIFORM_BLOCK))
         self._used = np.full(num_envs, UNIFORM_BLOCK)
-        self._states: list[dict | None] = [None] * num_envs
+        self._states: list[Any] = [None] * num_envs
 
     def forget(self, j: int) -> None:
         """Sub-env ``j`` has a new generator: nothing read ahead."""

@@ -138,15 +138,15 @@ class MaglevEMSVectorEnv(VectorEnv):
         return self.state.plant
 
     # -- seeding -----------------------------------------------------------------------------
-    @property
-    def np_random(self) -> tuple[np.random.Generator, ...]:
+    @property  # type: ignore[override, misc]
+    def np_random(self) -> tuple[np.random.Generator, ...]:  # type: ignore[override]
         """The sub-envs' generators (one each, like ``SyncVectorEnv``)."""
         if self._rngs is None:
             raise AttributeError("the generators are created by reset(); call it first")
         return tuple(self._rngs)
 
-    @property
-    def np_random_seed(self) -> tuple[int | None, ...]:
+    @property  # type: ignore[override]
+    def np_random_seed(self) -> tuple[int | None, ...]:  # type: ignore[override]
         """The seed each sub-env was last reset with (-1 where none was given, as Gymnasium)."""
         return tuple(self._seeds)
 
@@ -156,7 +156,7 @@ class MaglevEMSVectorEnv(VectorEnv):
             return [None] * n
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             return [int(seed) + j for j in range(n)]
-        seeds = list(seed)
+        seeds = list(seed)  # type: ignore[arg-type]
         if len(seeds) != n:
             raise ValueError(f"seed must be None, an int or a list of {n} seeds, got {len(seeds)}")
         return seeds
