@@ -15,7 +15,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import gymnasium as gym
@@ -23,7 +25,7 @@ import numpy as np
 
 import maglev_gym
 from maglev_gym.common.paths import REPO_DIR
-from maglev_gym.envs.core import CONTROL_PERIOD_S
+from maglev_gym.envs.options import CONTROL_PERIOD_S
 
 ACTION_BATCHES = 64
 """Pre-drawn random action batches cycled through by the vector-env loops."""
@@ -33,6 +35,7 @@ TARGETS = {
     "vector_n256_steps_per_s": 5e6,
     "vector_n4096_steps_per_s": 20e6,
     "vector_vs_sync": 100.0,
+    "vector_vs_cartpole": 1.0,
     "agent_p99_fraction_of_period": 0.25,
 }
 """The issue's targets on the project's 2-core machine."""
@@ -61,79 +64,101 @@ class BenchSettings:
                    agent_steps=100, reproduce=False)
 
 
-def _best_rate(run_once, repeats: int) -> float:
-    """Best steps/s of ``repeats`` calls of ``run_once() -> (steps, seconds)``."""
-    best = 0.0
-    for _ in range(repeats):
-        steps, seconds = run_once()
-        best = max(best, steps / seconds)
-    return best
+class Throughput:
+    """One throughput measurement: ``once()`` times one run and returns steps/s; ``result``
+    holds the best of the runs so far (``collect`` interleaves the runs of all measurements)."""
+
+    def __init__(self, label: str, meta: dict[str, Any], once: Callable[[], float],
+                 close: Callable[[], None], extra: Callable[[], dict[str, Any]]) -> None:
+        self.label, self.meta, self.once, self.close, self.extra = label, meta, once, close, extra
+        self.best = 0.0
+
+    def run(self) -> None:
+        self.best = max(self.best, self.once())
+
+    @property
+    def result(self) -> dict[str, Any]:
+        return {**self.meta, "steps_per_s": self.best, **self.extra()}
 
 
-def single_env_rate(env_id: str, steps: int, repeats: int, seed: int = 0,
-                    **kwargs: Any) -> dict[str, Any]:
+def single_env_rate(env_id: str, steps: int, seed: int = 0, **kwargs: Any) -> Throughput:
     """Steps/s of one env built by ``gym.make`` (default wrappers kept) under random actions."""
     env = gym.make(env_id, **kwargs)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(1000)]
     env.reset(seed=seed)
-    episodes = [0]
+    counts = {"episodes": 0, "steps": 0}
 
-    def run_once() -> tuple[int, float]:
+    def once() -> float:
         step, reset = env.step, env.reset
         t0 = time.perf_counter()
         for k in range(steps):
             _, _, terminated, truncated, _ = step(actions[k % 1000])
             if terminated or truncated:
                 reset()
-                episodes[0] += 1
-        return steps, time.perf_counter() - t0
+                counts["episodes"] += 1
+        seconds = time.perf_counter() - t0
+        counts["steps"] += steps
+        return steps / seconds
 
-    rate = _best_rate(run_once, repeats)
-    env.close()
-    return {"env": env_id, "kwargs": kwargs, "steps_per_s": rate,
-            "steps_per_episode": steps * repeats / max(episodes[0], 1)}
+    return Throughput(env_id, {"env": env_id, "kwargs": kwargs}, once, env.close, lambda: {
+        "steps_per_episode": counts["steps"] / max(counts["episodes"], 1)})
 
 
-def _vector_rate(envs, num_envs: int, env_steps: int, repeats: int, seed: int) -> dict[str, Any]:
-    rng = np.random.default_rng(seed)
-    actions = rng.uniform(-1.0, 1.0, (ACTION_BATCHES, num_envs, 1)).astype(np.float32)
+def _vector_rate(label: str, meta: dict[str, Any], envs: Any, num_envs: int, env_steps: int,
+                 seed: int, actions: np.ndarray) -> Throughput:
     envs.reset(seed=seed)
     batches = max(50, env_steps // num_envs)
-    ended = [0]
+    counts = {"ended": 0, "steps": 0}
 
-    def run_once() -> tuple[int, float]:
+    def once() -> float:
         step, flags = envs.step, []
         t0 = time.perf_counter()
         for k in range(batches):
             _, _, terminated, truncated, _ = step(actions[k % ACTION_BATCHES])
             flags.append((terminated, truncated))
         seconds = time.perf_counter() - t0
-        ended[0] += sum(int(np.count_nonzero(te | tr)) for te, tr in flags)
-        return batches * num_envs, seconds
+        counts["ended"] += sum(int(np.count_nonzero(te | tr)) for te, tr in flags)
+        counts["steps"] += batches * num_envs
+        return batches * num_envs / seconds
 
-    rate = _best_rate(run_once, repeats)
-    envs.close()
-    return {"num_envs": num_envs, "steps_per_s": rate, "batched_steps": batches,
-            "steps_per_episode": batches * num_envs * repeats / max(ended[0], 1)}
+    return Throughput(label, {**meta, "num_envs": num_envs, "batched_steps": batches}, once,
+                      envs.close, lambda: {
+                          "steps_per_episode": counts["steps"] / max(counts["ended"], 1)})
 
 
-def vector_env_rate(num_envs: int, env_steps: int, repeats: int, plant: str,
-                    seed: int = 0) -> dict[str, Any]:
+def _maglev_actions(num_envs: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-1.0, 1.0, (ACTION_BATCHES, num_envs, 1)).astype(np.float32)
+
+
+def vector_env_rate(num_envs: int, env_steps: int, plant: str, seed: int = 0) -> Throughput:
     """Env steps/s of the native batched env from ``gym.make_vec(..., "vector_entry_point")``."""
     envs = gym.make_vec(maglev_gym.ENV_ID, num_envs=num_envs,
                         vectorization_mode="vector_entry_point", plant=plant)
-    return {"plant": plant, "kind": "MaglevEMSVectorEnv",
-            **_vector_rate(envs, num_envs, env_steps, repeats, seed)}
+    return _vector_rate(f"vector N={num_envs} {plant}",
+                        {"plant": plant, "kind": "MaglevEMSVectorEnv"}, envs, num_envs,
+                        env_steps, seed, _maglev_actions(num_envs, seed))
 
 
-def sync_vector_rate(num_envs: int, env_steps: int, repeats: int, plant: str,
-                     seed: int = 0) -> dict[str, Any]:
+def sync_vector_rate(num_envs: int, env_steps: int, plant: str, seed: int = 0) -> Throughput:
     """Env steps/s of Gymnasium's ``SyncVectorEnv`` over single envs from ``gym.make``."""
     envs = gym.make_vec(maglev_gym.ENV_ID, num_envs=num_envs, vectorization_mode="sync",
                         plant=plant)
-    return {"plant": plant, "kind": "SyncVectorEnv",
-            **_vector_rate(envs, num_envs, env_steps, repeats, seed)}
+    return _vector_rate(f"SyncVectorEnv N={num_envs} {plant}",
+                        {"plant": plant, "kind": "SyncVectorEnv"}, envs, num_envs, env_steps,
+                        seed, _maglev_actions(num_envs, seed))
+
+
+def cartpole_vector_rate(num_envs: int, env_steps: int, seed: int = 0) -> Throughput:
+    """Env steps/s of Gymnasium's own batched ``CartPoleVectorEnv`` (the anchor of the batched
+    env) under random actions."""
+    envs = gym.make_vec("CartPole-v1", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    rng = np.random.default_rng(seed)
+    actions = rng.integers(0, 2, (ACTION_BATCHES, num_envs))
+    return _vector_rate(f"CartPoleVectorEnv N={num_envs}",
+                        {"plant": "cartpole", "kind": "CartPoleVectorEnv"}, envs, num_envs,
+                        env_steps, seed, actions)
 
 
 def agent_timings(steps: int) -> dict[str, Any]:
@@ -184,46 +209,61 @@ def reproduce_wall_time(timeout_s: float) -> dict[str, Any]:
     return result
 
 
-def tasks(settings: BenchSettings) -> list[tuple[str, Any]]:
-    """The measurements as (label, thunk) pairs, in the order they run."""
+def throughputs(settings: BenchSettings) -> list[Callable[[], Throughput]]:
+    """The throughput measurements, as builders, in the order they are built."""
     s = settings
-    out: list[tuple[str, Any]] = [
-        ("Pendulum-v1", lambda: single_env_rate("Pendulum-v1", s.single_steps, s.repeats))]
+    out: list[Callable[[], Throughput]] = [partial(single_env_rate, "Pendulum-v1", s.single_steps)]
     for plant in s.plants:
-        out.append((f"MaglevEMS-v0 {plant}", lambda p=plant: single_env_rate(
-            maglev_gym.ENV_ID, s.single_steps, s.repeats, plant=p)))
+        out.append(partial(single_env_rate, maglev_gym.ENV_ID, s.single_steps, plant=plant))
+    for n in s.vector_sizes:
+        out.append(partial(cartpole_vector_rate, n, s.vector_env_steps))
     for plant in s.plants:
-        out.append((f"SyncVectorEnv N={s.sync_num_envs} {plant}", lambda p=plant: sync_vector_rate(
-            s.sync_num_envs, s.sync_env_steps, s.repeats, p)))
+        out.append(partial(sync_vector_rate, s.sync_num_envs, s.sync_env_steps, plant))
         for n in s.vector_sizes:
-            out.append((f"vector N={n} {plant}", lambda p=plant, n=n: vector_env_rate(
-                n, s.vector_env_steps, s.repeats, p)))
-    if s.agents:
-        out.append(("agents", lambda: agent_timings(s.agent_steps)))
-    if s.reproduce:
-        out.append(("maglev-bench reproduce", lambda: reproduce_wall_time(s.reproduce_timeout_s)))
+            out.append(partial(vector_env_rate, n, s.vector_env_steps, plant))
     return out
 
 
-def collect(settings: BenchSettings, progress=None) -> dict[str, Any]:
-    """Run every measurement; ``progress(label)`` is called before each."""
+def n_tasks(settings: BenchSettings) -> int:
+    """How many progress steps ``collect`` reports."""
+    return settings.repeats + int(settings.agents) + int(settings.reproduce)
+
+
+def collect(settings: BenchSettings, progress: Callable[[str], None] | None = None
+            ) -> dict[str, Any]:
+    """Run every measurement; ``progress(label)`` is called before each round and task.
+
+    The throughputs are measured in ``repeats`` rounds, each running every measurement once
+    (interleaved, so a slow spell of a shared machine hits all of them alike); each figure is
+    the best of its runs.
+    """
     skipped = {"available": False, "reason": "skipped (--quick, --no-agents or --no-reproduce)"}
     results: dict[str, Any] = {"single_env": [], "sync_vector_env": [], "vector_env": [],
-                               "agents": dict(skipped), "reproduce": dict(skipped)}
-    for label, thunk in tasks(settings):
+                               "cartpole_vector_env": [], "agents": dict(skipped),
+                               "reproduce": dict(skipped)}
+    measurements = [build() for build in throughputs(settings)]
+    try:
+        for r in range(settings.repeats):
+            if progress is not None:
+                progress(f"throughput round {r + 1}/{settings.repeats}")
+            for m in measurements:
+                m.run()
+    finally:
+        for m in measurements:
+            m.close()
+    for m in measurements:
+        kind = m.meta.get("kind")
+        key = {"SyncVectorEnv": "sync_vector_env", "MaglevEMSVectorEnv": "vector_env",
+               "CartPoleVectorEnv": "cartpole_vector_env"}.get(kind or "", "single_env")
+        results[key].append(m.result)
+    if settings.agents:
         if progress is not None:
-            progress(label)
-        value = thunk()
-        if label == "agents":
-            results["agents"] = value
-        elif label == "maglev-bench reproduce":
-            results["reproduce"] = value
-        elif label.startswith("SyncVectorEnv"):
-            results["sync_vector_env"].append(value)
-        elif label.startswith("vector"):
-            results["vector_env"].append(value)
-        else:
-            results["single_env"].append(value)
+            progress("agents")
+        results["agents"] = agent_timings(settings.agent_steps)
+    if settings.reproduce:
+        if progress is not None:
+            progress("maglev-bench reproduce")
+        results["reproduce"] = reproduce_wall_time(settings.reproduce_timeout_s)
     results["ratios"] = ratios(results)
     return results
 
@@ -240,10 +280,17 @@ def ratios(results: dict[str, Any]) -> dict[str, Any]:
             out["targets_met"][f"single_{plant}_vs_pendulum"] = (
                 rate / pendulum >= TARGETS["single_vs_pendulum"])
     sync = {r["plant"]: r["steps_per_s"] for r in results["sync_vector_env"]}
+    cartpole = {r["num_envs"]: r["steps_per_s"] for r in results.get("cartpole_vector_env", [])}
+    out["vector_vs_cartpole"] = {}
     for r in results["vector_env"]:
         key = f"{r['plant']}_n{r['num_envs']}"
         if r["plant"] in sync:
             out["vector_vs_sync"][key] = r["steps_per_s"] / sync[r["plant"]]
+        if r["num_envs"] in cartpole:
+            x = r["steps_per_s"] / cartpole[r["num_envs"]]
+            out["vector_vs_cartpole"][key] = x
+            if r["num_envs"] in (256, 4096):
+                out["targets_met"][f"vector_{key}_vs_cartpole"] = x >= TARGETS["vector_vs_cartpole"]
         target = TARGETS.get(f"vector_n{r['num_envs']}_steps_per_s")
         if target is not None:
             out["targets_met"][f"vector_{key}"] = r["steps_per_s"] >= target
@@ -286,15 +333,18 @@ def format_markdown(record: dict[str, Any]) -> str:
                      f"{'' if x is None else f'{x:.2f}'} | {s['steps_per_episode']:.0f} |")
     lines += ["", f"Target: >= {TARGETS['single_vs_pendulum']:.0f}x Pendulum-v1.", "",
               "## Vector envs (env steps/s)", "",
-              "| plant | kind | N | env steps/s | x SyncVectorEnv | steps/episode |",
-              "|---|---|---:|---:|---:|---:|"]
-    for s in r["sync_vector_env"] + r["vector_env"]:
-        x = ratio["vector_vs_sync"].get(f"{s['plant']}_n{s['num_envs']}")
+              "| plant | kind | N | env steps/s | x SyncVectorEnv | x CartPoleVectorEnv | "
+              "steps/episode |", "|---|---|---:|---:|---:|---:|---:|"]
+    for s in r.get("cartpole_vector_env", []) + r["sync_vector_env"] + r["vector_env"]:
+        key = f"{s['plant']}_n{s['num_envs']}"
+        x = ratio["vector_vs_sync"].get(key)
+        c = ratio.get("vector_vs_cartpole", {}).get(key)
         lines.append(f"| {s['plant']} | {s['kind']} | {s['num_envs']} | "
-                     f"{_rate(s['steps_per_s'])} | {'1.00' if x is None else f'{x:.0f}'} | "
-                     f"{s['steps_per_episode']:.0f} |")
+                     f"{_rate(s['steps_per_s'])} | {'' if x is None else f'{x:.0f}'} | "
+                     f"{'' if c is None else f'{c:.2f}'} | {s['steps_per_episode']:.0f} |")
     lines += ["", "Targets: >= 5 M env steps/s at N = 256, >= 20 M at N = 4096, >= 100x "
-              "SyncVectorEnv.", "", "## Agents: compute time of `act` per step", ""]
+              "SyncVectorEnv, >= 1x Gymnasium's CartPoleVectorEnv at the same N.", "",
+              "## Agents: compute time of `act` per step", ""]
     agents = r["agents"]
     if agents.get("available"):
         limit = TARGETS["agent_p99_fraction_of_period"] * agents["period_us"]

@@ -62,12 +62,14 @@ def run(args: argparse.Namespace) -> int:
         settings = replace(settings, reproduce=False)
     out = args.out
 
-    bar = tqdm(total=len(bench.tasks(settings)), desc="bench", unit="measurement",
-               file=sys.stderr, disable=None, dynamic_ncols=True)
+    bar = tqdm(total=bench.n_tasks(settings), desc="bench", unit="task", file=sys.stderr,
+               disable=None, dynamic_ncols=True)
+    started = [False]
 
     def progress(label: str) -> None:
-        if bar.n or label != bench.tasks(settings)[0][0]:
+        if started[0]:
             bar.update(1)
+        started[0] = True
         bar.set_postfix_str(label)
 
     try:
