@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 import maglev_gym  # noqa: F401  (registers MaglevEMS-v0)
 from maglev_gym.envs.single import MaglevEMSEnv
+from maglev_gym.envs.vector import MaglevEMSVectorEnv
 
 INFO_KEYS = {"gap_m", "velocity_m_s", "acceleration_m_s2", "current_a", "disturbance_n", "time_s",
              "gap_constraint_violated", "current_saturated", "touchdown", "levitation_lost"}
@@ -123,6 +124,53 @@ def test_wrong_action_shape_raises():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros(2, np.float32))
+
+
+BAD_ACTIONS = [0.5, np.float32(0.5), np.array(0.5), np.zeros((1, 1)), np.zeros(0), None, "0.5",
+               ["0.5"], np.array([True]), True, {"a": 1}, [[0.1], [0.2, 0.3]], (0.1, 0.2)]
+
+
+@pytest.mark.parametrize("bad", BAD_ACTIONS, ids=[repr(b)[:20] for b in BAD_ACTIONS])
+def test_every_wrong_action_form_raises_the_documented_value_error(bad):
+    env = MaglevEMSEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must (be|have shape)"):
+        env.step(bad)
+    _, _, _, _, info = env.step([0.1])  # a list of one number is a (1,) action
+    assert info["time_s"] == pytest.approx(1e-3)
+
+
+@pytest.mark.parametrize("bad", [np.zeros(3), np.zeros((3, 2)), [["a"], ["b"], ["c"]],
+                                 np.array([[True], [False], [True]]), None, 0.5])
+def test_batched_env_refuses_wrong_actions(bad):
+    envs = MaglevEMSVectorEnv(num_envs=3)
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must (be|have shape)"):
+        envs.step(bad)
+
+
+def test_step_before_reset_is_a_clear_error():
+    with pytest.raises(RuntimeError, match="reset"):
+        MaglevEMSEnv().step(np.zeros(1, np.float32))
+    with pytest.raises(RuntimeError, match="reset"):
+        MaglevEMSVectorEnv(num_envs=2).step(np.zeros((2, 1), np.float32))
+
+
+def test_info_values_are_numpy_scalars_of_stable_dtypes():
+    """float64 and bool in both envs (TorchRL's info reader reads ``.dtype``)."""
+    env = MaglevEMSEnv(sensor={"gap_noise_std_m": 1e-5}, actuator="voltage_loop",
+                       track={"amplitude_scale": 0.1, "n_components": 10})
+    envs = MaglevEMSVectorEnv(num_envs=2, sensor={"gap_noise_std_m": 1e-5},
+                              actuator="voltage_loop", track={"amplitude_scale": 0.1,
+                                                              "n_components": 10})
+    for info in (env.reset(seed=0)[1], env.step(np.zeros(1, np.float32))[4],
+                 envs.reset(seed=0)[1], envs.step(np.zeros((2, 1), np.float32))[4]):
+        for key, value in info.items():
+            if key.startswith("_"):
+                continue
+            kind = "b" if key in ("gap_constraint_violated", "current_saturated", "touchdown",
+                                  "levitation_lost") else "f"
+            assert value.dtype == (np.bool_ if kind == "b" else np.float64), key
 
 
 @pytest.mark.parametrize("kwargs,match", [

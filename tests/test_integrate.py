@@ -10,7 +10,9 @@ import pytest
 from scipy.linalg import expm
 
 from maglev_gym.dynamics.integrate import ZOHStep, rk4, rk4_levitation
+from maglev_gym.dynamics.magnet import nonlinear_acceleration_m_s2, nonlinear_step
 from maglev_gym.dynamics.params import MagnetParams
+from maglev_gym.dynamics.plants import NonlinearPlant
 
 
 def test_rk4_is_fourth_order_on_an_exponential():
@@ -64,3 +66,14 @@ def test_zoh_step_is_the_matrix_exponential():
     stacked = ZOHStep.stacked([step, step])
     zs, _ = stacked(np.array([x[0], 0.0]), np.array([x[1], 0.0]), 2.0, 0.0, 0.0, 0.0)
     assert zs[0] == z
+
+
+def test_nonlinear_plant_caches_the_constants_of_the_pure_functions():
+    """The plant's hot path uses constants computed once; it equals the pure functions."""
+    p = MagnetParams(mass_kg=300.0)
+    plant = NonlinearPlant(p, 1e-3)
+    forces = [100.0, 300.0, 200.0, 0.0, 50.0]
+    z, v, i, _, _ = plant.step(0.0104, -0.01, 0.0, 0.0, 23.0, forces)
+    assert (z, v) == nonlinear_step(0.0104, -0.01, 23.0, forces, 1e-3, p) and i == 23.0
+    assert plant.acceleration_m_s2(0.0104, 23.0, 100.0) == \
+        nonlinear_acceleration_m_s2(0.0104, 23.0, 100.0, p)

@@ -11,7 +11,6 @@ import maglev_gym  # noqa: F401
 from agents.lqr import LQR, LQRSettings
 
 
-
 def riccati_iteration(a, b, q, r, tol=1e-13, max_iter=1_000_000):
     """Iterate P <- Q + A'PA - A'PB (R + B'PB)^-1 B'PA to convergence; return K."""
     p = q.copy()

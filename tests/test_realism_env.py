@@ -240,6 +240,6 @@ def test_batched_partial_reset_redraws_like_the_single_env():
     obs_v, info_v = vec.reset(options={"reset_mask": np.array([False, True])})
     obs_1, info_1 = singles[1].reset()
     np.testing.assert_allclose(obs_v[1], obs_1, rtol=1e-12)
-    assert info_v["measured_gap_m"][1] == pytest.approx(info_1["measured_gap_m"], rel=1e-12)
+    assert info_v["measured_gap_m"][1] == info_1["measured_gap_m"]
     obs_v, obs_s, _ = steps(30, obs_v)
-    np.testing.assert_allclose(obs_v, obs_s, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(obs_v, obs_s)

@@ -14,12 +14,14 @@ from maglev_gym.envs.vector import MaglevEMSVectorEnv
 N = 4
 
 
-def make_pair(n: int = N, max_episode_steps: int | None = 60, **kwargs):
+def make_pair(n: int = N, max_episode_steps: int | None = 60,
+              autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP, **kwargs):
     vec = gym.make_vec(maglev_gym.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                       max_episode_steps=max_episode_steps, **kwargs)
+                       max_episode_steps=max_episode_steps, autoreset_mode=autoreset_mode,
+                       **kwargs)
     limit = -1 if max_episode_steps is None else max_episode_steps
     sync = SyncVectorEnv([lambda: gym.make(maglev_gym.ENV_ID, max_episode_steps=limit, **kwargs)
-                          for _ in range(n)])
+                          for _ in range(n)], autoreset_mode=autoreset_mode)
     return vec, sync
 
 
@@ -35,7 +37,7 @@ def policy_actions(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 def assert_close(x, y, what: str) -> None:
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     assert x.shape == y.shape, what
-    np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-15, err_msg=what)
+    np.testing.assert_array_equal(x, y, err_msg=what)  # bit for bit
 
 
 def run_equivalence(steps: int, seed: int = 3, **kwargs) -> int:
@@ -331,3 +333,60 @@ def test_sb3_adapter_rejects_other_envs():
         MaglevSB3VecEnv(gym.make(maglev_gym.ENV_ID))
     with pytest.raises(ValueError, match="info key"):
         MaglevSB3VecEnv(MaglevEMSVectorEnv(num_envs=2), info_keys=("nope",))
+
+
+def assert_infos_equal(info_v: dict, info_s: dict, what: str) -> None:
+    """Equal keys; equal values wherever SyncVectorEnv's mask says an entry is there."""
+    assert info_v.keys() == info_s.keys(), what
+    for k, value in info_s.items():
+        if k == "final_obs":
+            for j, obs in enumerate(value):
+                assert (obs is None) == (info_v[k][j] is None), f"{what}: final_obs {j}"
+                if obs is not None:
+                    assert_close(info_v[k][j], obs, f"{what}: final_obs {j}")
+        elif isinstance(value, dict):
+            assert_infos_equal(info_v[k], value, f"{what}: {k}")
+        elif k.startswith("_"):
+            np.testing.assert_array_equal(info_v[k], value, err_msg=f"{what}: {k}")
+        else:
+            mask = info_s["_" + k]
+            assert_close(info_v[k][mask], value[mask], f"{what}: {k}")
+
+
+@pytest.mark.parametrize("mode", list(AutoresetMode))
+@pytest.mark.parametrize("kwargs", [{"plant": "nonlinear"},
+                                    {"plant": "linear", "load": "mixed", "observe_integral": True,
+                                     "sensor": {"gap_noise_std_m": 1e-5}}])
+def test_each_autoreset_mode_matches_sync_vector_env(mode, kwargs):
+    vec, sync = make_pair(autoreset_mode=mode, max_episode_steps=40, **kwargs)
+    assert vec.autoreset_mode is mode and vec.metadata["autoreset_mode"] is mode
+    obs_v, info_v = vec.reset(seed=11)
+    obs_s, info_s = sync.reset(seed=11)
+    assert_close(obs_v, obs_s, "reset obs")
+    assert_infos_equal(info_v, info_s, "reset")
+    rng = np.random.default_rng(0)
+    ended = 0
+    for t in range(120):
+        actions = policy_actions(obs_s, rng)
+        obs_v, rew_v, term_v, trunc_v, info_v = vec.step(actions)
+        obs_s, rew_s, term_s, trunc_s, info_s = sync.step(actions)
+        assert_close(obs_v, obs_s, f"obs at {t}")
+        assert_close(rew_v, rew_s, f"reward at {t}")
+        np.testing.assert_array_equal(term_v, term_s, err_msg=f"terminated at {t}")
+        np.testing.assert_array_equal(trunc_v, trunc_s, err_msg=f"truncated at {t}")
+        assert_infos_equal(info_v, info_s, f"step {t}")
+        done = term_s | trunc_s
+        ended += int(done.sum())
+        if mode is AutoresetMode.DISABLED and done.any():
+            with pytest.raises(RuntimeError, match="reset_mask"):
+                vec.step(actions)
+            obs_v, info_v = vec.reset(options={"reset_mask": done})
+            obs_s, info_s = sync.reset(options={"reset_mask": done})
+            assert_close(obs_v, obs_s, f"masked reset obs at {t}")
+            assert_infos_equal(info_v, info_s, f"masked reset at {t}")
+    assert ended >= 4
+
+
+def test_bad_autoreset_mode_is_refused():
+    with pytest.raises(ValueError, match="autoreset_mode must be one of"):
+        MaglevEMSVectorEnv(num_envs=2, autoreset_mode="sometimes")

@@ -21,6 +21,7 @@ from maglev_gym.envs.options import EnvOptions
 
 
 def scenario_dir() -> Path:
+    """The folder of the scenario files (``configs/scenarios``)."""
     return config_dir() / "scenarios"
 
 
@@ -105,6 +106,7 @@ _OPTIONAL_MAPPINGS = ("sensor", "mismatch", "track")
 
 
 def available_scenarios() -> list[str]:
+    """The names of the shipped (or ``MAGLEV_GYM_CONFIGS``) scenario files."""
     return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
 
 

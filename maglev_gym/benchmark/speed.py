@@ -60,6 +60,7 @@ class BenchSettings:
 
     @classmethod
     def quick(cls) -> BenchSettings:
+        """Tiny settings for smoke tests (seconds; the numbers mean nothing)."""
         return cls(single_steps=500, repeats=1, vector_env_steps=20_000, sync_env_steps=640,
                    agent_steps=100, reproduce=False)
 
@@ -74,10 +75,12 @@ class Throughput:
         self.best = 0.0
 
     def run(self) -> None:
+        """Time one more run; keep the best rate."""
         self.best = max(self.best, self.once())
 
     @property
     def result(self) -> dict[str, Any]:
+        """The measurement's record: its description and the best steps/s."""
         return {**self.meta, "steps_per_s": self.best, **self.extra()}
 
 

@@ -256,6 +256,7 @@ class CoilPlant:
 
     @property
     def n_force_samples(self) -> int:
+        """Load samples per period: 2 substeps + 1."""
         return 2 * self.substeps + 1
 
     def initial_integrator_v(self, current_a: Array) -> Array:
@@ -271,6 +272,7 @@ class CoilPlant:
                          self.resolved_electrical_substeps)
 
     def acceleration_m_s2(self, gap_m, current_a, disturbance_n):
+        """z'' of Eq. 1 at the state [m/s^2]."""
         return nonlinear_acceleration_m_s2(gap_m, current_a, disturbance_n, self.params)
 
     def load_capacity_n(self) -> tuple[float, float]:

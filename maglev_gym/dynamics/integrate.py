@@ -110,7 +110,7 @@ class ZOHStep:
         def floats(x: np.ndarray) -> tuple:  # plain floats keep the scalar hot path fast
             return tuple(float(v) for v in x.ravel())
 
-        return cls(floats(ad), floats(bd), floats(w0), floats(wm), floats(w1))  # type: ignore[arg-type]
+        return cls(floats(ad), floats(bd), floats(w0), floats(wm), floats(w1))
 
     @classmethod
     def stacked(cls, steps: Sequence[ZOHStep]) -> ZOHStep:

@@ -51,6 +51,7 @@ class Load:
         return out
 
     def force_n(self, t_s, p: dict):  # pragma: no cover - abstract
+        """The force [N] at times ``t_s`` for the drawn parameters ``p``."""
         raise NotImplementedError
 
     def max_abs_force_n(self) -> tuple[float, float]:
@@ -65,9 +66,11 @@ class NoLoad(Load):
     name: ClassVar[str] = "none"
 
     def force_n(self, t_s, p: dict):
+        """The force [N] at times ``t_s`` for the drawn parameters ``p``."""
         return 0.0 * np.asarray(t_s, dtype=float)
 
     def max_abs_force_n(self) -> tuple[float, float]:
+        """(largest downward, largest upward) force magnitude over all parameter draws."""
         return 0.0, 0.0
 
 
@@ -83,10 +86,12 @@ class SteadyLoad(Load):
     start_time_s: Param = 0.0
 
     def force_n(self, t_s, p: dict):
+        """The force [N] at times ``t_s`` for the drawn parameters ``p``."""
         frac = np.clip((np.asarray(t_s) - p["start_time_s"]) / p["ramp_time_s"], 0.0, 1.0)
         return p["magnitude_n"] * frac
 
     def max_abs_force_n(self) -> tuple[float, float]:
+        """(largest downward, largest upward) force magnitude over all parameter draws."""
         lo, hi = _bounds(self.magnitude_n)
         return max(hi, 0.0), max(-lo, 0.0)
 
@@ -110,10 +115,12 @@ class HarmonicLoad(Load):
     mean_n: Param = 0.0
 
     def force_n(self, t_s, p: dict):
+        """The force [N] at times ``t_s`` for the drawn parameters ``p``."""
         omega = 2.0 * math.pi * np.asarray(p["frequency_hz"])
         return p["mean_n"] + p["amplitude_n"] * np.sin(omega * np.asarray(t_s) + p["phase_rad"])
 
     def max_abs_force_n(self) -> tuple[float, float]:
+        """(largest downward, largest upward) force magnitude over all parameter draws."""
         mlo, mhi = _bounds(self.mean_n)
         alo, ahi = _bounds(self.amplitude_n)
         amp = max(abs(alo), abs(ahi))
@@ -129,9 +136,11 @@ class StepLoad(Load):
     time_s: Param = 1.0
 
     def force_n(self, t_s, p: dict):
+        """The force [N] at times ``t_s`` for the drawn parameters ``p``."""
         return np.where(np.asarray(t_s) >= p["time_s"], p["magnitude_n"], 0.0)
 
     def max_abs_force_n(self) -> tuple[float, float]:
+        """(largest downward, largest upward) force magnitude over all parameter draws."""
         lo, hi = _bounds(self.magnitude_n)
         return max(hi, 0.0), max(-lo, 0.0)
 
@@ -156,12 +165,14 @@ class MixedLoad(Load):
     phase_rad: Param = (0.0, 2.0 * math.pi)
 
     def force_n(self, t_s, p: dict):
+        """The force [N] at times ``t_s`` for the drawn parameters ``p``."""
         t = np.asarray(t_s)
         ramp = p["ramp_magnitude_n"] * np.clip(t / p["ramp_time_s"], 0.0, 1.0)
         omega = 2.0 * math.pi * np.asarray(p["frequency_hz"])
         return ramp + p["amplitude_n"] * np.sin(omega * t + p["phase_rad"])
 
     def max_abs_force_n(self) -> tuple[float, float]:
+        """(largest downward, largest upward) force magnitude over all parameter draws."""
         rlo, rhi = _bounds(self.ramp_magnitude_n)
         amp = max(abs(a) for a in _bounds(self.amplitude_n))
         return max(rhi, 0.0) + amp, max(-rlo, 0.0) + amp

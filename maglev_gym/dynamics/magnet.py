@@ -62,6 +62,7 @@ class LinearModel:
 
     @classmethod
     def at(cls, params: MagnetParams, current_a: float, gap_m: float) -> LinearModel:
+        """The model linearized at (``current_a``, ``gap_m``) (Eq. 7)."""
         ki, kz = linear_coefficients(params, current_a, gap_m)
         return cls(params.mass_kg, ki, kz, current_a, gap_m)
 

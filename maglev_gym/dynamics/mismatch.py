@@ -70,6 +70,7 @@ class Mismatch:
 
     @property
     def is_identity(self) -> bool:
+        """True when every factor is exactly 1 (the nominal plant)."""
         return all(_bounds(f.name, getattr(self, f.name)) == (1.0, 1.0) for f in fields(self))
 
     def draw(self, rng: np.random.Generator, n_envs: int | None = None) -> dict:
@@ -117,6 +118,7 @@ class BatchParams:
 
     @classmethod
     def build(cls, params: MagnetParams, factors: dict) -> BatchParams:
+        """Per-env parameters: the nominal ones scaled by the (N,) ``factors``."""
         return cls(params, params.mass_kg * np.asarray(factors["mass_factor"], dtype=float),
                    params.pole_area_m2 * np.asarray(factors["pole_area_factor"], dtype=float),
                    params.turns * np.asarray(factors["turns_factor"], dtype=float),
@@ -134,6 +136,7 @@ class BatchParams:
 
     @property
     def weight_n(self) -> np.ndarray:
+        """m g per env [N]."""
         return self.mass_kg * self.nominal.gravity_m_s2
 
     @property

@@ -19,13 +19,8 @@ from typing import Any, Literal, get_args
 
 from maglev_gym.common.validate import check_int
 from maglev_gym.dynamics.coil import CoilParams, CoilPlant, CurrentLoop
-from maglev_gym.dynamics.integrate import ZOHStep
-from maglev_gym.dynamics.magnet import (
-    LinearModel,
-    magnet_force_n,
-    nonlinear_acceleration_m_s2,
-    nonlinear_step,
-)
+from maglev_gym.dynamics.integrate import ZOHStep, rk4_levitation
+from maglev_gym.dynamics.magnet import LinearModel, magnet_force_n
 from maglev_gym.dynamics.params import MagnetParams
 
 PlantName = Literal["linear", "nonlinear"]
@@ -45,12 +40,14 @@ class LinearPlant:
     name: str = "linear"
     model: LinearModel = field(init=False)
     coeffs: ZOHStep = field(init=False)
+    _point: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         p = self.params
         model = LinearModel.at(p, p.nominal_current_a, p.nominal_gap_m)
         object.__setattr__(self, "model", model)
         object.__setattr__(self, "coeffs", model.zoh(self.dt_s))
+        object.__setattr__(self, "_point", (p.nominal_gap_m, p.nominal_current_a))
 
     @property
     def operating_current_a(self) -> float:
@@ -65,15 +62,15 @@ class LinearPlant:
     def step(self, gap_m: Any, velocity_m_s: Any, current_a: Any, integrator_v: Any,
              command: Any, forces_n: Sequence) -> tuple:
         """One period with the coil current held at ``command`` (see the module docstring)."""
-        z0 = self.params.nominal_gap_m
-        dz, v = self.coeffs(gap_m - z0, velocity_m_s, command - self.params.nominal_current_a,
-                            forces_n[0], forces_n[1], forces_n[2])
+        z0, i0 = self._point
+        dz, v = self.coeffs(gap_m - z0, velocity_m_s, command - i0, forces_n[0], forces_n[1],
+                            forces_n[2])
         return z0 + dz, v, command, integrator_v, 0.0
 
     def acceleration_m_s2(self, gap_m: Any, current_a: Any, disturbance_n: Any) -> Any:
         """dz'' of Eq. 7 at the state [m/s^2]."""
-        return self.model.acceleration_m_s2(gap_m - self.params.nominal_gap_m,
-                                            current_a - self.operating_current_a, disturbance_n)
+        z0, i0 = self._point
+        return self.model.acceleration_m_s2(gap_m - z0, current_a - i0, disturbance_n)
 
     def load_capacity_n(self) -> tuple[float, float]:
         """(downward, upward) static load the plant can hold at z0 within the current limits."""
@@ -88,7 +85,7 @@ class LinearPlant:
 
         first = plants[0]
         obj = object.__new__(cls)
-        for name in ("params", "dt_s", "name"):
+        for name in ("params", "dt_s", "name", "_point"):
             object.__setattr__(obj, name, getattr(first, name))
         m = first.model
         mass, ki, kz = (np.array([getattr(p.model, a) for p in plants])
@@ -113,12 +110,17 @@ class NonlinearPlant:
     substeps: int = 2
     name: str = "nonlinear"
     model: LinearModel = field(init=False)
+    _constants: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_int("substeps", self.substeps, 1)
         p = getattr(self.params, "nominal", self.params)
         object.__setattr__(self, "model",
                            LinearModel.at(p, p.balance_current_a, p.nominal_gap_m))
+        # Eq. 1 with Eq. 4 as z'' = g + f / m - (k / m) i^2 / z^2: the constants, once
+        inv_m = 1.0 / self.params.mass_kg
+        k = self.params.force_constant_n_m2_a2
+        object.__setattr__(self, "_constants", (self.params.gravity_m_s2, inv_m, k, k * inv_m))
 
     @property
     def operating_current_a(self) -> float:
@@ -133,12 +135,15 @@ class NonlinearPlant:
     def step(self, gap_m: Any, velocity_m_s: Any, current_a: Any, integrator_v: Any,
              command: Any, forces_n: Sequence) -> tuple:
         """One period with the coil current held at ``command`` (see the module docstring)."""
-        z, v = nonlinear_step(gap_m, velocity_m_s, command, forces_n, self.dt_s, self.params)
+        g, inv_m, _, k_inv_m = self._constants  # as nonlinear_step computes them
+        z, v = rk4_levitation(gap_m, velocity_m_s, k_inv_m * (command * command), g, inv_m,
+                              forces_n, self.dt_s)
         return z, v, command, integrator_v, 0.0
 
     def acceleration_m_s2(self, gap_m: Any, current_a: Any, disturbance_n: Any) -> Any:
-        """z'' of Eq. 1 at the state [m/s^2]."""
-        return nonlinear_acceleration_m_s2(gap_m, current_a, disturbance_n, self.params)
+        """z'' of Eq. 1 at the state [m/s^2] (``magnet.nonlinear_acceleration_m_s2``)."""
+        g, inv_m, k, _ = self._constants
+        return g - k * current_a * current_a / (gap_m * gap_m) * inv_m + disturbance_n * inv_m
 
     def load_capacity_n(self) -> tuple[float, float]:
         """(downward, upward) static load held at z0 with currents in [0, current_max_a]."""

@@ -211,4 +211,5 @@ class SensorOptions:
         return 1.0 - math.exp(-2.0 * math.pi * self.rate_filter_hz * dt_s)
 
     def gap_sensor(self) -> Sensor:
+        """The gap ``Sensor`` these options describe."""
         return gap_sensor(self.gap_noise_std_m, self.gap_quantization_m, self.delay_steps)

@@ -41,21 +41,25 @@ from maglev_gym.dynamics.track import TrackIrregularity, TrackProfile, gap_frame
 from maglev_gym.envs.options import ACTUATORS, INFO_KEYS, RESET_OPTIONS, EnvOptions
 from maglev_gym.envs.spec import ControlSpec, ObservationLayout
 
+_BOOLS = (np.False_, np.True_)
+
 
 class FloatOps:
     """Elementwise rules on Python floats (conditional expressions: no calls into numpy)."""
 
     @staticmethod
     def clip(x: Any, lo: Any, hi: Any) -> Any:
+        """``x`` clipped to [lo, hi]."""
         return lo if x < lo else (hi if x > hi else x)
 
-    @staticmethod
-    def cap(x: Any, hi: Any) -> Any:
-        return x if x < hi else hi
+    cap = staticmethod(min)  # (x, hi) -> the smaller
+    finite = staticmethod(math.isfinite)
+    as_float = np.float64  # info values: numpy scalars of stable dtypes
 
     @staticmethod
-    def finite(x: Any) -> bool:
-        return math.isfinite(x)
+    def as_bool(x: bool) -> np.bool_:
+        """The numpy bool of ``x``."""
+        return _BOOLS[x]
 
     @staticmethod
     def clip_scaled(values: list, scaling: tuple) -> list:
@@ -68,6 +72,7 @@ class FloatOps:
 
     @staticmethod
     def put(old: Any, idx: Any, new: Any) -> Any:
+        """One env: the new value."""
         return new
 
 
@@ -76,12 +81,21 @@ class ArrayOps:
 
     @staticmethod
     def clip(x: Any, lo: Any, hi: Any) -> Any:
+        """``x`` clipped to [lo, hi] elementwise."""
         return np.minimum(np.maximum(x, lo), hi)
 
     cap = staticmethod(np.minimum)
 
     @staticmethod
+    def as_float(x: np.ndarray) -> np.ndarray:
+        """Arrays are already float64 (bool for flags): unchanged."""
+        return x
+
+    as_bool = as_float
+
+    @staticmethod
     def finite(x: Any) -> bool:
+        """True if every entry is finite (one reduction in the common case)."""
         return math.isfinite(np.add.reduce(x)) or bool(np.isfinite(x).all())
 
     @staticmethod
@@ -128,6 +142,34 @@ class State:
     def __init__(self, **values: Any) -> None:
         for name in self.__slots__:
             setattr(self, name, values[name])
+
+
+def action_value(action: Any) -> float:
+    """The one entry of a (1,) numeric action as a float; ``ValueError`` for any other shape or
+    type (a bare number, a string, a bool, a (1, 1) array, ...) and for a non-finite value."""
+    if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind in "fiu":
+        a = float(action[0])  # the common case, checked cheaply
+    else:
+        a = float(checked_actions(action, (1,))[0])
+    if not math.isfinite(a):
+        raise ValueError(f"action must be finite, got {a}")
+    return a
+
+
+def checked_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``actions`` as a float64 array of ``shape``; ``ValueError`` (naming what is allowed) for
+    another shape, for non-numeric values (strings, bools, None, dicts) and for ragged input."""
+    allowed = f"a float array of shape {shape} (the action space's)"
+    try:
+        arr = np.asarray(actions)
+    except (TypeError, ValueError):
+        raise ValueError(f"action must be {allowed}, got {actions!r}") from None
+    if arr.dtype.kind not in "fiu":
+        raise ValueError(f"action must be {allowed}, got {type(actions).__name__} "
+                         f"{actions!r}"[:200])
+    if arr.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got {arr.shape}")
+    return arr.astype(np.float64, copy=False)
 
 
 @dataclass(frozen=True)
@@ -217,6 +259,8 @@ class Core:
         self._gap_limits = (p.gap_min_m, p.nominal_gap_m, p.gap_max_m)
         self._clip, self._cap, self._finite = ops.clip, ops.cap, ops.finite
         self._clip_scaled = ops.clip_scaled
+        self._as_float, self._as_bool = ops.as_float, ops.as_bool
+        self._z0_band = (p.nominal_gap_m, p.gap_band_m)
         layout = spec.observation
         self._scaling = tuple((1.0 / s, float(b)) for s, b in zip(layout.scales, layout.bounds))
         self._observe = (observe_disturbance, observe_integral)
@@ -229,14 +273,14 @@ class Core:
             self.voltage0_v = plant.operating_voltage_v
         self.actuate = self._voltage_command if options.actuator == "voltage" \
             else self._current_command
-        self.felt_forces: Callable[[State, Sequence, Sequence | None], Sequence] = \
-            self._felt_forces if self.mismatch is not None or self.track is not None \
-            else _unchanged
+        # optional stages: None is the identity (skipped, not called: the hot path stays short)
+        self.felt_forces: Callable[[State, Sequence, Sequence | None], Sequence] | None = \
+            self._felt_forces if self.mismatch is not None or self.track is not None else None
         self.sensor: Sensor | None = None if self.sensor_options is None \
             else self.sensor_options.gap_sensor()
         self._alpha = 0.0 if self.sensor_options is None \
             else self.sensor_options.smoothing(self.dt_s)
-        self.sense = self._sense if self.sensor is not None else _truth
+        self.sense = self._sense if self.sensor is not None else None
         self.info_keys = INFO_KEYS + (("coil_voltage_v",) if coil else ()) \
             + (("measured_gap_m",) if self.sensor is not None else ()) \
             + (("track_offset_m",) if self.track is not None else ())
@@ -358,7 +402,7 @@ class Core:
             s.integrator_v = put(s.integrator_v, idx, self.integrator0_v)
 
     # -- the step ----------------------------------------------------------------------------
-    def step(self, s: State, action: Any, forces_n: Sequence, track: tuple | None,
+    def step(self, s: State, action: Any, forces_n: Any, track: tuple | None,
              noise: Any) -> tuple[Any, Any, Any, Any]:
         """Advance ``s`` in place by one control period.
 
@@ -368,13 +412,14 @@ class Core:
         Returns (reward, touchdown, levitation_lost, current_saturated).
         """
         command, applied = self.actuate(action)
-        felt = self.felt_forces(s, forces_n, None if track is None else track[0])
+        felt = forces_n if self.felt_forces is None \
+            else self.felt_forces(s, forces_n, None if track is None else track[0])
         z_min, z0, z_max = self._gap_limits
         gap, vel, current, integrator, voltage = s.plant.step(
             s.gap_m, s.velocity_m_s, s.current_a, s.integrator_v, applied, felt)
         if not self._finite(gap + vel):  # guard: never leak NaN or inf
             gap, vel = self.finite_state(gap, vel)
-        reading, rate = self.sense(s, gap, vel, noise)
+        reading, rate = (gap, vel) if self.sense is None else self.sense(s, gap, vel, noise)
         s.integral_m_s = s.integral_m_s + 0.5 * ((s.reading_m - z0) + (reading - z0)) * self.dt_s
         s.gap_m, s.velocity_m_s, s.current_a = gap, vel, current
         if self._coil:
@@ -452,33 +497,26 @@ class Core:
 
     def info(self, s: State, touchdown: Any, lost: Any, saturated: Any) -> dict[str, Any]:
         """The physical truth: ``info_keys`` in that order."""
-        z0, band = self.params.nominal_gap_m, self.params.gap_band_m
+        z0, band = self._z0_band
+        f, b = self._as_float, self._as_bool
         felt = s.disturbance_n if s.load_share is None else s.load_share * s.disturbance_n
         info = {
-            "gap_m": s.gap_m,
-            "velocity_m_s": s.velocity_m_s,
-            "acceleration_m_s2": s.plant.acceleration_m_s2(s.gap_m, s.current_a, felt),
-            "current_a": s.current_a,
-            "disturbance_n": s.disturbance_n,
-            "time_s": s.steps * self.dt_s,
-            "gap_constraint_violated": abs(s.gap_m - z0) > band,
-            "current_saturated": saturated,
-            "touchdown": touchdown,
-            "levitation_lost": lost,
+            "gap_m": f(s.gap_m),
+            "velocity_m_s": f(s.velocity_m_s),
+            "acceleration_m_s2": f(s.plant.acceleration_m_s2(s.gap_m, s.current_a, felt)),
+            "current_a": f(s.current_a),
+            "disturbance_n": f(s.disturbance_n),
+            "time_s": f(s.steps * self.dt_s),
+            "gap_constraint_violated": b(abs(s.gap_m - z0) > band),
+            "current_saturated": b(saturated),
+            "touchdown": b(touchdown),
+            "levitation_lost": b(lost),
         }
         if self._extra_info:
             if self.actuator != "current":
-                info["coil_voltage_v"] = s.voltage_v
+                info["coil_voltage_v"] = f(s.voltage_v)
             if self.sensor is not None:
-                info["measured_gap_m"] = s.reading_m
+                info["measured_gap_m"] = f(s.reading_m)
             if self.track is not None:
-                info["track_offset_m"] = s.track_offset_m
+                info["track_offset_m"] = f(s.track_offset_m)
         return info
-
-
-def _unchanged(s: State, forces_n: Sequence, track_accel: Sequence | None) -> Sequence:
-    return forces_n
-
-
-def _truth(s: State, gap_m: Any, rate_m_s: Any, noise: Any) -> tuple[Any, Any]:
-    return gap_m, rate_m_s

@@ -75,9 +75,11 @@ class FixedLoadTable:
         self._n_steps = n_steps
 
     def initial_n(self, idx: np.ndarray) -> np.ndarray:
+        """The samples at t = 0 of the sub-envs ``idx``."""
         return np.full(len(idx), self._table[0])
 
     def restart(self, idx: np.ndarray) -> None:
+        """Nothing to do: every sub-env reads the same table at its own step."""
         pass
 
     def step(self, steps: np.ndarray, restarting: np.ndarray | None) -> np.ndarray:
@@ -106,6 +108,7 @@ class SampleChunks:
         self._pos = _CHUNK_STEPS  # the chunk position of the next period; refill first
 
     def initial_n(self, idx: np.ndarray) -> np.ndarray:
+        """The samples at t = 0 of the sub-envs ``idx``."""
         return np.array(self._sample(np.zeros((1, len(idx))), idx)[0])
 
     def restart(self, idx: np.ndarray) -> None:
@@ -135,6 +138,7 @@ class SampleChunks:
 
 
 def load_sampler(load: Load, params: dict[str, np.ndarray]) -> Sampler:
+    """A ``Sampler`` of ``load`` with per-sub-env parameters ``params`` ((N,) arrays)."""
     def sample(t_s: np.ndarray, idx: np.ndarray | None) -> np.ndarray:
         p = params if idx is None else {k: v[idx] for k, v in params.items()}
         return np.broadcast_to(load.force_n(t_s, p), t_s.shape)
@@ -168,6 +172,7 @@ class NormalStreams:
         self._used[j], self._states[j] = UNIFORM_BLOCK, None
 
     def sync(self, j: int, rng: np.random.Generator) -> None:
+        """Before sub-env ``j`` draws anything else: leave ``rng`` where the normals used so far end."""
         state, used = self._states[j], int(self._used[j])
         if state is not None and used < UNIFORM_BLOCK:
             rng.bit_generator.state = state

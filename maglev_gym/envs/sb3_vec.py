@@ -63,6 +63,7 @@ class MaglevSB3VecEnv(VecEnv):
 
     # -- VecEnv API --------------------------------------------------------------------------
     def reset(self) -> np.ndarray:
+        """Reset every sub-env (seeds and options set by ``seed``/``set_options`` apply once)."""
         seeds = self._seeds if any(s is not None for s in self._seeds) else None
         options = self._merged_options()
         obs, info = self.venv.reset(seed=seeds, options=options)
@@ -81,9 +82,11 @@ class MaglevSB3VecEnv(VecEnv):
         return {k: np.array([o[k] for o in self._options], dtype=float) for k in keys}
 
     def step_async(self, actions: np.ndarray) -> None:
+        """Store the actions of the next ``step_wait``."""
         self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, -1)
 
     def step_wait(self):
+        """Step the batched env; SB3's (obs, rewards, dones, infos) with its autoreset keys."""
         obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
         dones = terminated | truncated
         infos = self._env_infos(info)
@@ -99,27 +102,33 @@ class MaglevSB3VecEnv(VecEnv):
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
+        """Close the batched env."""
         self.venv.close()
 
     def get_images(self) -> Sequence[np.ndarray | None]:
+        """One RGB frame per sub-env (``render_mode='rgb_array'``), else None each."""
         frames = self.venv.render()
         return list(frames) if frames is not None else [None] * self.num_envs
 
     # Attributes are the batched env's: one value, the same for every sub-env.
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        """The batched env's attribute, once per requested sub-env."""
         value = getattr(self.venv, attr_name)
         return [value for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        """Set an attribute of the batched env (for all sub-envs only)."""
         if indices is not None and len(list(self._get_indices(indices))) != self.num_envs:
             raise ValueError("attributes of the batched env can only be set for all sub-envs")
         setattr(self.venv, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        """Call a method of the batched env; its result once per requested sub-env."""
         result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
         return [result for _ in self._get_indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices=None) -> list[bool]:
+        """False: the batched env has no per-sub-env wrappers."""
         return [False for _ in self._get_indices(indices)]
 
 

@@ -3,30 +3,19 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from maglev_gym.dynamics.track import TrackProfile
-from maglev_gym.envs.core import Core, State
+from maglev_gym.envs.core import Core, State, action_value
 from maglev_gym.envs.options import EnvOptions
-from maglev_gym.envs.render import check_render_mode, draw_magnet
+from maglev_gym.envs.render import check_render_mode, control_rate_hz, draw_magnet
 from maglev_gym.envs.samples import load_sample_times_s
 
 _CHUNK_STEPS_MIN = 64
 _CHUNK_STEPS_MAX = 1024
-
-
-def action_value(action: Any) -> float:
-    """The one entry of a (1,) action as a float; ValueError for another shape or non-finite."""
-    if len(action) != 1:
-        raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
-    a = float(action[0])
-    if not math.isfinite(a):
-        raise ValueError(f"action must be finite, got {a}")
-    return a
 
 
 class MaglevEMSEnv(gym.Env):
@@ -114,12 +103,14 @@ class MaglevEMSEnv(gym.Env):
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1000}
 
     def __init__(self, render_mode: str | None = None, **options: Any) -> None:
         self.options = EnvOptions.from_kwargs(options)
         self.core = core = Core(self.options, batched=False)
         check_render_mode(render_mode, self.metadata["render_modes"])
+        # one frame per control period: a video at render_fps plays in real time
+        self.metadata = {**self.metadata, "render_fps": control_rate_hz(core.dt_s)}
         self.render_mode = render_mode
         self.params = core.params
         self.dt_s = core.dt_s
@@ -172,6 +163,8 @@ class MaglevEMSEnv(gym.Env):
 
     def _samples(self, k: int) -> tuple[list[float], tuple | None]:
         """The load samples of period k and the guideway's (acceleration samples, end offset)."""
+        if not self._started:  # (before the first reset no chunk exists: step comes here)
+            raise RuntimeError("call reset() before step()")
         local = k - self._chunk_start
         if local >= self._chunk_steps:
             self._fill(k)
@@ -185,6 +178,7 @@ class MaglevEMSEnv(gym.Env):
 
     # -- API ---------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode: the episode's draws from ``np_random`` (gap, load, mismatch, track)."""
         super().reset(seed=seed)
         core = self.core
         draw = core.draw_episode(self.np_random)
@@ -200,11 +194,15 @@ class MaglevEMSEnv(gym.Env):
         return np.array(core.observation(s), dtype=np.float32), core.info(s, False, False, False)
 
     def step(self, action):
+        """One control period under ``action`` (see the class docstring)."""
         a = action_value(action)
-        if not self._started:
-            raise RuntimeError("call reset() before step()")
         s = self.state
-        forces, track = self._samples(s.steps)
+        k = s.steps
+        if self._profile is None and k - self._chunk_start < self._chunk_steps:
+            j = (k - self._chunk_start) * (self._n_forces - 1)  # (the common case, inline)
+            forces, track = self._forces[j: j + self._n_forces], None
+        else:
+            forces, track = self._samples(k)
         noise = float(self.np_random.standard_normal()) if self._noisy else None
         core = self.core
         reward, touchdown, lost, saturated = core.step(s, a, forces, track, noise)

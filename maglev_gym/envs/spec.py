@@ -26,6 +26,7 @@ class ObservationLayout:
 
     @classmethod
     def build(cls, observe_disturbance: bool, observe_integral: bool) -> ObservationLayout:
+        """The layout of the optional fields that are on, in the documented order."""
         names = ["gap_error", "gap_rate"]
         if observe_disturbance:
             names.append("disturbance")
@@ -35,13 +36,16 @@ class ObservationLayout:
 
     @property
     def scales(self) -> np.ndarray:
+        """SI units per observation unit, per field."""
         return np.array([OBSERVATION_FIELDS[n][0] for n in self.names])
 
     @property
     def bounds(self) -> np.ndarray:
+        """Observation bounds (observation units), per field."""
         return np.array([OBSERVATION_FIELDS[n][1] for n in self.names], dtype=np.float32)
 
     def index(self, name: str) -> int:
+        """The position of field ``name``."""
         return self.names.index(name)
 
     def decode(self, obs: np.ndarray) -> dict[str, np.ndarray]:
@@ -71,6 +75,7 @@ class ControlSpec:
     current_min_a: float = 0.0
 
     def action_to_current_a(self, action):
+        """The coil current [A] that the normalized ``action`` commands (clipped like the env)."""
         a = np.clip(action, -1.0, 1.0)
         return np.clip(self.operating_current_a + a * self.action_scale_a,
                        self.current_min_a, self.current_max_a)

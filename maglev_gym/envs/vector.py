@@ -19,9 +19,9 @@ from gymnasium.vector.utils import batch_space
 
 from maglev_gym.dynamics.plants import LinearPlant
 from maglev_gym.dynamics.track import TrackProfile
-from maglev_gym.envs.core import Core, State
+from maglev_gym.envs.core import Core, State, checked_actions
 from maglev_gym.envs.options import MAX_EPISODE_STEPS, RESET_OPTIONS, EnvOptions
-from maglev_gym.envs.render import check_render_mode, draw_magnet
+from maglev_gym.envs.render import check_render_mode, control_rate_hz, draw_magnet
 from maglev_gym.envs.samples import (
     UNIFORM_BLOCK,
     FixedLoadTable,
@@ -47,9 +47,16 @@ class MaglevEMSVectorEnv(VectorEnv):
 
     * Spaces: ``single_observation_space`` / ``single_action_space`` are the single env's;
       ``observation_space`` is (N, n_obs) float32, ``action_space`` (N, 1) float32.
-    * Autoreset: Gymnasium's default ``AutoresetMode.NEXT_STEP``. The step that ends an episode
+    * Autoreset (``autoreset_mode``, as Gymnasium's vector envs; ``gym.make_vec(...,
+      autoreset_mode=...)`` selects it): ``NEXT_STEP`` (default): the step that ends an episode
       returns its last observation; the next ``step`` ignores that sub-env's action and returns
       its reset observation, reward 0, terminated and truncated False, and its reset info.
+      ``SAME_STEP``: the step that ends an episode resets the sub-env at once and returns its
+      reset observation and info, with the last observation and info under ``info["final_obs"]``
+      (an object array, None for the sub-envs that did not end) and ``info["final_info"]``
+      (their info arrays), each with its ``"_key"`` mask. ``DISABLED``: no automatic reset; reset
+      ended sub-envs with ``reset(options={"reset_mask": ...})`` before the next step (stepping
+      one raises ``RuntimeError``).
     * Seeding: ``reset(seed=s)`` seeds sub-env j with ``s + j`` (a list gives one seed each),
       like ``SyncVectorEnv``; each sub-env draws from its own generator in the single env's
       order, so sub-env j matches ``gym.make("MaglevEMS-v0", ...)`` reset with ``seed=s + j``.
@@ -65,11 +72,13 @@ class MaglevEMSVectorEnv(VectorEnv):
     >>> obs, info = envs.reset(seed=0)
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50,
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1000,
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = MAX_EPISODE_STEPS,
-                 render_mode: str | None = None, **options: Any) -> None:
+                 render_mode: str | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 **options: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if max_episode_steps is not None and (
@@ -77,8 +86,15 @@ class MaglevEMSVectorEnv(VectorEnv):
                 or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be None or an integer >= 1, "
                              f"got {max_episode_steps!r}")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]} "
+                             f"(or an AutoresetMode), got {autoreset_mode!r}") from None
         self.options = EnvOptions.from_kwargs(options)
         self.core = core = Core(self.options, batched=True)
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode,
+                         "render_fps": control_rate_hz(core.dt_s)}
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.render_mode = render_mode
         self.num_envs = n = int(num_envs)
@@ -138,14 +154,14 @@ class MaglevEMSVectorEnv(VectorEnv):
         return self.state.plant
 
     # -- seeding -----------------------------------------------------------------------------
-    @property  # type: ignore[override, misc]
+    @property  # type: ignore[misc]
     def np_random(self) -> tuple[np.random.Generator, ...]:  # type: ignore[override]
         """The sub-envs' generators (one each, like ``SyncVectorEnv``)."""
         if self._rngs is None:
             raise AttributeError("the generators are created by reset(); call it first")
         return tuple(self._rngs)
 
-    @property  # type: ignore[override]
+    @property
     def np_random_seed(self) -> tuple[int | None, ...]:  # type: ignore[override]
         """The seed each sub-env was last reset with (-1 where none was given, as Gymnasium)."""
         return tuple(self._seeds)
@@ -276,11 +292,8 @@ class MaglevEMSVectorEnv(VectorEnv):
 
     # -- step --------------------------------------------------------------------------------
     def step(self, actions):
-        """One period of every sub-env (NEXT_STEP autoreset; see the class doc)."""
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 1):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {a.shape}")
-        a = a[:, 0]
+        """One period of every sub-env, with the autoreset of ``autoreset_mode`` (class doc)."""
+        a = checked_actions(actions, (self.num_envs, 1))[:, 0]
         if not math.isfinite(np.add.reduce(a)) and not np.isfinite(a).all():
             raise ValueError("actions must be finite")
         if self._rngs is None:
@@ -288,7 +301,13 @@ class MaglevEMSVectorEnv(VectorEnv):
         core, s = self.core, self.state
         restart = self._autoreset
         idx = None
-        if restart.any():
+        if self.autoreset_mode is not AutoresetMode.NEXT_STEP:
+            if restart.any():  # (only DISABLED leaves ended sub-envs ended)
+                raise RuntimeError(
+                    f"sub-envs {np.flatnonzero(restart).tolist()} have ended; with "
+                    f"autoreset_mode=DISABLED reset them (reset(options={{'reset_mask': ...}})) "
+                    f"before the next step")
+        elif restart.any():
             # NEXT_STEP autoreset: these sub-envs ignore their action and start a new episode.
             # They are stepped with the others from rest, then overwritten.
             idx = np.flatnonzero(restart)
@@ -310,9 +329,36 @@ class MaglevEMSVectorEnv(VectorEnv):
         terminated = touchdown | lost
         truncated = np.zeros(self.num_envs, dtype=bool) if self.max_episode_steps is None \
             else s.steps >= self.max_episode_steps
-        self._autoreset = terminated | truncated
-        return (self._observation(), reward, terminated, truncated,
-                self._info(touchdown, lost, saturated, self._all_masks))
+        ended = terminated | truncated
+        obs = self._observation()
+        info = self._info(touchdown, lost, saturated, self._all_masks)
+        if self.autoreset_mode is AutoresetMode.SAME_STEP:
+            if ended.any():
+                obs, info = self._reset_ended(ended, obs, info)
+        else:
+            self._autoreset = ended
+        return obs, reward, terminated, truncated, info
+
+    def _reset_ended(self, ended: np.ndarray, obs: np.ndarray, info: dict[str, Any]
+                     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """SAME_STEP autoreset: start new episodes in the ``ended`` sub-envs now; their last
+        observation and info move to ``final_obs`` / ``final_info`` (as ``SyncVectorEnv``)."""
+        idx = np.flatnonzero(ended)
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for j in idx.tolist():
+            final_obs[j] = obs[j]
+        final_info: dict[str, Any] = {}
+        for key in self.core.info_keys:
+            final_info[key] = np.where(ended, info[key], np.zeros((), info[key].dtype))
+            final_info["_" + key] = ended
+        gaps, vels = self._draw_resets(idx, None)
+        self._start(idx, gaps, vels)
+        touchdown, lost, saturated = (np.where(ended, False, info[k]) for k in (
+            "touchdown", "levitation_lost", "current_saturated"))
+        info = self._info(touchdown, lost, saturated, self._all_masks)
+        info.update(final_obs=final_obs, _final_obs=ended, final_info=final_info,
+                    _final_info=ended.copy())
+        return self._observation(), info
 
     # -- outputs -----------------------------------------------------------------------------
     def _observation(self) -> np.ndarray:
