@@ -65,6 +65,7 @@ class StateReader:
         self._s_rate = OBSERVATION_FIELDS["gap_rate"][0]
 
     def __call__(self, obs: np.ndarray) -> tuple[float, float]:
+        """(gap error [m], gap rate [m/s]) of ``obs``."""
         return float(obs[self._i_gap]) * self._s_gap, float(obs[self._i_rate]) * self._s_rate
 
 

@@ -90,6 +90,7 @@ def fresh_solver_times(env: gym.Env, steps: int, solvers: tuple[str, ...] = ("pr
 
 
 def run(steps: int, scenario: str) -> dict[str, Any]:
+    """Per-step timings of every agent and of the QP paths on one paper scenario."""
     env = paper_env(scenario)
     results: dict[str, Any] = {"scenario": scenario, "plant": "linear", "steps": steps,
                                "machine": platform.processor() or platform.machine(),
@@ -117,6 +118,7 @@ def run(steps: int, scenario: str) -> dict[str, Any]:
 
 
 def format_table(results: dict[str, Any]) -> str:
+    """The timings of ``run`` as a plain-text table with the targets."""
     rows = [f"{'timed call':<36}{'median us':>11}{'p99 us':>11}{'max us':>11}"]
     for name, r in results["agents"].items():
         rows.append(f"{'act ' + name:<36}{r['median_us']:>11.1f}{r['p99_us']:>11.1f}"
@@ -134,6 +136,7 @@ def format_table(results: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point: ``python -m agents.bench``."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--scenario", choices=("steady", "harmonic"), default="steady")

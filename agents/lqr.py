@@ -95,11 +95,13 @@ class LQR:
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
+        """Clear the integral state and the counters."""
         self.integral_m_s = 0.0
         self._steps = 0
         self._held = 0
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """Current command -K x (plus the feed-forward of ``LQRFd``), clipped."""
         e, rate = self._read(obs)
         k0, k1, k2 = self._k
         base = -k0 * e - k1 * rate + self._feedforward_a(info)
@@ -114,6 +116,7 @@ class LQR:
         return self._command.action(limited)
 
     def diagnostics(self) -> dict[str, float | int]:
+        """Steps and steps with the integrator held (anti-windup)."""
         return {"steps": self._steps, "integrator_held_steps": self._held}
 
     def _feedforward_a(self, info: dict[str, Any]) -> float:

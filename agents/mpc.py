@@ -154,16 +154,18 @@ class MPC:
 
     # -- protocol ----------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
+        """Clear the previous prediction (Eq. 14's correction) and the counters."""
         self._prev_pred_mm: float | None = None
         self.last_correction_mm = 0.0
         self.last_first_input_a = 0.0
-        self._diag = dict.fromkeys(
+        self._diag: dict[str, float | int] = dict.fromkeys(
             ("steps", "qp_solves", "qp_failures", "fallbacks", "iterations_total",
              "iterations_max", "softened_steps", "current_limited_steps", "shortcut_steps"), 0)
         self._diag["max_slack_mm"] = 0.0
         self._resets_at_reset = getattr(self._solver, "mu_in_resets", 0)
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """Predict, correct, solve the QP and apply its first input (module docstring)."""
         x0, x1 = self._read(obs)
         f = self._disturbance_n(info)
         prev = self._prev_pred_mm
@@ -222,6 +224,7 @@ class MPC:
         return self._command.action(limited)
 
     def diagnostics(self) -> dict[str, float | int]:
+        """QP solves, failures, fallbacks, iterations, softened and shortcut steps."""
         d = dict(self._diag)
         d["mu_in_resets"] = getattr(self._solver, "mu_in_resets", 0) - self._resets_at_reset
         return d

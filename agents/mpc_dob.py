@@ -55,10 +55,12 @@ class MPCDOB(MPC):
         super().__init__(spec, s)
 
     def reset(self, seed: int | None = None) -> None:
+        """Clear the MPC state; the observer restarts from the next measurement."""
         super().reset(seed)
         self._last_current_a = None
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """Update the observer with the last period's current, then act as MPC-fd."""
         gap_error_m, gap_rate_m_s = self._read(obs)
         if self._last_current_a is None:
             self.observer.reset(gap_error_m, gap_rate_m_s, 0.0)
@@ -70,6 +72,7 @@ class MPCDOB(MPC):
 
     @property
     def disturbance_estimate_n(self) -> float:
+        """The observer's current estimate of the disturbance force [N]."""
         return self.observer.disturbance_n
 
     def _disturbance_n(self, info: dict[str, Any]) -> float:

@@ -51,12 +51,14 @@ class PID:
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
+        """Clear the integrator and the counters."""
         self.integral_m_s = 0.0
         self._saturated_steps = 0
         self._held_steps = 0
         self._steps = 0
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """i_op + KP e + KI int e dt + KD de/dt, limited to the current range."""
         s = self.settings
         e, rate = self._read(obs)
         pd = s.kp_a_m * e + s.kd_a_s_m * rate
@@ -75,5 +77,6 @@ class PID:
         return self._command.action(du)
 
     def diagnostics(self) -> dict[str, float | int]:
+        """Steps, saturated steps and steps with the integrator held."""
         return {"steps": self._steps, "saturated_steps": self._saturated_steps,
                 "integrator_held_steps": self._held_steps}

@@ -26,6 +26,7 @@ class Prediction:
 
     @property
     def horizon(self) -> int:
+        """The prediction horizon P."""
         return self.bbar.shape[0]
 
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import proxsuite
@@ -71,10 +71,12 @@ class BoxQP:
                 np.concatenate([self.u[up], -self.l[low]]))
 
     def to_qpsolvers(self) -> qpsolvers.Problem:
+        """The problem as a ``qpsolvers.Problem`` (one-sided inequalities)."""
         G, h = self.one_sided()
         return qpsolvers.Problem(self.H, self.g, G, h, lb=self.lb, ub=self.ub)
 
     def max_violation(self, z: np.ndarray) -> float:
+        """The largest constraint violation of ``z`` (0 if feasible)."""
         cz = self.C @ z
         return float(max(0.0, np.max(self.l - cz), np.max(cz - self.u),
                          np.max(self.lb - z), np.max(z - self.ub)))
@@ -117,6 +119,7 @@ class ProxsuiteQP:
         self.solved_once = False
 
     def solve(self, g: np.ndarray, l: np.ndarray, u: np.ndarray) -> QPSolution:  # noqa: E741
+        """Solve with the linear term ``g`` and the bounds ``l <= C z <= u``, warm-started."""
         qp = self.qp
         if not self.solved_once:
             # Pitfalls 1-2: init, solve cold, and only then ask for warm starts.
@@ -150,9 +153,11 @@ class QpsolversQP:
                              f"{solver_names()}")
         self.H, self.C, self.lb, self.ub = H, C, lb, ub
         self.solver = solver
-        self.options = {"eps_abs": eps_abs, "eps_rel": 0.0} if solver == "proxqp" else {}
+        self.options: dict[str, Any] = (
+            {"eps_abs": eps_abs, "eps_rel": 0.0} if solver == "proxqp" else {})
 
     def solve(self, g: np.ndarray, l: np.ndarray, u: np.ndarray) -> QPSolution:  # noqa: E741
+        """Solve with the linear term ``g`` and the bounds ``l <= C z <= u``, from scratch."""
         problem = BoxQP(self.H, g, self.C, l, u, self.lb, self.ub).to_qpsolvers()
         try:
             sol = qpsolvers.solve_problem(problem, solver=self.solver, **self.options)

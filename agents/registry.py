@@ -52,7 +52,7 @@ def load_entry_point(entry_point: str) -> type:
         raise UserInputError(f"entry point must look like 'package.module:Class', got "
                              f"{entry_point!r}")
     try:
-        obj = importlib.import_module(module_name)
+        obj: Any = importlib.import_module(module_name)
     except ImportError as exc:
         raise UserInputError(f"entry point {entry_point!r}: cannot import {module_name!r} "
                              f"({exc})") from None

@@ -127,6 +127,7 @@ class SB3Policy:
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
+        """Clear the accumulated gap-error integral."""
         self._integral_m_s = 0.0
         self._prev_error_m: float | None = None
         self._steps = 0
@@ -145,6 +146,7 @@ class SB3Policy:
         return np.clip(x, -self._bounds, self._bounds).astype(np.float32)
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """The policy's deterministic action for the normalized features."""
         x = self.features(obs, info)
         if self._norm is not None:
             c = self._norm["clip_obs"]
@@ -159,4 +161,5 @@ class SB3Policy:
         return np.clip(h, -1.0, 1.0).astype(np.float32).reshape(1)
 
     def diagnostics(self) -> dict[str, float | int]:
+        """Steps since the reset."""
         return {"steps": self._steps}

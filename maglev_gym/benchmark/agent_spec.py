@@ -34,9 +34,11 @@ class AgentSpecError(UserInputError):
 class Agent(Protocol):
     """The agent protocol the harness runs."""
 
-    def reset(self, seed: int | None = None) -> None: ...
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode."""
 
-    def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray: ...
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """The action for this control period."""
 
 
 def _agents_module():
@@ -121,10 +123,12 @@ class AgentSpec:
         """``"name"``, ``"entry_point"`` or ``"sb3"``."""
         return _kind(self.spec)
 
-    def __call__(self, env) -> Agent:
+    def __call__(self, env: Any) -> Agent:
+        """``build(env)``: the spec is the agent factory the harness calls."""
         return self.build(env)
 
-    def build(self, env) -> Agent:
+    def build(self, env: Any) -> Agent:
+        """Build the agent for ``env`` (see the class docstring)."""
         overrides = dict(self.overrides)
         try:
             agents = _agents_module()

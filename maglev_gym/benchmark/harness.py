@@ -19,13 +19,14 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from maglev_gym.benchmark.agent_spec import Agent, AgentSpec, diagnostics, information_tier
 from maglev_gym.benchmark.metrics import EpisodeArrays, aggregate, episode_metrics
 from maglev_gym.benchmark.scenarios import Scenario
+from maglev_gym.envs.single import MaglevEMSEnv
 
 AgentFactory = Callable[[Any], Agent]
 AgentSource = Agent | AgentFactory
@@ -62,16 +63,12 @@ class EpisodeResult:
     trace: Trace | None = None
 
 
-def _is_agent(obj: Any) -> bool:
-    return callable(getattr(obj, "act", None)) and callable(getattr(obj, "reset", None))
-
-
 def run_episode(task: EpisodeTask) -> EpisodeResult:
     """Run one episode and compute its metrics."""
     scenario = task.scenario
     env = scenario.make_env()
     try:
-        agent = task.agent if _is_agent(task.agent) else task.agent(env)
+        agent = task.agent if isinstance(task.agent, Agent) else task.agent(env)
         agent.reset(seed=task.seed)
         obs, info = env.reset(seed=task.seed)
         n = scenario.steps
@@ -99,10 +96,11 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
             **{key: np.asarray(v) for key, v in samples.items()},
             compute_time_s=compute_ns[:k] * 1e-9, compute_cpu_time_s=cpu_ns[:k] * 1e-9,
             touchdown=bool(info["touchdown"]), levitation_lost=bool(info["levitation_lost"]))
-        spec = env.unwrapped.control_spec
+        core = cast(MaglevEMSEnv, env.unwrapped)
+        spec = core.control_spec
         metrics = episode_metrics(arrays, reference_gap_m=spec.reference_gap_m,
                                   settling_band_m=scenario.settling_band_m, period_s=spec.dt_s,
-                                  coil_resistance_ohm=env.unwrapped.params.coil_resistance_ohm)
+                                  coil_resistance_ohm=core.params.coil_resistance_ohm)
         row: Row = {"agent": task.label, "scenario": scenario.name, "seed": task.seed,
                     "information": information_tier(agent), "steps": k,
                     "duration_s": float(arrays.time_s[-1]), **metrics}
@@ -148,7 +146,7 @@ def run_episodes(tasks: Sequence[EpisodeTask], workers: int | None = None,
     """
     workers = default_workers(len(tasks)) if workers is None else max(1, workers)
     if workers > 1 and len(tasks) > 1:
-        live = [t.label for t in tasks if _is_agent(t.agent)]
+        live = [t.label for t in tasks if isinstance(t.agent, Agent)]
         if live:
             raise ValueError(f"parallel runs need agent factories, got live agent(s) {live}; "
                              "pass an AgentSpec or use workers=1")

@@ -6,6 +6,7 @@ runs a suite and returns a ``LeaderboardResult`` (``maglev_gym.benchmark.report`
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -120,7 +121,7 @@ def rejection_curve(rows: Sequence[Mapping[str, Any]], frequencies_hz: Mapping[s
                     rule: ScoreRule) -> dict[str, Any]:
     """Per agent, the mean over seeds of the episode score (peak gap deviation [mm], failures
     at ``failure_value``) at each frequency, ascending; and which frequencies had a failure."""
-    order = sorted(frequencies_hz, key=frequencies_hz.get)
+    order = sorted(frequencies_hz, key=lambda s: frequencies_hz[s])
     agents = list(dict.fromkeys(r["agent"] for r in rows))
     curves = {}
     for a in agents:
@@ -161,7 +162,7 @@ def summarize_agent(rows: Sequence[Mapping[str, Any]], rule: ScoreRule) -> dict[
     time, and the per-scenario aggregates."""
     score = mean_ci95(_per_seed_mean(rows, rule.episode_score))
     tie = mean_ci95(_per_seed_mean(rows, lambda r: r[rule.tie_break]))
-    metrics = {m: mean_ci95(_per_seed_mean(rows, lambda r, m=m: r[m])).as_dict()
+    metrics = {m: mean_ci95(_per_seed_mean(rows, operator.itemgetter(m))).as_dict()
                for m in MAIN_METRICS}
     scenarios = sorted({r["scenario"] for r in rows}, key=[r["scenario"] for r in rows].index)
     return {

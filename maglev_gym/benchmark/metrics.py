@@ -74,15 +74,18 @@ class EpisodeArrays:
 
 
 def gap_error_m(gap_m: np.ndarray, reference_gap_m: float = REFERENCE_GAP_M) -> np.ndarray:
+    """Gap error e = gap - reference [m]."""
     return np.asarray(gap_m, dtype=float) - reference_gap_m
 
 
 def peak_abs(x: np.ndarray) -> float:
+    """max |x| (NaN for an empty array)."""
     x = np.asarray(x, dtype=float)
     return float(np.max(np.abs(x))) if x.size else math.nan
 
 
 def rms(x: np.ndarray) -> float:
+    """Root mean square of x (NaN for an empty array)."""
     x = np.asarray(x, dtype=float)
     return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
 
@@ -196,10 +199,11 @@ class MeanCI:
     n: int
 
     def as_dict(self) -> dict[str, float | int]:
+        """The fields as a mapping: mean, ci95, n."""
         return {"mean": self.mean, "ci95": self.ci95, "n": self.n}
 
 
-def mean_ci95(values: Iterable[float], confidence: float = 0.95) -> MeanCI:
+def mean_ci95(values: Iterable[float | None], confidence: float = 0.95) -> MeanCI:
     """Mean and t-interval half-width ``t_{(1+c)/2, n-1} s / sqrt(n)``; NaNs are dropped.
 
     With one value the half-width is NaN (undefined); with none, both are NaN.

@@ -14,7 +14,7 @@ import inspect
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -29,6 +29,7 @@ from maglev_gym.benchmark.harness import (
 )
 from maglev_gym.benchmark.scenarios import Scenario, load_scenario
 from maglev_gym.common.errors import UserInputError
+from maglev_gym.envs.single import MaglevEMSEnv
 
 CONTROLLERS = ("pid", "mpc", "mpc-fd")
 DISPLAY = {"pid": "PID", "mpc": "MPC", "mpc-fd": "MPC-fd"}
@@ -109,7 +110,7 @@ def choices(agents: dict[str, Any], scenarios: dict[str, Scenario]) -> dict[str,
             "documented_choices": list(getattr(agent, "paper_choices", ()))}
     for load, sc in scenarios.items():
         env = sc.make_env()
-        load_obj = env.unwrapped.load  # type: ignore[attr-defined]
+        load_obj = cast(MaglevEMSEnv, env.unwrapped).load
         out["loads"][load] = {"scenario": sc.name, "load": repr(load_obj),
                               "doc": " ".join((inspect.getdoc(type(load_obj)) or "").split())}
         env.close()

@@ -47,18 +47,18 @@ def run(args: argparse.Namespace) -> int:
     with ProgressBar(f"evaluate {spec.label}") as bar:
         results = run_episodes(tasks, args.workers, bar.start(len(tasks)))
     rows = [r.row for r in results]
+    agg = aggregate(rows)
     config = {"agent": {"spec": spec.spec, "overrides": dict(spec.overrides),
                         "information": information},
               "scenario": scenario.as_dict(), "seeds": list(args.seeds)}
     report = {"agent": spec.label, "scenario": scenario.name, "information": information,
-              "seeds": list(args.seeds), "aggregate": aggregate(rows), "rows": rows,
+              "seeds": list(args.seeds), "aggregate": agg, "rows": rows,
               "diagnostics": [r.diagnostics for r in results], "run": io.run_record(config)}
 
     if args.json:
         io.atomic_write_json(args.json, io.json_safe(report))
     if args.out:
         io.write_outputs(args.out, {"evaluate.json": report}, config)
-    agg = report["aggregate"]
     print(f"{spec.label} on {scenario.name}, seeds {args.seeds} (information: {information})")
     for key in SUMMARY:
         if key in agg:

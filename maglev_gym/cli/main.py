@@ -28,10 +28,12 @@ class OneLineParser(argparse.ArgumentParser):
     """An ArgumentParser whose usage errors are one line on stderr (exit code 2)."""
 
     def error(self, message: str):
+        """Print ``message`` as one line and exit with code 2."""
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def build_parser() -> tuple[argparse.ArgumentParser, dict]:
+    """The ``maglev-bench`` parser and the module of each subcommand."""
     parser = OneLineParser(
         prog="maglev-bench", description="The maglev-gym benchmark suite for MaglevEMS-v0.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
@@ -51,6 +53,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``maglev-bench`` with ``argv`` (default: the command line); the exit code."""
     parser, modules = build_parser()
     args = parser.parse_args(argv)
     try:

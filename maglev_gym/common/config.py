@@ -67,7 +67,7 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
         if value in args:
             return value
         raise ConfigError(f"{where}: expected one of {list(args)}, got {value!r}")
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return from_dict(tp, value, where)
     if origin in (list, tuple):
         if not isinstance(value, (list, tuple)):
@@ -121,7 +121,7 @@ def from_dict(cls: type[T], data: Any, source: str) -> T:
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: expected a mapping, got {data!r}")
     hints = typing.get_type_hints(cls)
-    flds = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    flds = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
     unknown = sorted(set(data) - set(flds))
     if unknown:
         raise ConfigError(f"{source}: unknown field(s) {unknown}; allowed: {sorted(flds)}")

@@ -100,6 +100,7 @@ class TrainConfig:
 
     @property
     def observation_names(self) -> tuple[str, ...]:
+        """The observation fields the trained policy sees, in order."""
         return ObservationLayout.build(bool(self.env_kwargs.get("observe_disturbance", False)),
                                        bool(self.env_kwargs.get("observe_integral", False))).names
 
@@ -173,11 +174,12 @@ def _make_vec_env(env_kwargs: dict[str, Any], n_envs: int, seed: int, max_steps:
     return venv
 
 
-def _save_normalization(venv, path: Path) -> None:
+def _save_normalization(venv: Any, path: Path) -> None:
     """Observation statistics as JSON (no pickle needed to use the policy)."""
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
     from stable_baselines3.common.vec_env import VecNormalize
 
-    if isinstance(venv, VecNormalize) and venv.norm_obs:
+    if isinstance(venv, VecNormalize) and venv.norm_obs and isinstance(venv.obs_rms, RunningMeanStd):
         data = {"norm_obs": True, "mean": venv.obs_rms.mean.tolist(),
                 "var": venv.obs_rms.var.tolist(), "clip_obs": float(venv.clip_obs),
                 "epsilon": float(venv.epsilon)}
