@@ -8,6 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from maglev_gym.cli import evaluate
+from maglev_gym.cli.main import main
+
 TESTS = Path(__file__).resolve().parent
 
 
@@ -86,6 +89,15 @@ BAD = [
     (["evaluate", "--agent", "missing.zip", "--scenario", "paper-steady"], "SB3"),
     (["leaderboard", "--only", "--agent", "nope:Nope"], "nope"),
     (["reproduce", "--controller", "lqr=pid"], "--controller"),
+    (["reproduce", "--update-readme", "no-such-README.md"], "cannot read"),
+    (["evaluate", "--agent", "toy_agents:PID", "--scenario", "paper-steady", "--set", "kq=1"],
+     "bad overrides"),
+    (["evaluate", "--agent", "pid", "--scenario", "paper-steady", "--set", "kp_a_m=-1"], "kp_a_m"),
+    (["leaderboard", "--only", "--agent", "toy_agents:PID", "--curve", "nonlinear-step"],
+     "harmonic load"),
+    (["leaderboard", "--only", "--agent", "toy_agents:PID", "--scenarios", ""],
+     "at least one scenario"),
+    (["bench", "--repeats", "0"], "positive integer"),
 ]
 
 
@@ -120,3 +132,46 @@ def test_help_of_every_command():
     for args in ([], ["evaluate"], ["reproduce"], ["leaderboard"]):
         r = bench(*args, "--help")
         assert r.returncode == 0 and "usage" in r.stdout, r.stderr
+
+
+def test_bad_input_in_process_is_one_line_and_exit_2(tmp_path, capsys):
+    code = main(["evaluate", "--agent", "no-such-agent", "--scenario", "paper-steady",
+                 "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "unknown agent 'no-such-agent'" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("bug", [ValueError("not bad input"), KeyError("oops")])
+def test_a_bug_is_not_reported_as_bad_input(monkeypatch, tmp_path, bug):
+    """Only a UserInputError is bad input; any other exception (a plain ValueError too)
+    propagates out of main() with its traceback."""
+    def broken(rows):
+        raise bug
+
+    monkeypatch.setattr(evaluate, "aggregate", broken)
+    with pytest.raises(type(bug)):
+        main(["evaluate", "--agent", "toy_agents:PID", "--scenario", "paper-steady", "--seeds",
+              "0", "--steps", "20", "--workers", "1", "--out", str(tmp_path / "out")])
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_bug_exits_1_with_its_traceback():
+    code = ("import sys; from maglev_gym.cli import evaluate, main; "
+            "evaluate.aggregate = lambda rows: {}['bug']; "
+            "sys.exit(main.main(['evaluate', '--agent', 'toy_agents:PID', '--scenario', "
+            "'paper-steady', '--seeds', '0', '--steps', '20', '--workers', '1']))")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                       timeout=120)
+    assert r.returncode == 1 and "Traceback" in r.stderr and "KeyError: 'bug'" in r.stderr
+
+
+def test_default_out_is_under_results_of_the_current_directory(tmp_path):
+    r = bench("reproduce", "--steps", "20", "--workers", "1", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "results" / "paper" / "report.md").is_file()
+    for command, folder in (("reproduce", "paper"), ("leaderboard", "leaderboard"),
+                            ("bench", "benchmarks")):
+        help_text = " ".join(bench(command, "--help", cwd=tmp_path).stdout.split())
+        assert f"(default: ./results/{folder})" in help_text, help_text
