@@ -4,7 +4,6 @@ import importlib.util
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -15,6 +14,7 @@ pytest.importorskip("stable_baselines3")
 
 import maglev_gym  # noqa: E402,F401
 from maglev_gym.common.config import ConfigError  # noqa: E402
+from maglev_gym.common.paths import config_dir  # noqa: E402
 from maglev_gym.training.pipeline import load_train_config  # noqa: E402
 
 TINY = {
@@ -124,7 +124,7 @@ def test_cli_bad_input_one_line_exit_2(tmp_path):
 
 
 def test_committed_configs_validate():
-    root = Path(__file__).resolve().parents[1] / "configs" / "train"
+    root = config_dir() / "train"
     for path in sorted(root.glob("*.yaml")):
         config = load_train_config(path)
         assert config.n_timesteps >= 1
@@ -134,7 +134,7 @@ def test_rl_zoo3_trains_without_glue(tmp_path):
     # find_spec, not import: importing rl_zoo3 patches gymnasium's TimeLimit for the process.
     if importlib.util.find_spec("rl_zoo3") is None:
         pytest.skip("rl_zoo3 is not installed")
-    conf = Path(__file__).resolve().parents[1] / "configs" / "rl_zoo3" / "ppo.yml"
+    conf = config_dir() / "rl_zoo3" / "ppo.yml"
     res = subprocess.run(
         [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "MaglevEMS-v0",
          "--gym-packages", "maglev_gym", "-conf", str(conf), "-f", str(tmp_path),
