@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import io
 import math
+import sys
 from typing import Any
 
+import maglev_gym
 from maglev_gym.benchmark.leaderboard import RANKING_RULE, LeaderboardResult
 from maglev_gym.benchmark.paper import (
     CONTROLLERS,
@@ -16,7 +18,7 @@ from maglev_gym.benchmark.paper import (
     Reproduction,
     reduction_pct,
 )
-from maglev_gym.common.files import env_info
+from maglev_gym.common.files import hardware, json_safe, versions
 
 LEADERBOARD_COLUMNS = (("peak_gap_deviation_mm", "peak gap dev. (mm)", 2),
                        ("rms_gap_error_mm", "RMS gap error (mm)", 3),
@@ -27,6 +29,17 @@ LEADERBOARD_COLUMNS = (("peak_gap_deviation_mm", "peak gap dev. (mm)", 2),
 
 FIGURES = {"steady": ("fig4_steady.png", "Fig. 4"), "harmonic": ("fig5_harmonic.png", "Fig. 5")}
 """Per load: the reproduction's figure file and the paper figure it is the analogue of."""
+
+
+def env_info() -> dict[str, str]:
+    """The env id and the maglev-gym version that produced a result."""
+    return {"id": maglev_gym.ENV_ID, "maglev_gym": maglev_gym.__version__}
+
+
+def run_record(config: Any, argv: list[str] | None = None) -> dict[str, Any]:
+    """What every report carries: command line, resolved config, env, versions, hardware."""
+    return {"command": list(sys.argv if argv is None else argv), "config": json_safe(config),
+            "env": env_info(), "versions": versions(), "hardware": hardware()}
 
 
 def fmt_ci(mean: float | None, ci: float | None, digits: int = 2) -> str:

@@ -8,7 +8,7 @@ import sys
 from maglev_gym.benchmark.agent_spec import AgentSpec, information_tier
 from maglev_gym.benchmark.harness import EpisodeTask, check_agent, run_episodes
 from maglev_gym.benchmark.metrics import aggregate
-from maglev_gym.benchmark.report import fmt_ci
+from maglev_gym.benchmark.report import fmt_ci, run_record
 from maglev_gym.benchmark.scenarios import load_scenario
 from maglev_gym.cli._common import ProgressBar, add_run_options, parse_assignment, parse_seeds
 from maglev_gym.common import files as io
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
               "scenario": scenario.as_dict(), "seeds": list(args.seeds)}
     report = {"agent": spec.label, "scenario": scenario.name, "information": information,
               "seeds": list(args.seeds), "aggregate": agg, "rows": rows,
-              "diagnostics": [r.diagnostics for r in results], "run": io.run_record(config)}
+              "diagnostics": [r.diagnostics for r in results], "run": run_record(config)}
 
     if args.json:
         io.atomic_write_json(args.json, io.json_safe(report))

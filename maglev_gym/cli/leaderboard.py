@@ -17,7 +17,7 @@ from maglev_gym.cli._common import (
     parse_seeds,
     update_marked_section,
 )
-from maglev_gym.common.files import run_record, write_outputs
+from maglev_gym.common.files import write_outputs
 
 HELP = "rank every registered baseline (and --agent SPECs) on the leaderboard suite"
 README_MARK = "leaderboard-table"
@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
             load_suite(args.suite), agents=args.agents, only=args.only, seeds=args.seeds,
             scenarios=args.scenarios, robustness=args.robustness, curve=args.curve,
             steps=args.steps, workers=args.workers, progress=bar.start)
-    files = report.leaderboard_files(result, run_record(result.config))
+    files = report.leaderboard_files(result, report.run_record(result.config))
     write_outputs(args.out, files, result.config)
     table = report.leaderboard_table(result.entries)
     if args.update_readme:

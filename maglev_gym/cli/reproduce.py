@@ -20,7 +20,7 @@ from maglev_gym.cli._common import (
     check_marked_section,
     update_marked_section,
 )
-from maglev_gym.common.files import run_record, write_outputs
+from maglev_gym.common.files import write_outputs
 
 HELP = "reproduce the paper's PID / MPC / MPC-fd comparison (table, Figs. 4-5, JSON)"
 README_MARK = "paper-table"
@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     with ProgressBar("reproduce") as bar:
         result = run_reproduction(dict(args.controllers), steps=args.steps, workers=args.workers,
                                   progress=bar.start)
-    files = report.reproduction_files(result, run_record(result.config))
+    files = report.reproduction_files(result, report.run_record(result.config))
     write_outputs(args.out, files, result.config)
     if args.update_readme:
         update_marked_section(args.update_readme, README_MARK, report.paper_summary(result))

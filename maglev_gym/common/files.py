@@ -110,19 +110,6 @@ def json_safe(obj: Any) -> Any:
     return obj
 
 
-def env_info() -> dict[str, str]:
-    """The env id and the maglev-gym version that produced a result."""
-    import maglev_gym
-
-    return {"id": maglev_gym.ENV_ID, "maglev_gym": maglev_gym.__version__}
-
-
-def run_record(config: Any, argv: list[str] | None = None) -> dict[str, Any]:
-    """What every report carries: command line, resolved config, env, versions, hardware."""
-    return {"command": list(sys.argv if argv is None else argv), "config": json_safe(config),
-            "env": env_info(), "versions": versions(), "hardware": hardware()}
-
-
 def write_outputs(out_dir: str | Path, files: dict[str, Any], config: Any) -> list[Path]:
     """Write ``files`` (name -> JSON object, str or bytes) and ``run.json`` atomically."""
     out = Path(out_dir)
