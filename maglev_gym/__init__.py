@@ -21,8 +21,8 @@ ENV_ID = "MaglevEMS-v0"
 if ENV_ID not in registry:
     register(
         id=ENV_ID,
-        entry_point="maglev_gym.envs.single:MaglevEMSEnv",
-        vector_entry_point="maglev_gym.envs.vector:MaglevEMSVectorEnv",
+        entry_point="maglev_gym:MaglevEMSEnv",
+        vector_entry_point="maglev_gym:MaglevEMSVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )
 

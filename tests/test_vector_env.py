@@ -281,7 +281,8 @@ def test_sb3_adapter_matches_dummy_vec_env():
 
     kwargs = {"plant": "linear", "load": "harmonic", "load_kwargs": {"amplitude_n": (0.0, 3000.0)},
               "max_episode_steps": 50}
-    ours = make_sb3_vec_env(N, seed=3, info_keys=("gap_m", "disturbance_n"), **kwargs)
+    ours = make_sb3_vec_env(N, seed=3, info_keys=("gap_m", "disturbance_n"), monitor=False,
+                            **kwargs)
     ref = DummyVecEnv([lambda: gym.make(maglev_gym.ENV_ID, **kwargs) for _ in range(N)])
     ref.seed(3)
     obs_a, obs_b = ours.reset(), ref.reset()
@@ -309,20 +310,30 @@ def test_sb3_adapter_matches_dummy_vec_env():
 
 
 def test_sb3_ppo_trains_on_the_adapter():
+    """No glue: PPO logs episode statistics and evaluate_policy runs without warnings."""
     pytest.importorskip("stable_baselines3")
+    import warnings
+
     from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import VecNormalize
 
     from maglev_gym.envs.sb3_vec import make_sb3_vec_env
 
-    venv = VecNormalize(VecMonitor(make_sb3_vec_env(8, seed=0, plant="linear",
-                                                    max_episode_steps=100)))
+    venv = VecNormalize(make_sb3_vec_env(8, seed=0, plant="linear", max_episode_steps=100))
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, device="cpu", seed=0)
     model.learn(total_timesteps=512)
     assert model.num_timesteps >= 512
+    assert len(model.ep_info_buffer) > 0 and "r" in model.ep_info_buffer[0]  # ep_rew_mean
     obs = venv.reset()
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (8, 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        mean, _ = evaluate_policy(model, make_sb3_vec_env(4, seed=1, plant="linear",
+                                                          max_episode_steps=50),
+                                  n_eval_episodes=4)
+    assert 0.0 <= mean <= 50.0
 
 
 def test_sb3_adapter_rejects_other_envs():
@@ -390,3 +401,59 @@ def test_each_autoreset_mode_matches_sync_vector_env(mode, kwargs):
 def test_bad_autoreset_mode_is_refused():
     with pytest.raises(ValueError, match="autoreset_mode must be one of"):
         MaglevEMSVectorEnv(num_envs=2, autoreset_mode="sometimes")
+
+
+def test_registry_groups_the_env_under_its_own_name():
+    text = gym.pprint_registry(disable_print=True)
+    block = text[text.index("===== MaglevEMS ====="):]
+    assert "MaglevEMS-v0" in block.split("\n\n")[0]
+
+
+def test_sb3_subproc_workers_that_never_imported_maglev_gym():
+    """``"maglev_gym:MaglevEMS-v0"`` imports the package in each worker (forkserver/spawn)."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    venv = SubprocVecEnv([lambda: gym.make("maglev_gym:MaglevEMS-v0", plant="linear")
+                          for _ in range(2)], start_method="spawn")
+    try:
+        venv.seed(0)
+        obs = venv.reset()
+        obs, rewards, dones, infos = venv.step(np.zeros((2, 1), np.float32))
+        assert obs.shape == (2, 2) and rewards.shape == (2,)
+    finally:
+        venv.close()
+
+
+def test_torchrl_wraps_both_envs_without_glue():
+    """TorchRL (optional test extra): check_env_specs on the single and the batched env (its
+    vector wrapper needs SAME_STEP or DISABLED autoreset), and its info reader on numpy info."""
+    pytest.importorskip("torchrl")
+    import torch
+    from torchrl.data import Categorical, Unbounded
+    from torchrl.envs import GymWrapper
+    from torchrl.envs.libs.gym import default_info_dict_reader
+    from torchrl.envs.utils import check_env_specs
+
+    torch.set_num_threads(1)
+    check_env_specs(GymWrapper(gym.make(maglev_gym.ENV_ID)))
+    keys = ["gap_m", "current_a", "touchdown"]
+    single = GymWrapper(gym.make(maglev_gym.ENV_ID))
+    single.set_info_dict_reader(default_info_dict_reader(keys))  # reads info[k].dtype
+    rollout = single.rollout(20, break_when_any_done=False)
+    assert rollout["next", "gap_m"].dtype == torch.float64
+    assert rollout["next", "touchdown"].dtype == torch.bool
+    # with the info specs given (TorchRL's unspecified default is float32), the checker passes
+    spec = {"gap_m": Unbounded(shape=(), dtype=torch.float64),
+            "current_a": Unbounded(shape=(), dtype=torch.float64),
+            "touchdown": Categorical(2, shape=(), dtype=torch.bool)}
+    single = GymWrapper(gym.make(maglev_gym.ENV_ID))
+    single.set_info_dict_reader(default_info_dict_reader(keys, spec=spec))
+    check_env_specs(single)
+    for mode in (AutoresetMode.SAME_STEP, AutoresetMode.DISABLED):
+        batched = GymWrapper(gym.make_vec(maglev_gym.ENV_ID, num_envs=4, autoreset_mode=mode,
+                                          vectorization_mode="vector_entry_point"))
+        check_env_specs(batched)
+        rollout = batched.rollout(120, break_when_any_done=False)  # episodes end and restart
+        assert rollout.batch_size == torch.Size([4, 120])
+        assert bool(rollout["next", "done"].any())

@@ -16,8 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -41,25 +40,26 @@ from maglev_gym.dynamics.track import TrackIrregularity, TrackProfile, gap_frame
 from maglev_gym.envs.options import ACTUATORS, INFO_KEYS, RESET_OPTIONS, EnvOptions
 from maglev_gym.envs.spec import ControlSpec, ObservationLayout
 
-_BOOLS = (np.False_, np.True_)
-
 
 class FloatOps:
     """Elementwise rules on Python floats (conditional expressions: no calls into numpy)."""
 
     @staticmethod
-    def clip(x: Any, lo: Any, hi: Any) -> Any:
-        """``x`` clipped to [lo, hi]."""
-        return lo if x < lo else (hi if x > hi else x)
+    def cap1(x: Any, y: Any) -> tuple[Any, Any]:
+        """(min(x, 1), min(y, 1))."""
+        return (x if x < 1.0 else 1.0), (y if y < 1.0 else 1.0)
 
-    cap = staticmethod(min)  # (x, hi) -> the smaller
     finite = staticmethod(math.isfinite)
-    as_float = np.float64  # info values: numpy scalars of stable dtypes
+    # info values: numpy scalars of stable dtypes (bound C methods: the cheapest conversions)
+    as_float = np.float64(1.0).__rmul__  # x -> np.float64(x), -0.0 kept
+    as_bool = (np.False_, np.True_).__getitem__
 
     @staticmethod
-    def as_bool(x: bool) -> np.bool_:
-        """The numpy bool of ``x``."""
-        return _BOOLS[x]
+    def command(action: Any, center: Any, scale: Any, lo: Any, hi: Any) -> tuple[Any, Any]:
+        """(center + clip(action, -1, 1) scale, that clipped to [lo, hi])."""
+        a = -1.0 if action < -1.0 else (1.0 if action > 1.0 else action)
+        c = center + a * scale
+        return c, (lo if c < lo else (hi if c > hi else c))
 
     @staticmethod
     def clip_scaled(values: list, scaling: tuple) -> list:
@@ -80,11 +80,9 @@ class ArrayOps:
     """The same rules on (N,) arrays (``np.minimum(np.maximum(...))``: the same numbers)."""
 
     @staticmethod
-    def clip(x: Any, lo: Any, hi: Any) -> Any:
-        """``x`` clipped to [lo, hi] elementwise."""
-        return np.minimum(np.maximum(x, lo), hi)
-
-    cap = staticmethod(np.minimum)
+    def cap1(x: Any, y: Any) -> tuple[Any, Any]:
+        """(min(x, 1), min(y, 1)) elementwise."""
+        return np.minimum(x, 1.0), np.minimum(y, 1.0)
 
     @staticmethod
     def as_float(x: np.ndarray) -> np.ndarray:
@@ -92,6 +90,12 @@ class ArrayOps:
         return x
 
     as_bool = as_float
+
+    @staticmethod
+    def command(action: Any, center: Any, scale: Any, lo: Any, hi: Any) -> tuple[Any, Any]:
+        """(center + clip(action, -1, 1) scale, that clipped to [lo, hi]) elementwise."""
+        c = center + np.minimum(np.maximum(action, -1.0), 1.0) * scale
+        return c, np.minimum(np.maximum(c, lo), hi)
 
     @staticmethod
     def finite(x: Any) -> bool:
@@ -144,11 +148,15 @@ class State:
             setattr(self, name, values[name])
 
 
+_FAST_DTYPES = frozenset({np.dtype(np.float32), np.dtype(np.float64)})
+
+
 def action_value(action: Any) -> float:
     """The one entry of a (1,) numeric action as a float; ``ValueError`` for any other shape or
     type (a bare number, a string, a bool, a (1, 1) array, ...) and for a non-finite value."""
-    if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind in "fiu":
-        a = float(action[0])  # the common case, checked cheaply
+    if type(action) is np.ndarray and action.ndim == 1 and len(action) == 1 \
+            and action.dtype in _FAST_DTYPES:
+        a = action.item()  # the common case, checked cheaply
     else:
         a = float(checked_actions(action, (1,))[0])
     if not math.isfinite(a):
@@ -172,8 +180,7 @@ def checked_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
     return arr.astype(np.float64, copy=False)
 
 
-@dataclass(frozen=True)
-class EpisodeDraw:
+class EpisodeDraw(NamedTuple):
     """What one reset draws from an env's generator, in this order: the initial-gap uniform
     (None when the offset is fixed), the load's parameters, the mismatch factors and the track
     profile (None when off)."""
@@ -257,7 +264,8 @@ class Core:
         self._i_op, self._action_scale = spec.operating_current_a, spec.action_scale_a
         self._current_limits = (spec.current_min_a, spec.current_max_a)
         self._gap_limits = (p.gap_min_m, p.nominal_gap_m, p.gap_max_m)
-        self._clip, self._cap, self._finite = ops.clip, ops.cap, ops.finite
+        self._cap1, self._finite = ops.cap1, ops.finite
+        self._command = ops.command
         self._clip_scaled = ops.clip_scaled
         self._as_float, self._as_bool = ops.as_float, ops.as_bool
         self._z0_band = (p.nominal_gap_m, p.gap_band_m)
@@ -434,19 +442,16 @@ class Core:
     def _current_command(self, action: Any) -> tuple[Any, Any]:
         """(commanded, applied) coil current [A]: the action clipped to [-1, 1], the command
         i_op + 40 A a clipped to [current_min_a, current_max_a]."""
-        clip = self._clip
-        command = self._i_op + clip(action, -1.0, 1.0) * self._action_scale
         lo, hi = self._current_limits
-        return command, clip(command, lo, hi)
+        return self._command(action, self._i_op, self._action_scale, lo, hi)
 
     def _voltage_command(self, action: Any) -> tuple[Any, Any]:
         """(commanded, applied) coil voltage [V]: ``u = R i_op + a V_max`` (a = 0 holds the
         operating current, a = +-1 reaches the chopper limit), clipped to [-V_max, V_max]."""
         plant = self.plant
         assert isinstance(plant, CoilPlant)
-        vmax, clip = plant.coil.voltage_max_v, self._clip
-        command = plant.operating_voltage_v + clip(action, -1.0, 1.0) * vmax
-        return command, clip(command, -vmax, vmax)
+        vmax = plant.coil.voltage_max_v
+        return self._command(action, plant.operating_voltage_v, vmax, -vmax, vmax)
 
     def _felt_forces(self, s: State, forces_n: Sequence, track_accel: Sequence | None) -> Sequence:
         """The load the episode's magnet feels: ``load_share f_d`` (mismatch), in the gap's
@@ -477,10 +482,9 @@ class Core:
 
     def reward(self, gap_error_m: Any, current_a: Any) -> Any:
         """1 - (1 - w) min(|e| / gap_scale, 1) - w min(((i - i_op) / 40 A)^2, 1), in [0, 1]."""
-        cap, w = self._cap, self.reward_effort_weight
+        w = self.reward_effort_weight
         effort = (current_a - self._i_op) / self._action_scale
-        gap_term = cap(abs(gap_error_m) / self.reward_gap_scale_m, 1.0)
-        effort = cap(effort * effort, 1.0)
+        gap_term, effort = self._cap1(abs(gap_error_m) / self.reward_gap_scale_m, effort * effort)
         # Written as a weighted sum of two terms in [0, 1], so rounding never leaves [0, 1].
         return (1.0 - w) * (1.0 - gap_term) + w * (1.0 - effort)
 

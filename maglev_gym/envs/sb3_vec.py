@@ -6,6 +6,9 @@ resets on the next step. The adapter resets the ended sub-envs at once with
 ``reset(options={"reset_mask": done})``, which draws exactly what the next-step autoreset
 would, so trajectories equal SB3's ``DummyVecEnv`` over single envs with the same seeds.
 
+``make_sb3_vec_env`` wraps it in SB3's ``VecMonitor``, so PPO's episode statistics
+(``ep_rew_mean``) and ``evaluate_policy`` work unchanged:
+
 >>> from maglev_gym.envs.sb3_vec import make_sb3_vec_env
 >>> venv = make_sb3_vec_env(num_envs=64, seed=0, plant="linear")
 >>> from stable_baselines3 import PPO
@@ -21,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 try:
+    from stable_baselines3.common.vec_env import VecMonitor
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 except ImportError as exc:  # pragma: no cover - depends on the installed extras
     raise ImportError("maglev_gym.envs.sb3_vec needs stable-baselines3: pip install 'maglev-gym[rl]'"
@@ -133,10 +137,14 @@ class MaglevSB3VecEnv(VecEnv):
 
 
 def make_sb3_vec_env(num_envs: int, seed: int | None = None, info_keys: Iterable[str] = (),
-                     **env_kwargs: Any) -> MaglevSB3VecEnv:
-    """``MaglevSB3VecEnv`` over ``MaglevEMSVectorEnv(num_envs, **env_kwargs)``; with ``seed``
-    the first reset seeds sub-env j with ``seed + j``."""
-    venv = MaglevSB3VecEnv(MaglevEMSVectorEnv(num_envs=num_envs, **env_kwargs), info_keys)
+                     monitor: bool = True, **env_kwargs: Any) -> VecEnv:
+    """``MaglevSB3VecEnv`` over ``MaglevEMSVectorEnv(num_envs, **env_kwargs)``, in SB3's
+    ``VecMonitor`` (episode returns and lengths in ``infos[j]["episode"]``) unless ``monitor``
+    is False; with ``seed`` the first reset seeds sub-env j with ``seed + j``."""
+    venv: VecEnv = MaglevSB3VecEnv(MaglevEMSVectorEnv(num_envs=num_envs, **env_kwargs),
+                                   info_keys)
+    if monitor:
+        venv = VecMonitor(venv)
     if seed is not None:
         venv.seed(seed)
     return venv
