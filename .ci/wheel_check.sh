@@ -7,6 +7,7 @@
 # Usage: bash .ci/wheel_check.sh   (uses the python3 on PATH; PYTHON=... to choose another)
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
+unset PYTHONPATH PYTHONHOME MAGLEV_GYM_CONFIGS  # the installed wheel alone, with its own configs
 python="${PYTHON:-python3}"
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT

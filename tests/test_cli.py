@@ -1,4 +1,5 @@
-"""Subprocess smoke runs of ``maglev-bench evaluate | reproduce | leaderboard`` and bad input."""
+"""Smoke runs of ``maglev-bench evaluate | reproduce | leaderboard`` (in a subprocess where the
+process itself matters, else in this one: the ``cli`` fixture) and bad input."""
 
 import json
 import os
@@ -43,10 +44,10 @@ def test_evaluate_smoke(tmp_path):
     assert "peak_gap_deviation_mm" in r.stdout
 
 
-def test_leaderboard_smoke(tmp_path):
-    r = bench("leaderboard", "--out", str(tmp_path), "--only", "--agent", "toy_agents:PID",
-              "--agent", "toy_agents:Measured", "--seeds", "0-1", "--steps", "150",
-              "--scenarios", "paper-steady,nonlinear-harmonic")
+def test_leaderboard_smoke(tmp_path, cli):
+    r = cli("leaderboard", "--out", str(tmp_path), "--only", "--agent", "toy_agents:PID",
+            "--agent", "toy_agents:Measured", "--seeds", "0-1", "--steps", "150", "--workers", "1",
+            "--scenarios", "paper-steady,nonlinear-harmonic")
     assert r.returncode == 0, r.stderr
     board = strict_json(tmp_path / "leaderboard.json")
     assert [e["rank"] for e in board["entries"]] == [1, 2]
@@ -58,6 +59,7 @@ def test_leaderboard_smoke(tmp_path):
     assert (tmp_path / "run.json").is_file()
 
 
+@pytest.mark.slow
 def test_reproduce_full_and_its_ordering(tmp_path):
     """The full paper run (10 s episodes). The faithful controllers give the paper's ordering
     PID > MPC > MPC-fd on both loads; the report must say what it finds."""
@@ -102,10 +104,10 @@ BAD = [
 
 
 @pytest.mark.parametrize("args, needle", BAD)
-def test_bad_input_one_line_exit_2(tmp_path, args, needle):
+def test_bad_input_one_line_exit_2(tmp_path, cli, args, needle):
     out = tmp_path / "out"
     extra = [] if "--out" in args else ["--out", str(out)]
-    r = bench(*args, *extra)
+    r = cli(*args, *extra)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
@@ -113,33 +115,32 @@ def test_bad_input_one_line_exit_2(tmp_path, args, needle):
     assert not out.exists()
 
 
-def test_malformed_yaml_files(tmp_path):
+def test_malformed_yaml_files(tmp_path, cli):
     bad = tmp_path / "bad.yaml"
     bad.write_text("plant: [linear\n")
     for args in (["evaluate", "--agent", "toy_agents:PID", "--scenario", str(bad)],
                  ["leaderboard", "--suite", str(bad)]):
-        r = bench(*args, "--out", str(tmp_path / "out"))
+        r = cli(*args, "--out", str(tmp_path / "out"))
         assert r.returncode == 2 and "Traceback" not in r.stderr
         assert r.stderr.count("\n") == 1 and "malformed YAML" in r.stderr and str(bad) in r.stderr
     suite = tmp_path / "suite.yaml"
     suite.write_text("scenarios: [paper-steady]\nseeds: [0, 1]\n")
-    r = bench("leaderboard", "--suite", str(suite), "--out", str(tmp_path / "out"))
+    r = cli("leaderboard", "--suite", str(suite), "--out", str(tmp_path / "out"))
     assert r.returncode == 2 and "field 'seeds'" in r.stderr
     assert not (tmp_path / "out").exists()
 
 
-def test_help_of_every_command():
-    for args in ([], ["evaluate"], ["reproduce"], ["leaderboard"]):
-        r = bench(*args, "--help")
+def test_help_of_every_command_shows_the_default_output_folder(tmp_path, cli, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = cli("--help")
+    assert r.returncode == 0 and "usage" in r.stdout, r.stderr
+    for command, folder in (("evaluate", None), ("reproduce", "paper"),
+                            ("leaderboard", "leaderboard"), ("bench", "benchmarks"),
+                            ("train", "train")):
+        r = cli(command, "--help")
         assert r.returncode == 0 and "usage" in r.stdout, r.stderr
-
-
-def test_bad_input_in_process_is_one_line_and_exit_2(tmp_path, capsys):
-    code = main(["evaluate", "--agent", "no-such-agent", "--scenario", "paper-steady",
-                 "--out", str(tmp_path / "out")])
-    err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1 and "unknown agent 'no-such-agent'" in err
-    assert not (tmp_path / "out").exists()
+        if folder:
+            assert f"(default: ./results/{folder}" in " ".join(r.stdout.split()), r.stdout
 
 
 @pytest.mark.parametrize("bug", [ValueError("not bad input"), KeyError("oops")])
@@ -171,7 +172,3 @@ def test_default_out_is_under_results_of_the_current_directory(tmp_path):
     r = bench("reproduce", "--steps", "20", "--workers", "1", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "results" / "paper" / "report.md").is_file()
-    for command, folder in (("reproduce", "paper"), ("leaderboard", "leaderboard"),
-                            ("bench", "benchmarks")):
-        help_text = " ".join(bench(command, "--help", cwd=tmp_path).stdout.split())
-        assert f"(default: ./results/{folder})" in help_text, help_text

@@ -60,6 +60,7 @@ def paper_runs():
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("load", ["steady", "harmonic"])
 def test_paper_ordering(paper_runs, load):
     """Paper Section 4: MPC-fd < MPC < PID in peak gap deviation."""
@@ -67,6 +68,7 @@ def test_paper_ordering(paper_runs, load):
     assert peaks["mpc-fd"] < peaks["mpc"] < peaks["pid"], peaks
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("load", ["steady", "harmonic"])
 @pytest.mark.parametrize("name", ["mpc", "mpc-fd"])
 def test_fast_path_exact_on_every_step(paper_runs, load, name):

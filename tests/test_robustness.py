@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_cli import bench, strict_json
+from test_cli import strict_json
 
 from maglev_gym.benchmark.leaderboard import load_suite
 from maglev_gym.benchmark.scenarios import load_scenario, scenario_from_mapping
@@ -58,11 +58,11 @@ def test_mpc_dob_runs_on_the_noisy_delayed_env_without_privileged_information():
     assert np.mean(estimates[-300:]) == pytest.approx(loads[-1], rel=0.35)
 
 
-def test_quick_leaderboard_writes_the_robustness_table_and_the_rejection_curve(tmp_path):
-    r = bench("leaderboard", "--out", str(tmp_path), "--only", "--agent", "toy_agents:PID",
-              "--agent", "toy_agents:Measured", "--seeds", "0", "--steps", "120",
-              "--scenarios", "paper-steady", "--robustness", "robust-noise-delay,robust-track",
-              "--curve", "sweep-harmonic-1hz,sweep-harmonic-5hz")
+def test_quick_leaderboard_writes_the_robustness_table_and_the_rejection_curve(tmp_path, cli):
+    r = cli("leaderboard", "--out", str(tmp_path), "--workers", "1", "--only", "--agent",
+            "toy_agents:PID", "--agent", "toy_agents:Measured", "--seeds", "0", "--steps", "120",
+            "--scenarios", "paper-steady", "--robustness", "robust-noise-delay,robust-track",
+            "--curve", "sweep-harmonic-1hz,sweep-harmonic-5hz")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "rejection_curve.png").stat().st_size > 1000
     curve = strict_json(tmp_path / "rejection_curve.json")

@@ -44,6 +44,7 @@ def run_dir(tmp_path_factory):
     return out, cfg
 
 
+@pytest.mark.slow
 def test_training_run_writes_policy_and_record(run_dir):
     out, _ = run_dir
     for name in ("policy.zip", "obs_normalization.json", "training.json", "run.json", "config.yaml"):
@@ -59,6 +60,7 @@ def test_training_run_writes_policy_and_record(run_dir):
     assert run["config"]["n_envs"] == 2 and "train" in run["command"]
 
 
+@pytest.mark.slow
 def test_resume_continues_from_checkpoint(run_dir, tmp_path):
     out, cfg = run_dir
     res = _cli("--algo", "ppo", "--config", str(cfg), "--out", str(out), "--resume",
@@ -68,6 +70,7 @@ def test_resume_continues_from_checkpoint(run_dir, tmp_path):
     assert record["resumed_from"] >= 128 and record["timesteps"] >= 512
 
 
+@pytest.mark.slow
 def test_save_reload_gives_same_actions_and_matches_the_model(run_dir):
     from stable_baselines3 import PPO
 
@@ -130,6 +133,7 @@ def test_committed_configs_validate():
         assert config.n_timesteps >= 1
 
 
+@pytest.mark.slow
 def test_rl_zoo3_trains_without_glue(tmp_path):
     # find_spec, not import: importing rl_zoo3 patches gymnasium's TimeLimit for the process.
     if importlib.util.find_spec("rl_zoo3") is None:

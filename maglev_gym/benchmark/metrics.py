@@ -34,7 +34,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from maglev_gym.dynamics.params import MagnetParams
 
@@ -217,6 +216,8 @@ def mean_ci95(values: Iterable[float | None], confidence: float = 0.95) -> MeanC
     if n == 1:
         return MeanCI(mean, math.nan, 1)
     s = float(np.std(x, ddof=1))
+    from scipy import stats  # here: importing scipy.stats costs every command ~1 s of startup
+
     return MeanCI(mean, float(stats.t.ppf(0.5 + confidence / 2.0, n - 1) * s / math.sqrt(n)), n)
 
 
