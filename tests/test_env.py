@@ -40,7 +40,7 @@ def test_sb3_check_env_without_warnings(plant):
 
 def test_registered_with_time_limit_of_10_s():
     spec = gym.spec("MaglevEMS-v0")
-    assert spec.entry_point == "maglev_gym.envs.single:MaglevEMSEnv"
+    assert spec.entry_point == "maglev_gym:MaglevEMSEnv"
     assert spec.max_episode_steps == 10_000
     env = gym.make("MaglevEMS-v0", plant="linear", load="none", initial_gap_offset_m=0.0)
     env.reset(seed=0)
@@ -275,3 +275,42 @@ def test_reward_bounds_are_exact_at_the_extremes():
 
 def spec_action(env, current_a):
     return env.control_spec.current_to_action(current_a)
+
+
+def _all_finite(obs, reward, info) -> bool:
+    return bool(np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
+                and all(np.all(np.isfinite(v)) for k, v in info.items() if not k.startswith("_")))
+
+
+@settings(max_examples=30, deadline=None)
+@given(plant=st.sampled_from(["linear", "nonlinear"]),
+       actuator=st.sampled_from(["current", "voltage", "voltage_loop"]),
+       sensor=st.none() | st.fixed_dictionaries({
+           "gap_noise_std_m": st.floats(0.0, 1e-4), "delay_steps": st.integers(0, 5),
+           "rate_filter_hz": st.floats(10.0, 1000.0)}),
+       mismatch=st.none() | st.fixed_dictionaries({
+           "mass_factor": st.floats(0.7, 1.3), "load_share": st.floats(0.8, 1.2)}),
+       track=st.none() | st.fixed_dictionaries({"amplitude_scale": st.floats(0.0, 2.0),
+                                                "n_components": st.integers(1, 20)}),
+       load=st.sampled_from(["steady", "harmonic", "step", "mixed", "none"]),
+       actions=st.lists(st.floats(-3.0, 3.0), min_size=1, max_size=300),
+       seed=st.integers(0, 2**16))
+def test_fuzz_every_value_stays_finite_even_after_termination(plant, actuator, sensor, mismatch,
+                                                              track, load, actions, seed):
+    """Any options and actions, stepped on past termination: obs, reward and info stay finite,
+    the observation inside its space and the reward in [0, 1], in both envs."""
+    if actuator != "current":
+        plant = "nonlinear"  # (the coil's L(z) needs the nonlinear magnet)
+    kwargs = dict(plant=plant, actuator=actuator, sensor=sensor, mismatch=mismatch, track=track,
+                  load=load)
+    env = MaglevEMSEnv(**kwargs)
+    envs = MaglevEMSVectorEnv(num_envs=2, max_episode_steps=None, **kwargs)
+    obs, info = env.reset(seed=seed)
+    obs_v, info_v = envs.reset(seed=seed)
+    assert _all_finite(obs, 0.0, info) and _all_finite(obs_v, 0.0, info_v)
+    for a in actions:
+        obs, reward, _, truncated, info = env.step(np.array([a], np.float32))
+        assert _all_finite(obs, reward, info) and env.observation_space.contains(obs)
+        assert 0.0 <= reward <= 1.0 and not truncated
+        obs_v, reward_v, _, _, info_v = envs.step(np.full((2, 1), a, np.float32))
+        assert _all_finite(obs_v, reward_v, info_v) and envs.observation_space.contains(obs_v)

@@ -15,24 +15,33 @@ def is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def check_positive(name: str, value: Any) -> float:
-    """``value`` as a float, or a ValueError unless it is a finite number > 0."""
+def check_positive(name: str, value: Any, maximum: float | None = None) -> float:
+    """``value`` as a float, or a ValueError unless it is a finite number > 0 (and <=
+    ``maximum`` when given: a sanity bound that keeps the work and the numbers finite)."""
     if not is_number(value) or not math.isfinite(value) or value <= 0:
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{name} must be at most {maximum:g}, got {value!r}")
     return float(value)
 
 
-def check_nonnegative(name: str, value: Any) -> float:
-    """``value`` as a float, or a ValueError unless it is a finite number >= 0."""
+def check_nonnegative(name: str, value: Any, maximum: float | None = None) -> float:
+    """``value`` as a float, or a ValueError unless it is a finite number >= 0 (and <=
+    ``maximum`` when given)."""
     if not is_number(value) or not math.isfinite(value) or value < 0:
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{name} must be at most {maximum:g}, got {value!r}")
     return float(value)
 
 
-def check_int(name: str, value: Any, minimum: int) -> int:
-    """``value`` as an int, or a ValueError unless it is an integer >= ``minimum``."""
+def check_int(name: str, value: Any, minimum: int, maximum: int | None = None) -> int:
+    """``value`` as an int, or a ValueError unless it is an integer >= ``minimum`` (and <=
+    ``maximum`` when given)."""
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{name} must be an integer <= {maximum}, got {value!r}")
     return int(value)
 
 
@@ -60,18 +69,22 @@ def check_range(name: str, value: Any) -> tuple[float, float]:
     return lo, hi
 
 
-def check_number_or_range(name: str, value: Any) -> tuple[float, float]:
-    """(low, high) of a finite number (low = high) or a finite ``(low, high)`` with low <= high."""
+def check_number_or_range(name: str, value: Any, bound: float = 1e9) -> tuple[float, float]:
+    """(low, high) of a finite number (low = high) or a finite ``(low, high)`` with low <= high,
+    each within +-``bound`` (a sanity bound)."""
     if isinstance(value, (list, tuple)):
         if len(value) != 2 or not all(is_number(v) for v in value):
             raise ValueError(f"{name} range must be (low, high), got {value!r}")
         lo, hi = float(value[0]), float(value[1])
         if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
             raise ValueError(f"{name} range needs finite low <= high, got {value!r}")
-        return lo, hi
-    if not is_number(value) or not math.isfinite(value):
+    elif not is_number(value) or not math.isfinite(value):
         raise ValueError(f"{name} must be a number or (low, high), both finite, got {value!r}")
-    return float(value), float(value)
+    else:
+        lo = hi = float(value)
+    if max(abs(lo), abs(hi)) > bound:
+        raise ValueError(f"{name} must lie within +-{bound:g}, got {value!r}")
+    return lo, hi
 
 
 def check_keys(what: str, value: Any, allowed: list[str], where: str = "") -> dict:

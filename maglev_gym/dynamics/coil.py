@@ -48,6 +48,9 @@ from maglev_gym.dynamics.params import MU0_H_M, MagnetParams
 
 Array = np.ndarray | float
 
+MAX_ELECTRICAL_SUBSTEPS = 256
+"""The most RK4 steps per mechanical substep the coil may need (a bound on the work per step)."""
+
 RK4_RATE_STEP = 1.0
 """Largest (fastest electrical rate x substep) allowed by the automatic substep count."""
 
@@ -78,7 +81,7 @@ class CoilParams:
     voltage_max_v: float = 440.0
 
     def __post_init__(self) -> None:
-        check_positive("CoilParams.voltage_max_v", self.voltage_max_v)
+        check_positive("CoilParams.voltage_max_v", self.voltage_max_v, maximum=1e9)
 
     @staticmethod
     def time_constant_s(params: MagnetParams, gap_m: float | None = None) -> float:
@@ -99,7 +102,7 @@ class CurrentLoop:
     bandwidth_hz: float = 200.0
 
     def __post_init__(self) -> None:
-        check_positive("CurrentLoop.bandwidth_hz", self.bandwidth_hz)
+        check_positive("CurrentLoop.bandwidth_hz", self.bandwidth_hz, maximum=1e5)
 
     def gains(self, params: MagnetParams) -> tuple[float, float]:
         """(kp [V/A], ki [V/(A s)]) for the coil of ``params`` (the nominal one: the loop is
@@ -242,6 +245,11 @@ class CoilPlant:
             l_min = float(inductance_constant_h_m(p)) / p.gap_max_m
             rate = (p.coil_resistance_ohm + kp) / l_min
             k = max(1, math.ceil(rate * self.dt_s / self.substeps / RK4_RATE_STEP))
+            if k > MAX_ELECTRICAL_SUBSTEPS:
+                raise ValueError(
+                    f"the coil needs {k} RK4 substeps per mechanical substep for dt_s={self.dt_s} "
+                    f"(at most {MAX_ELECTRICAL_SUBSTEPS} are allowed): lower dt_s or the current "
+                    f"loop bandwidth, or raise substeps")
         object.__setattr__(self, "resolved_electrical_substeps", k)
 
     @property

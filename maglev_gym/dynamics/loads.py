@@ -18,6 +18,12 @@ from maglev_gym.common.validate import check_keys, check_number_or_range
 
 Param = float | tuple[float, float]
 
+MIN_POSITIVE = 1e-6
+"""Smallest value of a positive load parameter (a ramp time [s], a frequency [Hz])."""
+
+MAX_FREQUENCY_HZ = 1e4
+"""Largest load frequency: 10 kHz, far above the 500 Hz Nyquist rate of the 1 ms control period."""
+
 
 def _bounds(value: Param) -> tuple[float, float]:
     if isinstance(value, (list, tuple)):
@@ -37,6 +43,10 @@ class Load:
         for f in fields(self):
             value = getattr(self, f.name)
             check_number_or_range(f"{cls}.{f.name}", value)
+            if f.name in self.positive and _bounds(value)[0] < MIN_POSITIVE:
+                raise ValueError(f"{cls}.{f.name} must be >= {MIN_POSITIVE:g}, got {value!r}")
+            if f.name == "frequency_hz" and _bounds(value)[1] > MAX_FREQUENCY_HZ:
+                raise ValueError(f"{cls}.{f.name} must be <= {MAX_FREQUENCY_HZ:g} Hz, got {value!r}")
             if isinstance(value, list):
                 object.__setattr__(self, f.name, tuple(value))
             if f.name in self.positive and _bounds(value)[0] <= 0:

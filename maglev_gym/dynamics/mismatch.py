@@ -73,6 +73,14 @@ class Mismatch:
         """True when every factor is exactly 1 (the nominal plant)."""
         return all(_bounds(f.name, getattr(self, f.name)) == (1.0, 1.0) for f in fields(self))
 
+    def weakest(self) -> dict[str, float]:
+        """The factors that hold the least downward load: the heaviest magnet with the weakest
+        coil (smallest pole area and turns) and the largest load share."""
+        bounds = {f.name: _bounds(f.name, getattr(self, f.name)) for f in fields(self)}
+        return {"mass_factor": bounds["mass_factor"][1],
+                "pole_area_factor": bounds["pole_area_factor"][0],
+                "turns_factor": bounds["turns_factor"][0], "load_share": bounds["load_share"][1]}
+
     def draw(self, rng: np.random.Generator, n_envs: int | None = None) -> dict:
         """The episode's factors: fixed ones as given, ranges drawn uniformly (in field order).
 

@@ -27,6 +27,11 @@ MU0_H_M = 4.0e-7 * math.pi
 """Vacuum permeability mu0 [H/m] (Eq. 2-4)."""
 
 
+PARAM_LIMITS = (1e-12, 1e9)
+"""Every ``MagnetParams`` value must lie in this interval (SI units): a sanity bound, not physics,
+that keeps the derived quantities (N^2 A, 1 / m, ...) finite."""
+
+
 @dataclass(frozen=True)
 class MagnetParams:
     """One suspension electromagnet. Defaults: paper Table 1 (TR08) plus documented limits.
@@ -72,6 +77,10 @@ class MagnetParams:
                 raise ValueError(f"MagnetParams.{f.name} must be a number, got {value!r}")
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"MagnetParams.{f.name} must be finite and > 0, got {value!r}")
+            lo, hi = PARAM_LIMITS
+            if not lo <= value <= hi:
+                raise ValueError(f"MagnetParams.{f.name} must lie in [{lo:g}, {hi:g}] (a sanity "
+                                 f"bound in SI units), got {value!r}")
         if not self.gap_min_m < self.nominal_gap_m < self.gap_max_m:
             raise ValueError(
                 "MagnetParams needs gap_min_m < nominal_gap_m < gap_max_m, got "

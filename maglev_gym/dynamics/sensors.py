@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from maglev_gym.common.validate import check_keys, check_nonnegative, check_positive
+from maglev_gym.common.validate import check_int, check_keys, check_nonnegative, check_positive
 
 Array = np.ndarray | float
 
@@ -162,6 +162,9 @@ def difference_rate_m_s(previous_rate_m_s: Array, previous_reading_m: Array, rea
                                             - previous_rate_m_s)
 
 
+MAX_DELAY_STEPS = 10_000
+"""Longest sensor delay of the env's option: 10 000 control periods (10 s at 1 kHz)."""
+
 SENSOR_KEYS = ("gap_noise_std_m", "gap_quantization_m", "delay_steps", "rate_filter_hz")
 
 
@@ -193,7 +196,10 @@ class SensorOptions:
             raise ValueError(f"sensor gap_noise_std_m must be one number >= 0 [m] (the same for "
                              f"every env), got {std!r}")
         gap_sensor(std, self.gap_quantization_m, self.delay_steps)  # validates, clear messages
-        check_positive("sensor rate_filter_hz", self.rate_filter_hz)
+        check_nonnegative("sensor gap_noise_std_m", std, maximum=0.01)
+        check_nonnegative("sensor gap_quantization_m", self.gap_quantization_m, maximum=0.01)
+        check_int("sensor delay_steps", self.delay_steps, 0, maximum=MAX_DELAY_STEPS)
+        check_positive("sensor rate_filter_hz", self.rate_filter_hz, maximum=1e6)
 
     @classmethod
     def from_dict(cls, values) -> SensorOptions:

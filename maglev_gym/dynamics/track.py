@@ -104,13 +104,13 @@ class TrackIrregularity:
             object.__setattr__(self, "spectrum", SPECTRA[self.spectrum])
         elif not isinstance(self.spectrum, TrackSpectrum):
             raise ValueError(f"spectrum must be a name or a TrackSpectrum, got {self.spectrum!r}")
-        check_positive("speed_m_s", self.speed_m_s)
-        check_positive("wavelength_min_m", self.wavelength_min_m)
-        check_positive("wavelength_max_m", self.wavelength_max_m)
+        check_positive("speed_m_s", self.speed_m_s, maximum=1000.0)
+        check_positive("wavelength_min_m", self.wavelength_min_m, maximum=1e5)
+        check_positive("wavelength_max_m", self.wavelength_max_m, maximum=1e5)
         if self.wavelength_min_m >= self.wavelength_max_m:
             raise ValueError("wavelength_min_m must be < wavelength_max_m")
-        check_nonnegative("amplitude_scale", self.amplitude_scale)
-        check_int("n_components", self.n_components, 1)
+        check_nonnegative("amplitude_scale", self.amplitude_scale, maximum=100.0)
+        check_int("n_components", self.n_components, 1, maximum=10_000)
 
     @property
     def band_rad_m(self) -> tuple[float, float]:

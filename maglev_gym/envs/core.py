@@ -40,6 +40,23 @@ from maglev_gym.dynamics.track import TrackIrregularity, TrackProfile, gap_frame
 from maglev_gym.envs.options import ACTUATORS, INFO_KEYS, RESET_OPTIONS, EnvOptions
 from maglev_gym.envs.spec import ControlSpec, ObservationLayout
 
+MAX_SUBSTEPS = 100
+"""The most RK4 substeps per control period (``substeps``): a bound on the work per step."""
+
+DT_LIMITS_S = (1e-5, 0.1)
+"""Allowed control periods ``dt_s``: 10 us to 100 ms (the paper's is 1 ms, Table 2)."""
+
+MAX_INITIAL_SPEED_M_S = 10.0
+"""Largest initial gap rate ``reset(options={"velocity_m_s": ...})`` accepts."""
+
+
+def check_dt(dt_s: Any) -> float:
+    """``dt_s`` as a float, or a ValueError unless it lies in ``DT_LIMITS_S``."""
+    lo, hi = DT_LIMITS_S
+    if not is_number(dt_s) or not lo <= dt_s <= hi:
+        raise ValueError(f"dt_s must be a number in [{lo:g}, {hi:g}] s, got {dt_s!r}")
+    return float(dt_s)
+
 
 class FloatOps:
     """Elementwise rules on Python floats (conditional expressions: no calls into numpy)."""
@@ -50,6 +67,11 @@ class FloatOps:
         return (x if x < 1.0 else 1.0), (y if y < 1.0 else 1.0)
 
     finite = staticmethod(math.isfinite)
+
+    @staticmethod
+    def either(a: bool, b: bool) -> bool:
+        """``a or b``."""
+        return a or b
     # info values: numpy scalars of stable dtypes (bound C methods: the cheapest conversions)
     as_float = np.float64(1.0).__rmul__  # x -> np.float64(x), -0.0 kept
     as_bool = (np.False_, np.True_).__getitem__
@@ -96,6 +118,11 @@ class ArrayOps:
         """(center + clip(action, -1, 1) scale, that clipped to [lo, hi]) elementwise."""
         c = center + np.minimum(np.maximum(action, -1.0), 1.0) * scale
         return c, np.minimum(np.maximum(c, lo), hi)
+
+    @staticmethod
+    def either(a: np.ndarray, b: np.ndarray) -> bool:
+        """True if any entry of ``a`` or ``b`` is."""
+        return bool(a.any() or b.any())
 
     @staticmethod
     def finite(x: Any) -> bool:
@@ -205,8 +232,8 @@ def _resolve_plant(options: EnvOptions, params: MagnetParams) -> Plant:
         raise ValueError(f"actuator must be one of {list(ACTUATORS)}, got {options.actuator!r}")
     bandwidth = check_positive("current_loop_bandwidth_hz", options.current_loop_bandwidth_hz)
     coil = CoilParams(check_positive("voltage_max_v", options.voltage_max_v))
-    dt_s = check_positive("dt_s", options.dt_s)
-    check_int("substeps", options.substeps, 1)
+    dt_s = check_dt(options.dt_s)
+    check_int("substeps", options.substeps, 1, maximum=MAX_SUBSTEPS)
     if options.actuator == "current":
         return make_plant(options.plant, params, dt_s, options.substeps)
     loop = CurrentLoop(bandwidth) if options.actuator == "voltage_loop" else None
@@ -227,7 +254,7 @@ class Core:
                 raise ValueError(f"params must be a MagnetParams or a dict, got {params!r}")
             params = MagnetParams.from_overrides(params)
         self.params = p = params
-        self.dt_s = check_positive("dt_s", options.dt_s)
+        self.dt_s = check_dt(options.dt_s)
         self.plant = plant = _resolve_plant(options, params)
         self.load = load = _resolve_load(options)
         down, up = load.max_abs_force_n()
@@ -253,6 +280,14 @@ class Core:
             else SensorOptions.from_dict(options.sensor)
         mismatch = option_object("mismatch", Mismatch, options.mismatch)
         self.mismatch = None if mismatch is None or mismatch.is_identity else mismatch
+        if self.mismatch is not None:  # the weakest mismatched magnet must hold the load too
+            factors = self.mismatch.weakest()
+            cap_weak, _ = with_params(plant, apply(p, factors)).load_capacity_n()
+            if down * factors["load_share"] > cap_weak:
+                raise ValueError(
+                    f"with mismatch factors {factors} the magnet holds at most {cap_weak:.0f} N "
+                    f"of downward load (beyond its own weight) within [0, {p.current_max_a}] A, "
+                    f"but the load reaches {down * factors['load_share']:.0f} N")
         self.track = option_object("track", TrackIrregularity, options.track)
         self.control_spec = ControlSpec(
             dt_s=self.dt_s, model=plant.model, operating_current_a=plant.operating_current_a,
@@ -264,7 +299,7 @@ class Core:
         self._i_op, self._action_scale = spec.operating_current_a, spec.action_scale_a
         self._current_limits = (spec.current_min_a, spec.current_max_a)
         self._gap_limits = (p.gap_min_m, p.nominal_gap_m, p.gap_max_m)
-        self._cap1, self._finite = ops.cap1, ops.finite
+        self._cap1, self._finite, self._either = ops.cap1, ops.finite, ops.either
         self._command = ops.command
         self._clip_scaled = ops.clip_scaled
         self._as_float, self._as_bool = ops.as_float, ops.as_bool
@@ -339,13 +374,14 @@ class Core:
                              f"{list(RESET_OPTIONS)}, got {options!r}")
         check_keys("reset option", options, list(RESET_OPTIONS))
         p = self.params
-        gap = float(options.get("gap_m", gap_m))
-        if not p.gap_min_m < gap < p.gap_max_m:
-            raise ValueError(f"options['gap_m'] must lie in ({p.gap_min_m}, {p.gap_max_m})")
-        vel = float(options.get("velocity_m_s", 0.0))
-        if not math.isfinite(vel):
-            raise ValueError("options['velocity_m_s'] must be finite")
-        return gap, vel
+        gap, vel = options.get("gap_m", gap_m), options.get("velocity_m_s", 0.0)
+        if not is_number(gap) or not p.gap_min_m < gap < p.gap_max_m:
+            raise ValueError(f"options['gap_m'] must be a number in ({p.gap_min_m}, "
+                             f"{p.gap_max_m}) m, got {gap!r}")
+        if not is_number(vel) or not abs(vel) <= MAX_INITIAL_SPEED_M_S:
+            raise ValueError(f"options['velocity_m_s'] must be a number in "
+                             f"[-{MAX_INITIAL_SPEED_M_S}, {MAX_INITIAL_SPEED_M_S}] m/s, got {vel!r}")
+        return float(gap), float(vel)
 
     def episode_plant(self, factors: dict[str, Any] | None, plants: list | None = None) -> Plant:
         """The plant of an episode: the nominal one, or the mismatched magnet of ``factors``.
@@ -427,6 +463,9 @@ class Core:
             s.gap_m, s.velocity_m_s, s.current_a, s.integrator_v, applied, felt)
         if not self._finite(gap + vel):  # guard: never leak NaN or inf
             gap, vel = self.finite_state(gap, vel)
+        touchdown, lost = gap <= z_min, gap >= z_max
+        if self._either(touchdown, lost):  # the mechanical stops (episodes end there)
+            gap, vel = self.at_stops(gap, vel, touchdown, lost)
         reading, rate = (gap, vel) if self.sense is None else self.sense(s, gap, vel, noise)
         s.integral_m_s = s.integral_m_s + 0.5 * ((s.reading_m - z0) + (reading - z0)) * self.dt_s
         s.gap_m, s.velocity_m_s, s.current_a = gap, vel, current
@@ -437,7 +476,7 @@ class Core:
         s.steps = s.steps + 1
         if track is not None:
             s.track_offset_m = track[1]
-        return self.reward(gap - z0, current), gap <= z_min, gap >= z_max, command != applied
+        return self.reward(gap - z0, current), touchdown, lost, command != applied
 
     def _current_command(self, action: Any) -> tuple[Any, Any]:
         """(commanded, applied) coil current [A]: the action clipped to [-1, 1], the command
@@ -478,6 +517,17 @@ class Core:
         ok = np.isfinite(gap_m) & np.isfinite(velocity_m_s)
         limit = np.where(np.greater(gap_m, p.nominal_gap_m), p.gap_max_m, p.gap_min_m)
         gap, vel = np.where(ok, gap_m, limit), np.where(ok, velocity_m_s, 0.0)
+        return (gap, vel) if self.batched else (float(gap), float(vel))
+
+    def at_stops(self, gap_m: Any, velocity_m_s: Any, touchdown: Any, lost: Any
+                 ) -> tuple[Any, Any]:
+        """The gap held at the mechanical stops: at touch-down the magnet's skids rest on the
+        rail (gap_min_m), after a loss of levitation it rests on its catcher (gap_max_m), at
+        rest (an inelastic contact). Episodes end on reaching a stop; the stops keep a state
+        stepped beyond that finite and physical."""
+        z_min, _, z_max = self._gap_limits
+        gap = np.where(touchdown, z_min, np.where(lost, z_max, gap_m))
+        vel = np.where(touchdown | lost, 0.0, velocity_m_s)
         return (gap, vel) if self.batched else (float(gap), float(vel))
 
     def reward(self, gap_error_m: Any, current_a: Any) -> Any:
