@@ -6,6 +6,7 @@ import argparse
 import os
 import re
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -102,7 +103,7 @@ class ProgressBar:
         self.desc = desc
         self._bar: Any = None
 
-    def start(self, total: int) -> Any:
+    def start(self, total: int) -> Callable[[EpisodeResult], None]:
         """Open the bar for ``total`` episodes; returns the per-episode callback."""
         from tqdm import tqdm
 

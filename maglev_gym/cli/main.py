@@ -12,6 +12,8 @@ import argparse
 import importlib
 import os
 import sys
+from types import ModuleType
+from typing import NoReturn
 
 from maglev_gym.common.errors import UserInputError
 
@@ -27,12 +29,12 @@ SUBCOMMANDS = {
 class OneLineParser(argparse.ArgumentParser):
     """An ArgumentParser whose usage errors are one line on stderr (exit code 2)."""
 
-    def error(self, message: str):
+    def error(self, message: str) -> NoReturn:
         """Print ``message`` as one line and exit with code 2."""
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
-def build_parser() -> tuple[argparse.ArgumentParser, dict]:
+def build_parser() -> tuple[argparse.ArgumentParser, dict[str, ModuleType]]:
     """The ``maglev-bench`` parser and the module of each subcommand."""
     parser = OneLineParser(
         prog="maglev-bench", description="The maglev-gym benchmark suite for MaglevEMS-v0.")
@@ -40,12 +42,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
                                 parser_class=OneLineParser)
     modules = {}
     for name, module_name in SUBCOMMANDS.items():
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name == module_name:
-                continue  # subcommand not built yet
-            raise
+        module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=module.HELP.replace("%", "%%"), description=module.HELP)
         module.configure(p)
         modules[name] = module
