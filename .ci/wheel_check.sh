@@ -18,6 +18,7 @@ quiet_pip() {  # pip's own warnings about unreadable local index folders are noi
 }
 
 log "building the wheel"
+rm -rf "$repo/build"  # setuptools' build folder: stale files there would end up in the wheel
 quiet_pip "$python" -m pip wheel -q --no-deps "$repo" -w "$tmp/dist"
 rm -rf "$repo/build"
 wheel=("$tmp"/dist/maglev_gym-*.whl)
