@@ -58,6 +58,7 @@ def _run_reference(env, steps):
     return np.array(gaps)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("plant,load", [("linear", "steady"), ("linear", "harmonic"),
                                         ("nonlinear", "steady"), ("nonlinear", "harmonic")])
 def test_env_matches_solve_ivp_over_10_s(plant, load):

@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 import maglev_gym
-from maglev_gym.common.paths import REPO_DIR
+from maglev_gym.common.paths import policy_dir
 from maglev_gym.envs.options import CONTROL_PERIOD_S
 
 ACTION_BATCHES = 64
@@ -178,7 +178,7 @@ def agent_timings(steps: int) -> dict[str, Any]:
     jobs: list[tuple[str, str, dict[str, Any]]] = [
         (n, n, {}) for n in agent_names() if n != "sb3"]
     # the learned agent needs a policy: time the committed ones (results/policies/*)
-    for folder in sorted((REPO_DIR / "results" / "policies").glob("*/policy.zip")):
+    for folder in sorted(policy_dir().glob("*/policy.zip")):
         jobs.append((f"sb3:{folder.parent.name}", "sb3", {"path": str(folder.parent)}))
     for label, name, overrides in jobs:
         try:
