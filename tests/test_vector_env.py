@@ -40,6 +40,19 @@ def assert_close(x, y, what: str) -> None:
     np.testing.assert_array_equal(x, y, err_msg=what)  # bit for bit
 
 
+def step_pair(vec, sync, actions: np.ndarray, t: int) -> tuple[np.ndarray, np.ndarray]:
+    """Step both vector envs; every output equal (info where SyncVectorEnv's masks say).
+    Returns SyncVectorEnv's observation and the sub-envs that ended."""
+    obs_v, rew_v, term_v, trunc_v, info_v = vec.step(actions)
+    obs_s, rew_s, term_s, trunc_s, info_s = sync.step(actions)
+    assert_close(obs_v, obs_s, f"obs at {t}")
+    assert_close(rew_v, rew_s, f"reward at {t}")
+    np.testing.assert_array_equal(term_v, term_s, err_msg=f"terminated at {t}")
+    np.testing.assert_array_equal(trunc_v, trunc_s, err_msg=f"truncated at {t}")
+    assert_infos_equal(info_v, info_s, f"step {t}")
+    return obs_s, term_s | trunc_s
+
+
 def run_equivalence(steps: int, seed: int = 3, **kwargs) -> int:
     vec, sync = make_pair(**kwargs)
     obs_v, info_v = vec.reset(seed=seed)
@@ -51,17 +64,8 @@ def run_equivalence(steps: int, seed: int = 3, **kwargs) -> int:
     rng = np.random.default_rng(seed)
     ended = 0
     for t in range(steps):
-        actions = policy_actions(obs_s, rng)
-        obs_v, rew_v, term_v, trunc_v, info_v = vec.step(actions)
-        obs_s, rew_s, term_s, trunc_s, info_s = sync.step(actions)
-        assert_close(obs_v, obs_s, f"obs at {t}")
-        assert_close(rew_v, rew_s, f"reward at {t}")
-        np.testing.assert_array_equal(term_v, term_s, err_msg=f"terminated at {t}")
-        np.testing.assert_array_equal(trunc_v, trunc_s, err_msg=f"truncated at {t}")
-        assert info_v.keys() == info_s.keys()
-        for k in info_s:
-            assert_close(info_v[k], info_s[k], f"info {k} at {t}")
-        ended += int(np.count_nonzero(term_s | trunc_s))
+        obs_s, done = step_pair(vec, sync, policy_actions(obs_s, rng), t)
+        ended += int(np.count_nonzero(done))
     vec.close()
     sync.close()
     return ended
@@ -379,14 +383,7 @@ def test_each_autoreset_mode_matches_sync_vector_env(mode, kwargs):
     ended = 0
     for t in range(120):
         actions = policy_actions(obs_s, rng)
-        obs_v, rew_v, term_v, trunc_v, info_v = vec.step(actions)
-        obs_s, rew_s, term_s, trunc_s, info_s = sync.step(actions)
-        assert_close(obs_v, obs_s, f"obs at {t}")
-        assert_close(rew_v, rew_s, f"reward at {t}")
-        np.testing.assert_array_equal(term_v, term_s, err_msg=f"terminated at {t}")
-        np.testing.assert_array_equal(trunc_v, trunc_s, err_msg=f"truncated at {t}")
-        assert_infos_equal(info_v, info_s, f"step {t}")
-        done = term_s | trunc_s
+        obs_s, done = step_pair(vec, sync, actions, t)
         ended += int(done.sum())
         if mode is AutoresetMode.DISABLED and done.any():
             with pytest.raises(RuntimeError, match="reset_mask"):
