@@ -1,6 +1,12 @@
 """A trained Stable-Baselines3 policy as an agent (``agents.make("sb3", env, path=...)``).
 
-The policy keeps the observation layout it was trained on (``training.json``'s
+Nothing is unpickled: the actor's weights are read from the ``policy.pth`` entry of
+``policy.zip`` with ``torch.load(weights_only=True)``, its layout (algorithm, layer sizes,
+activation) from the folder's ``policy.json``, its normalization from ``obs_normalization.json``
+(all written by ``maglev-bench train``). The zip's ``data`` entry (SB3's pickled objects) is never
+read. The actor runs in numpy (a few microseconds per ``act``).
+
+The policy keeps the observation layout it was trained on (``policy.json``'s
 ``observation_names``), whatever the evaluation env observes: gap error and rate come from the
 env's observation, the gap-error integral is accumulated here exactly as the env does
 (trapezoidal rule), and the disturbance force, for a policy trained to observe it, is read from
@@ -9,7 +15,11 @@ env's observation, the gap-error integral is accumulated here exactly as the env
 
 from __future__ import annotations
 
+import io
 import json
+import pickle
+import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +29,7 @@ import numpy as np
 from agents.base import StateReader, control_spec_of, measured_disturbance_n
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.envs.spec import OBSERVATION_FIELDS
+from maglev_gym.training.pipeline import POLICY_DESCRIPTION, read_policy_description
 
 
 @dataclass(frozen=True)
@@ -26,66 +37,81 @@ class SB3PolicySettings:
     """``path``: a policy folder written by ``maglev-bench train`` or its ``policy.zip``."""
 
     path: str
-    deterministic: bool = True
 
 
-_ACTIVATIONS = {"Tanh": np.tanh, "ReLU": lambda x: np.maximum(x, 0.0), "Identity": lambda x: x}
+_ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0),
+    "elu": lambda x: np.where(x > 0, x, np.expm1(np.minimum(x, 0.0))),
+    "leaky_relu": lambda x: np.where(x > 0, x, 0.01 * x)}
+"""torch's defaults (ELU alpha 1, LeakyReLU slope 0.01), by ``policy.json``'s activation name."""
 
-
-def _numpy_layers(modules) -> list | None:
-    """[(W, b) or activation, ...] of a chain of Linear/Tanh/ReLU torch modules, else None."""
-    import torch
-
-    layers: list = []
-    for m in modules:
-        if isinstance(m, torch.nn.Sequential):
-            inner = _numpy_layers(list(m))
-            if inner is None:
-                return None
-            layers.extend(inner)
-        elif isinstance(m, torch.nn.Linear):
-            layers.append((m.weight.detach().numpy().astype(np.float64).T.copy(),
-                           m.bias.detach().numpy().astype(np.float64).copy()))
-        elif type(m).__name__ in _ACTIVATIONS:
-            layers.append(_ACTIVATIONS[type(m).__name__])
-        else:
-            return None
-    return layers
-
-
-def deterministic_actor(model) -> list | None:
-    """The deterministic action of a PPO, SAC or TD3 MLP policy as numpy layers.
-
-    PPO: ``action_net(mlp_extractor.policy_net(x))`` (SB3 then clips to the Box); SAC:
-    ``tanh(mu(latent_pi(x)))``; TD3: ``mu(x)`` (ends in tanh). None for other structures
-    (then ``model.predict`` is used). Running it in numpy keeps ``act`` at a few microseconds.
-    """
-    import torch
-
-    policy = model.policy
-    if getattr(policy, "features_extractor", None) is not None and \
-            type(policy.features_extractor).__name__ != "FlattenExtractor":
-        return None
-    name = type(model).__name__
-    if name == "PPO":
-        return _numpy_layers([policy.mlp_extractor.policy_net, policy.action_net])
-    if name == "SAC":
-        return _numpy_layers([policy.actor.latent_pi, policy.actor.mu, torch.nn.Tanh()])
-    if name == "TD3":
-        return _numpy_layers([policy.actor.mu])
-    return None
+_PREFIXES = {"ppo": ("mlp_extractor.policy_net", "action_net", False),
+             "sac": ("actor.latent_pi", "actor.mu", True)}
+"""algo: (hidden-layer prefix, output-layer prefix, tanh on the output); TD3's ``actor.mu``
+holds hidden and output layers and ends in tanh."""
 
 
 def _policy_files(path: str | Path) -> tuple[Path, Path, Path]:
     p = Path(path)
     folder = p.parent if p.suffix == ".zip" else p
     model = p if p.suffix == ".zip" else folder / "policy.zip"
-    files = (model, folder / "obs_normalization.json", folder / "training.json")
+    files = (model, folder / "obs_normalization.json", folder / POLICY_DESCRIPTION)
     for f in files:
         if not f.exists():
             raise UserInputError(f"SB3 policy: {f} not found (a policy folder holds policy.zip, "
-                                 "obs_normalization.json and training.json)")
+                                 f"obs_normalization.json and {POLICY_DESCRIPTION}, written by "
+                                 "maglev-bench train)")
     return files
+
+
+def _state_dict(model_path: Path) -> dict[str, np.ndarray]:
+    """The tensors of ``policy.pth`` in the SB3 zip, loaded without unpickling code."""
+    import torch
+
+    try:
+        with zipfile.ZipFile(model_path) as z:
+            raw = z.read("policy.pth")
+        tensors = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
+    except (zipfile.BadZipFile, KeyError, OSError, RuntimeError, EOFError,
+            pickle.UnpicklingError) as exc:
+        first_line = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise UserInputError(f"SB3 policy {model_path}: cannot read the weights in its "
+                             f"'policy.pth' entry ({first_line})") from None
+    if not isinstance(tensors, dict) or not all(isinstance(v, torch.Tensor)
+                                                for v in tensors.values()):
+        raise UserInputError(f"SB3 policy {model_path}: 'policy.pth' is not a state_dict of "
+                             "tensors")
+    return {k: v.detach().numpy().astype(np.float64) for k, v in tensors.items()}
+
+
+def actor_layers(weights: dict[str, np.ndarray], description: dict[str, Any],
+                 where: str) -> list[tuple[np.ndarray, np.ndarray] | Callable]:
+    """The deterministic actor as numpy layers: [(W, b) or activation, ...].
+
+    PPO: ``action_net(policy_net(x))`` (then clipped to the Box); SAC: ``tanh(mu(latent_pi(x)))``;
+    TD3: ``mu(x)`` (ends in tanh). The weight shapes must match ``description``'s layout.
+    """
+    algo, net_arch = description["algo"], list(description["net_arch"])
+    activation = _ACTIVATIONS[description["activation"]]
+    if algo == "td3":
+        names = [f"actor.mu.{2 * i}" for i in range(len(net_arch) + 1)]
+        squash = True
+    else:
+        hidden, output, squash = _PREFIXES[algo]
+        names = [f"{hidden}.{2 * i}" for i in range(len(net_arch))] + [output]
+    sizes = [len(description["observation_names"]), *net_arch, 1]
+    layers: list = []
+    for i, name in enumerate(names):
+        w, b = weights.get(f"{name}.weight"), weights.get(f"{name}.bias")
+        if w is None or b is None or w.shape != (sizes[i + 1], sizes[i]) or b.shape != (sizes[i + 1],):
+            raise UserInputError(f"SB3 policy {where}: layer {name!r} missing or not "
+                                 f"{sizes[i + 1]}x{sizes[i]} as {POLICY_DESCRIPTION} says")
+        layers.append((w.T.copy(), b.copy()))
+        if i < len(names) - 1:
+            layers.append(activation)
+    if squash:
+        layers.append(np.tanh)
+    return layers
 
 
 class SB3Policy:
@@ -97,24 +123,20 @@ class SB3Policy:
     def __init__(self, env: Any, settings: SB3PolicySettings) -> None:
         """``env``: a MaglevEMS env (wrapped or not) or its ``ControlSpec``."""
         try:
-            import stable_baselines3 as sb3
+            import torch  # noqa: F401
         except ImportError:
-            raise UserInputError("SB3 policies need stable-baselines3: pip install "
-                                 "'maglev-gym[rl]'") from None
+            raise UserInputError("SB3 policies need torch: pip install 'maglev-gym[rl]'") from None
 
-        from maglev_gym.training.pipeline import ALGOS
-
-        model_path, norm_path, record_path = _policy_files(settings.path)
+        model_path, norm_path, description_path = _policy_files(settings.path)
         self.settings = settings
-        self.record = json.loads(record_path.read_text())
+        self.description = read_policy_description(description_path)
         norm = json.loads(norm_path.read_text())
-        self.names = tuple(self.record["observation_names"])
+        self.names = tuple(self.description["observation_names"])
         unknown = sorted(set(self.names) - set(OBSERVATION_FIELDS))
         if unknown:
             raise UserInputError(f"SB3 policy {settings.path}: unknown observation fields {unknown}")
         self.information = "measured" if "disturbance" in self.names else "none"
-        self.model = getattr(sb3, ALGOS[self.record["algo"]]).load(str(model_path), device="cpu")
-        self._layers = deterministic_actor(self.model) if settings.deterministic else None
+        self._layers = actor_layers(_state_dict(model_path), self.description, str(model_path))
         spec = control_spec_of(env)
         self._read = StateReader(spec)
         self._dt_s = spec.dt_s
@@ -152,9 +174,6 @@ class SB3Policy:
             c = self._norm["clip_obs"]
             x = np.clip((x - self._mean) / self._std, -c, c).astype(np.float32)
         self._steps += 1
-        if self._layers is None:
-            action, _ = self.model.predict(x, deterministic=self.settings.deterministic)
-            return np.asarray(action, dtype=np.float32).reshape(1)
         h = x.astype(np.float64)
         for layer in self._layers:
             h = h @ layer[0] + layer[1] if isinstance(layer, tuple) else layer(h)

@@ -47,7 +47,8 @@ def run_dir(tmp_path_factory):
 @pytest.mark.slow
 def test_training_run_writes_policy_and_record(run_dir):
     out, _ = run_dir
-    for name in ("policy.zip", "obs_normalization.json", "training.json", "run.json", "config.yaml"):
+    for name in ("policy.zip", "obs_normalization.json", "policy.json", "training.json", "run.json",
+                 "config.yaml"):
         assert (out / name).is_file(), name
     assert list((out / "checkpoints").glob("rl_model_*_steps.zip"))
     assert list((out / "tb").iterdir())  # TensorBoard logs

@@ -24,7 +24,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"run folder (default: {shown(default_out(OUT_KIND))}/<algo>)")
     parser.add_argument("--seed", type=int, default=None, help="override the config's seed")
     parser.add_argument("--timesteps", type=int, default=None, help="override n_timesteps")
-    parser.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue from the newest checkpoint; this unpickles the run "
+                             "folder's checkpoint files (code runs), so use it only on runs "
+                             "this tool wrote for you")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 

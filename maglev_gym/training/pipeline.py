@@ -5,14 +5,20 @@ env_kwargs, normalize) and is validated on load. A run folder holds: ``run.json`
 resolved config, versions, hardware), ``config.yaml`` (the resolved config), ``tb/``
 (TensorBoard), ``checkpoints/`` (model + VecNormalize every ``checkpoint_freq`` steps, from
 which ``--resume`` continues), ``best/`` (the best model on the validation env), and the
-exported policy: ``policy.zip``, ``obs_normalization.json`` and ``training.json`` (config,
-seed, steps, wall time, env steps/s). SB3 and torch are imported lazily (the ``rl`` extra).
+exported policy: ``policy.zip``, ``obs_normalization.json``, ``policy.json`` (observation names,
+actor layout and activation: what ``agents.sb3_policy`` needs to run the weights without
+unpickling anything) and ``training.json`` (config, seed, steps, wall time, env steps/s). SB3 and
+torch are imported lazily (the ``rl`` extra).
+
+``--resume`` loads the newest checkpoint with SB3's own loaders, which unpickle: it must only be
+pointed at run folders this tool wrote.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import inspect
+import json
 import re
 import shutil
 import time
@@ -30,6 +36,9 @@ from maglev_gym.envs.spec import ObservationLayout
 ALGOS = {"ppo": "PPO", "sac": "SAC", "td3": "TD3"}
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU"}
 CHECKPOINT_PREFIX = "rl_model"
+POLICY_DESCRIPTION = "policy.json"
+DEFAULT_ACTORS = {"ppo": ([64, 64], "tanh"), "sac": ([256, 256], "relu"), "td3": ([400, 300], "relu")}
+"""SB3's default actor layout (net_arch, activation) of each algorithm's MlpPolicy."""
 
 
 @dataclass(frozen=True)
@@ -188,6 +197,50 @@ def _save_normalization(venv: Any, path: Path) -> None:
     atomic_write_json(path, data)
 
 
+def policy_description(record: dict[str, Any]) -> dict[str, Any]:
+    """What runs the exported weights, from a ``training.json`` record: algorithm, observation
+    names, actor layer sizes and activation (SB3's defaults where the config left them out)."""
+    algo = record["algo"]
+    kwargs = record["config"]["policy_kwargs"]
+    net_arch, activation = DEFAULT_ACTORS[algo]
+    arch = kwargs.get("net_arch", net_arch)
+    return {"algo": algo, "observation_names": list(record["observation_names"]),
+            "net_arch": list(arch["pi"] if isinstance(arch, dict) else arch),
+            "activation": kwargs.get("activation_fn", activation)}
+
+
+def write_policy_description(folder: str | Path) -> Path:
+    """Write ``policy.json`` into a policy folder from its own ``training.json``.
+
+    ``train`` calls it on export; applied to an existing run folder it adds the file to a policy
+    exported before there was one.
+    """
+    folder = Path(folder)
+    record = json.loads((folder / "training.json").read_text())
+    return atomic_write_json(folder / POLICY_DESCRIPTION, policy_description(record))
+
+
+def read_policy_description(path: Path) -> dict[str, Any]:
+    """A validated ``policy.json``; a bad one raises ``ConfigError`` naming the field."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: cannot read ({exc})") from None
+    checks = {"algo": lambda v: v in ALGOS,
+              "observation_names": lambda v: isinstance(v, list) and v and all(isinstance(n, str) for n in v),
+              "net_arch": lambda v: isinstance(v, list) and all(
+                  isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 4096 for n in v),
+              "activation": lambda v: v in ACTIVATIONS}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a JSON object")
+    for key, ok in checks.items():
+        if key not in data or not ok(data[key]):
+            raise ConfigError(f"{path}: field {key!r} missing or invalid, got {data.get(key)!r} "
+                              f"(algo in {sorted(ALGOS)}, activation in {sorted(ACTIVATIONS)}, "
+                              "net_arch a list of layer sizes 1..4096)")
+    return data
+
+
 def latest_checkpoint(out_dir: Path) -> tuple[Path, Path | None, int] | None:
     """(model zip, vecnormalize pkl or None, steps) of the newest checkpoint, if any."""
     best = None
@@ -301,6 +354,7 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
         "config": resolved, "versions": versions(),
     }
     atomic_write_json(out / "training.json", record)
+    write_policy_description(out)
     venv.close()
     eval_env.close()
     return record
