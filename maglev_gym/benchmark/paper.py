@@ -10,7 +10,6 @@ paper and what does not (``findings``), the choices made where the paper is sile
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -112,7 +111,7 @@ def choices(agents: dict[str, Any], scenarios: dict[str, Scenario]) -> dict[str,
         env = sc.make_env()
         load_obj = cast(MaglevEMSEnv, env.unwrapped).load
         out["loads"][load] = {"scenario": sc.name, "load": repr(load_obj),
-                              "doc": " ".join((inspect.getdoc(type(load_obj)) or "").split())}
+                              "choices": type(load_obj).paper_choice}
         env.close()
     return out
 

@@ -236,7 +236,7 @@ def _bullets(lines: list[str]) -> str:
 def _choices_markdown(ch: dict[str, Any]) -> str:
     lines = ["## Choices where the paper is silent", ""]
     for load, info in ch["loads"].items():
-        lines.append(f"- **{load} load** (`{info['scenario']}`): `{info['load']}`. {info['doc']}")
+        lines.append(f"- **{load} load** (`{info['scenario']}`): `{info['load']}`. {info['choices']}")
     seen: set[str] = set()
     for c, info in ch["controllers"].items():
         settings = ", ".join(f"{k} = {v}" for k, v in info["settings"].items())

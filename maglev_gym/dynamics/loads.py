@@ -37,6 +37,9 @@ class Load:
 
     name: ClassVar[str] = "base"
     positive: ClassVar[tuple[str, ...]] = ()  # parameters that must be > 0
+    paper_choice: ClassVar[str] = ""
+    """Where the load comes from in the paper, or what maglev-gym chose where it is silent
+    (the reproduction report prints it)."""
 
     def __post_init__(self) -> None:
         cls = type(self).__name__
@@ -74,6 +77,7 @@ class NoLoad(Load):
     """No disturbance: f_d = 0."""
 
     name: ClassVar[str] = "none"
+    paper_choice: ClassVar[str] = "No disturbance (not a paper scenario)."
 
     def force_n(self, t_s, p: dict):
         """The force [N] at times ``t_s`` for the drawn parameters ``p``."""
@@ -91,6 +95,8 @@ class SteadyLoad(Load):
 
     name: ClassVar[str] = "steady"
     positive: ClassVar[tuple[str, ...]] = ("ramp_time_s",)
+    paper_choice: ClassVar[str] = ("The paper's steady load (Section 4): 0 -> 8 kN linearly over "
+                                   "0-5 s, then held.")
     magnitude_n: Param = 8000.0
     ramp_time_s: Param = 5.0
     start_time_s: Param = 0.0
@@ -119,6 +125,11 @@ class HarmonicLoad(Load):
 
     name: ClassVar[str] = "harmonic"
     positive: ClassVar[tuple[str, ...]] = ("frequency_hz",)
+    paper_choice: ClassVar[str] = (
+        "The paper gives no amplitude or frequency. maglev-gym's choice: 3 kN (about 37 % of the "
+        "8 kN steady load, below the magnet's 3.24 kN weight so that the nonlinear magnet holds "
+        "the upward half-wave with a positive current) at 1 Hz (the car-body mode band of maglev "
+        "vehicles), zero mean and phase.")
     amplitude_n: Param = 3000.0
     frequency_hz: Param = 1.0
     phase_rad: Param = 0.0
@@ -142,6 +153,7 @@ class StepLoad(Load):
     """A step of ``magnitude_n`` at ``time_s`` (defaults: 4 kN at 1 s)."""
 
     name: ClassVar[str] = "step"
+    paper_choice: ClassVar[str] = "Not a paper scenario: a 4 kN step at 1 s (maglev-gym's)."
     magnitude_n: Param = 4000.0
     time_s: Param = 1.0
 
@@ -167,6 +179,7 @@ class MixedLoad(Load):
     """
 
     name: ClassVar[str] = "mixed"
+    paper_choice: ClassVar[str] = "Not a paper scenario: varied loads for training."
     positive: ClassVar[tuple[str, ...]] = ("ramp_time_s", "frequency_hz")
     ramp_magnitude_n: Param = (0.0, 8000.0)
     ramp_time_s: Param = (0.5, 5.0)
