@@ -99,7 +99,7 @@ BAD = [
      "harmonic load"),
     (["leaderboard", "--only", "--agent", "toy_agents:PID", "--scenarios", ""],
      "at least one scenario"),
-    (["bench", "--repeats", "0"], "positive integer"),
+    (["bench", "--repeats", "0"], "from 1 to 1000"),
 ]
 
 
@@ -113,6 +113,63 @@ def test_bad_input_one_line_exit_2(tmp_path, cli, args, needle):
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
     assert needle in lines[0] and lines[0].startswith("maglev-bench")
     assert not out.exists()
+
+
+EVAL = ["evaluate", "--agent", "toy_agents:PID", "--scenario", "paper-steady"]
+UNWRITABLE = "/sys/maglev-out" if os.geteuid() == 0 else "{tmp}/locked/out"
+BAD_BOUNDS = [  # {tmp} is the test's folder, which holds a file "a-file" and a folder "locked"
+    ([*EVAL, "--out", "{tmp}/a-file"], "is not a folder"),
+    ([*EVAL, "--out", "/dev/null/out"], "/dev/null is not a folder"),
+    ([*EVAL, "--out", "{tmp}/a-file/sub"], "a-file is not a folder"),
+    ([*EVAL, "--out", UNWRITABLE], "cannot write in"),
+    ([*EVAL, "--json", "{tmp}"], "is a folder"),
+    ([*EVAL, "--json", "/dev/null"], "not a regular file"),
+    ([*EVAL, "--json", "/dev/null/x.json"], "/dev/null is not a folder"),
+    (["reproduce", "--out", "{tmp}/a-file"], "is not a folder"),
+    (["reproduce", "--update-readme", "{tmp}"], "is a folder"),
+    (["leaderboard", "--out", "/dev/null/out"], "/dev/null is not a folder"),
+    (["bench", "--quick", "--out", "{tmp}/a-file"], "is not a folder"),
+    (["train", "--algo", "ppo", "--out", "{tmp}/a-file"], "is not a folder"),
+    ([*EVAL, "--seeds", "0-10000"], "more than 10000 seeds"),
+    ([*EVAL, "--seeds", "0-99999999999999"], "0 <= seed < 2**32"),
+    ([*EVAL, "--seeds", "4294967296"], "0 <= seed < 2**32"),
+    (["leaderboard", "--seeds", "0-5000,6000-12000"], "more than 10000 seeds"),
+    ([*EVAL, "--steps", "1000001"], "from 1 to 1000000"),
+    ([*EVAL, "--workers", "257"], "from 1 to 256"),
+    ([*EVAL, "--workers", "0"], "from 1 to 256"),
+    (["reproduce", "--steps", "-3"], "from 1 to 1000000"),
+    (["bench", "--sizes", "0"], "from 1 to 1048576"),
+    (["bench", "--sizes", "4096,2000000"], "from 1 to 1048576"),
+    (["train", "--algo", "ppo", "--seed", "-1"], "from 0 to 4294967295"),
+    (["train", "--algo", "ppo", "--timesteps", "0"], "from 1 to 1000000000"),
+]
+
+
+@pytest.mark.parametrize("args, needle", BAD_BOUNDS)
+def test_bad_output_paths_and_bounds_rejected_before_any_work(tmp_path, cli, monkeypatch, args,
+                                                                needle):
+    """One line, exit 2, the limit in the message, rejected while parsing (argparse names the
+    option), and nothing written anywhere (the current folder is the test's folder too)."""
+    (tmp_path / "a-file").write_text("x")
+    (tmp_path / "locked").mkdir(mode=0o500)
+    monkeypatch.chdir(tmp_path)
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    r = cli(*(a.replace("{tmp}", str(tmp_path)) for a in args))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert needle in lines[0] and "argument --" in lines[0], lines[0]
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before
+    assert (tmp_path / "a-file").read_text() == "x"
+
+
+def test_train_default_out_checked_before_training(tmp_path, cli, monkeypatch):
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "train").write_text("x")  # where the default run folder would go
+    monkeypatch.chdir(tmp_path)
+    r = cli("train", "--algo", "ppo")
+    assert r.returncode == 2 and "results/train is not a folder" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
 
 
 def test_malformed_yaml_files(tmp_path, cli):

@@ -6,6 +6,7 @@ import argparse
 import os
 import re
 import sys
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -23,10 +24,18 @@ class UsageError(UserInputError):
 
 
 _SEED_ITEM = re.compile(r"^(\d+)(?:-(\d+))?$")
+SEED_LIMIT = 2**32
+"""Seeds are 0 <= seed < 2**32 (what numpy's seeding takes)."""
+MAX_SEEDS = 10_000
+MAX_STEPS = 1_000_000
+MAX_WORKERS = 256
+MAX_REPEATS = 1_000
+MAX_TIMESTEPS = 1_000_000_000
 
 
 def parse_seeds(text: str) -> list[int]:
-    """``"0-4"`` -> [0..4], ``"0,1,5"``, ``"3"``, or mixed ``"0-2,7"``; no duplicates."""
+    """``"0-4"`` -> [0..4], ``"0,1,5"``, ``"3"``, or mixed ``"0-2,7"``; no duplicates, at most
+    ``MAX_SEEDS`` seeds, each below ``SEED_LIMIT``."""
     seeds: list[int] = []
     for item in str(text).replace(" ", "").split(","):
         m = _SEED_ITEM.match(item)
@@ -37,21 +46,73 @@ def parse_seeds(text: str) -> list[int]:
         hi = int(m.group(2)) if m.group(2) is not None else lo
         if hi < lo:
             raise argparse.ArgumentTypeError(f"bad seed range {item!r} in {text!r}: end < start")
+        if hi >= SEED_LIMIT:
+            raise argparse.ArgumentTypeError(f"seed {hi} in {text!r} is too large; seeds are "
+                                             f"0 <= seed < 2**32 ({SEED_LIMIT})")
+        if len(seeds) + hi - lo + 1 > MAX_SEEDS:
+            raise argparse.ArgumentTypeError(f"seed list {text!r} has more than {MAX_SEEDS} seeds")
         seeds.extend(range(lo, hi + 1))
     if len(set(seeds)) != len(seeds):
         raise argparse.ArgumentTypeError(f"seed list {text!r} repeats a seed")
     return seeds
 
 
-def positive_int(text: str) -> int:
-    """An integer >= 1."""
+def bounded_int(low: int, high: int) -> Callable[[str], int]:
+    """An argparse type: an integer with ``low <= value <= high`` (the bounds in its error)."""
+    def convert(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = low - 1
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected an integer from {low} to {high}, got "
+                                             f"{text!r}")
+        return value
+    return convert
+
+
+seed_int = bounded_int(0, SEED_LIMIT - 1)
+"""One seed: 0 <= seed < 2**32."""
+
+
+def check_output(path: str | Path, folder: bool) -> Path:
+    """``path`` as an output folder (``folder``) or file, checked before any work: no existing
+    file or folder of the wrong kind on the way, and its nearest existing folder writable (a
+    temporary file is made and removed there). Nothing is left behind; ``UsageError`` if not."""
+    path = Path(path)
+    what = "output folder" if folder else "output file"
+    if path.exists() and path.is_dir() != folder:
+        raise UsageError(f"{what} {path} is {'not a folder' if folder else 'a folder'}")
+    if path.exists() and not folder and not path.is_file():
+        raise UsageError(f"{what} {path} is not a regular file")
+    probe = path.absolute()
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise UsageError(f"{what} {path}: {probe} is not a folder")
     try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
+        fd, tmp = tempfile.mkstemp(dir=probe, prefix=".maglev-bench-probe.")
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise UsageError(f"{what} {path}: cannot write in {probe} "
+                         f"({exc.strerror or exc})") from None
+    return path
+
+
+def _output_type(folder: bool) -> Callable[[str], Path]:
+    def convert(text: str) -> Path:
+        try:
+            return check_output(text, folder)
+        except UsageError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    return convert
+
+
+output_dir = _output_type(folder=True)
+"""An argparse type: an output folder checked by ``check_output``."""
+output_file = _output_type(folder=False)
+"""An argparse type: an output file checked by ``check_output``."""
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
@@ -79,20 +140,22 @@ def add_out_option(parser: argparse.ArgumentParser, kind: str | None) -> None:
     """``--out DIR``, by default ``default_out(kind)``; with ``kind`` None there is no default
     and nothing is written without it."""
     if kind is None:
-        parser.add_argument("--out", metavar="DIR", type=Path, default=None,
+        parser.add_argument("--out", metavar="DIR", type=output_dir, default=None,
                             help="also write the results and run.json into this folder")
-    else:
-        parser.add_argument("--out", metavar="DIR", type=Path, default=default_out(kind),
+    else:  # a str default goes through ``type`` too, so it is checked like a given one
+        parser.add_argument("--out", metavar="DIR", type=output_dir, default=str(default_out(kind)),
                             help=f"output folder (default: {shown(default_out(kind))})")
 
 
 def add_run_options(parser: argparse.ArgumentParser, kind: str | None) -> None:
     """``--out`` (see ``add_out_option``), ``--workers`` and ``--steps``."""
     add_out_option(parser, kind)
-    parser.add_argument("--workers", type=positive_int, default=None, metavar="N",
-                        help="worker processes (default: one per CPU core; 1 = serial)")
-    parser.add_argument("--steps", type=positive_int, default=None, metavar="N",
-                        help="override the episode length in steps (quick runs)")
+    parser.add_argument("--workers", type=bounded_int(1, MAX_WORKERS), default=None, metavar="N",
+                        help=f"worker processes, at most {MAX_WORKERS} (default: one per CPU "
+                             "core; 1 = serial)")
+    parser.add_argument("--steps", type=bounded_int(1, MAX_STEPS), default=None, metavar="N",
+                        help=f"override the episode length in steps, at most {MAX_STEPS} "
+                             "(quick runs)")
 
 
 class ProgressBar:

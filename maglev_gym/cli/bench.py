@@ -11,9 +11,13 @@ import argparse
 import sys
 from dataclasses import asdict, replace
 
-from maglev_gym.cli._common import add_out_option, positive_int
+from maglev_gym.cli._common import MAX_REPEATS, add_out_option, bounded_int
 
 HELP = "measure env, vector-env and agent speed and the reproduce wall time (benchmarks.md/json)"
+
+
+MAX_VECTOR_SIZE = 1_048_576
+MAX_SIZES = 16
 
 
 def _sizes(text: str) -> tuple[int, ...]:
@@ -21,8 +25,9 @@ def _sizes(text: str) -> tuple[int, ...]:
         sizes = tuple(int(x) for x in text.split(",") if x.strip())
     except ValueError:
         sizes = ()
-    if not sizes or min(sizes) < 1:
-        raise argparse.ArgumentTypeError(f"expected sizes like '16,256,4096', got {text!r}")
+    if not sizes or len(sizes) > MAX_SIZES or not 1 <= min(sizes) <= max(sizes) <= MAX_VECTOR_SIZE:
+        raise argparse.ArgumentTypeError(f"expected 1 to {MAX_SIZES} sizes from 1 to "
+                                         f"{MAX_VECTOR_SIZE} like '16,256,4096', got {text!r}")
     return sizes
 
 
@@ -35,8 +40,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="vector-env sizes (default: 16,256,4096)")
     parser.add_argument("--plants", choices=("nonlinear", "linear", "both"), default="both",
                         help="plants to measure (default: both)")
-    parser.add_argument("--repeats", type=positive_int, default=None, metavar="K",
-                        help="timed runs per figure, best kept (default: 3; 1 with --quick)")
+    parser.add_argument("--repeats", type=bounded_int(1, MAX_REPEATS), default=None, metavar="K",
+                        help=f"timed runs per figure, best kept, at most {MAX_REPEATS} "
+                             "(default: 3; 1 with --quick)")
     parser.add_argument("--no-agents", action="store_true", help="skip the agent timings")
     parser.add_argument("--no-reproduce", action="store_true",
                         help="skip timing `maglev-bench reproduce` (always skipped with --quick)")

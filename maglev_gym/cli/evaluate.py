@@ -10,7 +10,14 @@ from maglev_gym.benchmark.harness import EpisodeTask, check_agent, run_episodes
 from maglev_gym.benchmark.metrics import aggregate
 from maglev_gym.benchmark.report import fmt_ci, run_record
 from maglev_gym.benchmark.scenarios import load_scenario
-from maglev_gym.cli._common import ProgressBar, add_run_options, parse_assignment, parse_seeds
+from maglev_gym.cli._common import (
+    MAX_SEEDS,
+    ProgressBar,
+    add_run_options,
+    output_file,
+    parse_assignment,
+    parse_seeds,
+)
 from maglev_gym.common import files as io
 
 HELP = "evaluate one agent on one scenario over seeds (metrics per episode, mean and 95 % CI)"
@@ -28,10 +35,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", required=True, metavar="NAME",
                         help="a scenario of configs/scenarios/ or a path to a scenario YAML")
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-4"), metavar="LIST",
-                        help="seeds, e.g. 0-4 (default), 0,1,5 or 3")
+                        help=f"seeds, e.g. 0-4 (default), 0,1,5 or 3; at most {MAX_SEEDS}, "
+                             "each 0 <= seed < 2**32")
     parser.add_argument("--set", dest="overrides", type=parse_assignment, action="append",
                         default=[], metavar="KEY=VALUE", help="agent constructor override")
-    parser.add_argument("--json", metavar="FILE", help="write the results as JSON to FILE")
+    parser.add_argument("--json", metavar="FILE", type=output_file,
+                        help="write the results as JSON to FILE")
     add_run_options(parser, None)
 
 

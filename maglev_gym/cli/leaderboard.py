@@ -14,6 +14,7 @@ from maglev_gym.cli._common import (
     ProgressBar,
     add_run_options,
     check_marked_section,
+    output_file,
     parse_seeds,
     update_marked_section,
 )
@@ -45,7 +46,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="override the suite's robustness scenarios ('' for none)")
     parser.add_argument("--curve", type=_names, default=None, metavar="A,B",
                         help="override the suite's rejection-curve scenarios ('' for none)")
-    parser.add_argument("--update-readme", metavar="FILE",
+    parser.add_argument("--update-readme", metavar="FILE", type=output_file,
                         help=f"rewrite the '{README_MARK}' marked section of FILE with the table")
 
 

@@ -18,6 +18,7 @@ from maglev_gym.cli._common import (
     ProgressBar,
     add_run_options,
     check_marked_section,
+    output_file,
     update_marked_section,
 )
 from maglev_gym.common.files import write_outputs
@@ -41,7 +42,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controller", dest="controllers", type=_controller, action="append",
                         default=[], metavar="NAME=SPEC",
                         help="replace a controller (pid, mpc, mpc-fd) by another agent SPEC")
-    parser.add_argument("--update-readme", metavar="FILE",
+    parser.add_argument("--update-readme", metavar="FILE", type=output_file,
                         help=f"rewrite the '{README_MARK}' marked section of FILE with the table")
 
 

@@ -7,7 +7,16 @@ import json
 import sys
 from pathlib import Path
 
-from maglev_gym.cli._common import UsageError, default_out, shown
+from maglev_gym.cli._common import (
+    MAX_TIMESTEPS,
+    UsageError,
+    bounded_int,
+    check_output,
+    default_out,
+    output_dir,
+    seed_int,
+    shown,
+)
 from maglev_gym.common.paths import config_dir
 
 HELP = "train a learned controller (PPO, SAC or TD3) with Stable-Baselines3"
@@ -20,10 +29,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--algo", required=True, help="ppo, sac or td3")
     parser.add_argument("--config", type=Path, default=None,
                         help="training YAML (default: configs/train/<algo>.yaml)")
-    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+    parser.add_argument("--out", type=output_dir, default=None, metavar="DIR",
                         help=f"run folder (default: {shown(default_out(OUT_KIND))}/<algo>)")
-    parser.add_argument("--seed", type=int, default=None, help="override the config's seed")
-    parser.add_argument("--timesteps", type=int, default=None, help="override n_timesteps")
+    parser.add_argument("--seed", type=seed_int, default=None,
+                        help="override the config's seed (0 <= seed < 2**32)")
+    parser.add_argument("--timesteps", type=bounded_int(1, MAX_TIMESTEPS), default=None,
+                        help=f"override n_timesteps (at most {MAX_TIMESTEPS})")
     parser.add_argument("--resume", action="store_true",
                         help="continue from the newest checkpoint; this unpickles the run "
                              "folder's checkpoint files (code runs), so use it only on runs "
@@ -37,9 +48,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.algo not in ALGOS:
         raise UsageError(f"unknown algorithm {args.algo!r}; allowed: {sorted(ALGOS)}")
+    out = args.out or check_output(default_out(OUT_KIND) / args.algo, folder=True)
     path = args.config or config_dir() / "train" / f"{args.algo}.yaml"
     config = load_train_config(path, args.algo, {"seed": args.seed, "n_timesteps": args.timesteps})
-    out = args.out or default_out(OUT_KIND) / args.algo
     record = train(config, out, resume=args.resume, progress=not args.no_progress,
                    argv=["maglev-bench", *sys.argv[1:]])
     print(json.dumps({k: record[k] for k in ("algo", "timesteps", "wall_time_s", "env_steps_per_s",
