@@ -1,10 +1,11 @@
 """The functional core of ``MaglevEMS-v0``: one step, written once, over an explicit state.
 
-``Core.build(options, batched)`` validates ``EnvOptions`` and chooses the realism stages once:
-the actuator (current, voltage or current loop), the load the plant feels (load share of a
+``Core(options, batched)`` validates ``EnvOptions`` and chooses the realism stages once: the
+actuator (current, voltage or current loop), the load the plant feels (load share of a
 mismatched magnet, the guideway's inertial force in the gap's frame), and the sensor; a stage
-that is off is the identity. ``Core.step`` advances a ``State`` by one control period: actuator
--> plant (``dynamics``) -> finite guard -> sensor -> integral, reward and episode-end flags;
+that is off is skipped (the identity). ``Core.step`` advances a ``State`` by one control period:
+actuator -> plant (``dynamics``) -> finite guard -> mechanical stops -> sensor -> integral,
+reward and episode-end flags;
 ``observation`` and ``info`` read a state. The state's entries are Python floats for the single
 env and (N,) arrays for the batched env; the only difference is the elementwise ``Ops`` the core
 is built with (conditional expressions for floats, ``np.minimum``/``np.maximum`` for arrays,
@@ -72,6 +73,7 @@ class FloatOps:
     def either(a: bool, b: bool) -> bool:
         """``a or b``."""
         return a or b
+
     # info values: numpy scalars of stable dtypes (bound C methods: the cheapest conversions)
     as_float = np.float64(1.0).__rmul__  # x -> np.float64(x), -0.0 kept
     as_bool = (np.False_, np.True_).__getitem__

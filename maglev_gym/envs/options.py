@@ -37,7 +37,7 @@ Range = float | tuple[float, float]
 @dataclass(frozen=True)
 class EnvOptions:
     """The options of ``gym.make("MaglevEMS-v0", ...)`` and ``gym.make_vec`` (see
-    ``MaglevEMSEnv`` for what each does). Values are kept as given; ``envs.core.Core.build``
+    ``MaglevEMSEnv`` for what each does). Values are kept as given; ``envs.core.Core``
     validates them (a ``ValueError`` naming the option and what is allowed)."""
 
     plant: PlantName = "nonlinear"
