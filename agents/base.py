@@ -6,10 +6,16 @@ agents (``information == "measured"``) also read the measured disturbance, from
 ``info["disturbance_n"]``, so they work whatever the env's observation settings are. An agent
 may also state, as a class attribute ``paper_choices`` (a tuple of sentences), the choices it
 makes where the paper is silent; ``maglev-bench reproduce`` lists them in its report.
+
+A non-finite reading (NaN or infinite gap error, rate or measured load: a sensor dropout) is
+handled alike by every agent (``ObservationGuard``): it clears its episode state, holds its last
+action for that period and counts the reading (``bad_observations`` in its diagnostics); the next
+finite reading restarts it from the cleared state.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
@@ -86,6 +92,38 @@ class CurrentCommand:
         """float32 (1,) action commanding i_op + du_a, clipped to the current range."""
         a = self.clip(du_a) * self._inv_scale
         return np.array([-1.0 if a < -1.0 else (1.0 if a > 1.0 else a)], dtype=np.float32)
+
+
+class ObservationGuard:
+    """Recovery from a non-finite reading, the same in every agent (module docstring).
+
+    In ``act``: ``if guard.rejects(e, rate): clear the state; return guard.held()``, and
+    ``return guard.hold(action)`` for a good step.
+    """
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        """Start an episode: no reading rejected, the held action the operating current."""
+        self.bad_observations = 0
+        self._last = np.zeros(1, dtype=np.float32)
+
+    def rejects(self, *values: float) -> bool:
+        """True (and counted) if any reading is NaN or infinite."""
+        if all(math.isfinite(v) for v in values):
+            return False
+        self.bad_observations += 1
+        return True
+
+    def hold(self, action: np.ndarray) -> np.ndarray:
+        """Remember ``action`` (to hold it through a bad reading) and return it."""
+        self._last = action
+        return action
+
+    def held(self) -> np.ndarray:
+        """A copy of the last action given (the operating current before the first)."""
+        return self._last.copy()
 
 
 def measured_disturbance_n(info: dict[str, Any]) -> float:

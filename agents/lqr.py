@@ -22,6 +22,7 @@ from scipy.linalg import expm, solve_discrete_are
 from agents.base import (
     CurrentCommand,
     Information,
+    ObservationGuard,
     StateReader,
     integrator_held,
     measured_disturbance_n,
@@ -92,19 +93,25 @@ class LQR:
         k = self.gain[0]
         self._k = (float(k[0]), float(k[1]), float(k[2]) if s.integral_action else 0.0)
         self._inv_ki = 1.0 / spec.model.ki_n_a
+        self._guard = ObservationGuard()
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
         """Clear the integral state and the counters."""
         self.integral_m_s = 0.0
+        self._guard.reset()
         self._steps = 0
         self._held = 0
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """Current command -K x (plus the feed-forward of ``LQRFd``), clipped."""
         e, rate = self._read(obs)
+        feedforward_a = self._feedforward_a(info)
+        if self._guard.rejects(e, rate, feedforward_a):
+            self.integral_m_s = 0.0
+            return self._guard.held()
         k0, k1, k2 = self._k
-        base = -k0 * e - k1 * rate + self._feedforward_a(info)
+        base = -k0 * e - k1 * rate + feedforward_a
         du = base - k2 * self.integral_m_s
         limited = self._command.clip(du)
         # Integrate for the next step (q(k+1) = q(k) + T e(k)) unless that winds up (k2 < 0).
@@ -113,11 +120,12 @@ class LQR:
         else:
             self.integral_m_s += e * self.dt_s
         self._steps += 1
-        return self._command.action(limited)
+        return self._guard.hold(self._command.action(limited))
 
     def diagnostics(self) -> dict[str, float | int]:
-        """Steps and steps with the integrator held (anti-windup)."""
-        return {"steps": self._steps, "integrator_held_steps": self._held}
+        """Steps, steps with the integrator held (anti-windup), rejected readings."""
+        return {"steps": self._steps, "integrator_held_steps": self._held,
+                "bad_observations": self._guard.bad_observations}
 
     def _feedforward_a(self, info: dict[str, Any]) -> float:
         return 0.0

@@ -29,7 +29,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from agents.base import CurrentCommand, Information, StateReader, measured_disturbance_n
+from agents.base import (
+    CurrentCommand,
+    Information,
+    ObservationGuard,
+    StateReader,
+    measured_disturbance_n,
+)
 from agents.prediction import condensed_prediction
 from agents.qp import FAST_PATH, BoxQP, make_solver, solver_names
 from agents.settings import check_nonnegative, check_positive
@@ -150,14 +156,15 @@ class MPC:
         self._u = np.concatenate([np.full(P, np.inf), np.zeros(P)])
         self._l_low, self._u_up, self._g_u = self._l[:P], self._u[P:], self._g[:P]
         self._P = P
+        self._guard = ObservationGuard()
+        self._prev_pred_mm: float | None = None
         self.reset()
 
     # -- protocol ----------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
         """Clear the previous prediction (Eq. 14's correction) and the counters."""
-        self._prev_pred_mm: float | None = None
-        self.last_correction_mm = 0.0
-        self.last_first_input_a = 0.0
+        self._clear_state()
+        self._guard.reset()
         self._diag: dict[str, float | int] = dict.fromkeys(
             ("steps", "qp_solves", "qp_failures", "fallbacks", "iterations_total",
              "iterations_max", "softened_steps", "current_limited_steps", "shortcut_steps"), 0)
@@ -168,6 +175,9 @@ class MPC:
         """Predict, correct, solve the QP and apply its first input (module docstring)."""
         x0, x1 = self._read(obs)
         f = self._disturbance_n(info)
+        if self._guard.rejects(x0, x1, f):
+            self._clear_state()
+            return self._guard.held()
         prev = self._prev_pred_mm
         e = 0.0 if prev is None else x0 * MM_PER_M - prev  # Eq. 14
         v = self._v
@@ -221,11 +231,19 @@ class MPC:
         self._prev_pred_mm = c[0] * x0 + c[1] * x1 + c[2] * limited + c[3] * f
         self.last_correction_mm = e
         self.last_first_input_a = du
-        return self._command.action(limited)
+        return self._guard.hold(self._command.action(limited))
+
+    def _clear_state(self) -> None:
+        """Forget the episode so far (at a reset and after a non-finite reading)."""
+        self._prev_pred_mm = None
+        self.last_correction_mm = 0.0
+        self.last_first_input_a = 0.0
 
     def diagnostics(self) -> dict[str, float | int]:
-        """QP solves, failures, fallbacks, iterations, softened and shortcut steps."""
+        """QP solves, failures, fallbacks, iterations, softened and shortcut steps, rejected
+        readings."""
         d = dict(self._diag)
+        d["bad_observations"] = self._guard.bad_observations
         d["mu_in_resets"] = getattr(self._solver, "mu_in_resets", 0) - self._resets_at_reset
         return d
 

@@ -54,14 +54,17 @@ class MPCDOB(MPC):
         self._last_current_a: float | None = None
         super().__init__(spec, s)
 
-    def reset(self, seed: int | None = None) -> None:
+    def _clear_state(self) -> None:
         """Clear the MPC state; the observer restarts from the next measurement."""
-        super().reset(seed)
+        super()._clear_state()
         self._last_current_a = None
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """Update the observer with the last period's current, then act as MPC-fd."""
         gap_error_m, gap_rate_m_s = self._read(obs)
+        if self._guard.rejects(gap_error_m, gap_rate_m_s):
+            self._clear_state()
+            return self._guard.held()
         if self._last_current_a is None:
             self.observer.reset(gap_error_m, gap_rate_m_s, 0.0)
         else:

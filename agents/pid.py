@@ -13,7 +13,13 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from agents.base import CurrentCommand, Information, StateReader, integrator_held
+from agents.base import (
+    CurrentCommand,
+    Information,
+    ObservationGuard,
+    StateReader,
+    integrator_held,
+)
 from agents.settings import check_nonnegative
 from maglev_gym.envs.spec import ControlSpec
 
@@ -48,11 +54,13 @@ class PID:
         self.dt_s = spec.dt_s
         self._read = StateReader(spec)
         self._command = CurrentCommand(spec)
+        self._guard = ObservationGuard()
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
         """Clear the integrator and the counters."""
         self.integral_m_s = 0.0
+        self._guard.reset()
         self._saturated_steps = 0
         self._held_steps = 0
         self._steps = 0
@@ -61,6 +69,9 @@ class PID:
         """i_op + KP e + KI int e dt + KD de/dt, limited to the current range."""
         s = self.settings
         e, rate = self._read(obs)
+        if self._guard.rejects(e, rate):
+            self.integral_m_s = 0.0
+            return self._guard.held()
         pd = s.kp_a_m * e + s.kd_a_s_m * rate
         candidate = self.integral_m_s + e * self.dt_s
         du = pd + s.ki_a_m_s * candidate
@@ -74,9 +85,10 @@ class PID:
         else:
             self.integral_m_s = candidate
         self._steps += 1
-        return self._command.action(du)
+        return self._guard.hold(self._command.action(du))
 
     def diagnostics(self) -> dict[str, float | int]:
-        """Steps, saturated steps and steps with the integrator held."""
+        """Steps, saturated steps, steps with the integrator held, rejected readings."""
         return {"steps": self._steps, "saturated_steps": self._saturated_steps,
-                "integrator_held_steps": self._held_steps}
+                "integrator_held_steps": self._held_steps,
+                "bad_observations": self._guard.bad_observations}

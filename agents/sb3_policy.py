@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import StateReader, control_spec_of, measured_disturbance_n
+from agents.base import ObservationGuard, StateReader, control_spec_of, measured_disturbance_n
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.envs.spec import OBSERVATION_FIELDS
 from maglev_gym.training.pipeline import POLICY_DESCRIPTION, read_policy_description
@@ -146,30 +146,42 @@ class SB3Policy:
         if self._norm is not None:
             self._mean = np.asarray(norm["mean"])
             self._std = np.sqrt(np.asarray(norm["var"]) + norm["epsilon"])
+        self._guard = ObservationGuard()
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
-        """Clear the accumulated gap-error integral."""
-        self._integral_m_s = 0.0
-        self._prev_error_m: float | None = None
+        """Clear the accumulated gap-error integral and the counters."""
+        self._clear_state()
+        self._guard.reset()
         self._steps = 0
 
-    def features(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        """The policy's own observation vector (before normalization)."""
+    def _clear_state(self) -> None:
+        self._integral_m_s = 0.0
+        self._prev_error_m: float | None = None
+
+    def features(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray | None:
+        """The policy's own observation vector (before normalization); None (and the state
+        cleared) for a non-finite reading."""
         error_m, rate_m_s = self._read(obs)
+        disturbance_n = measured_disturbance_n(info) if "disturbance" in self.names else 0.0
+        if self._guard.rejects(error_m, rate_m_s, disturbance_n):
+            self._clear_state()
+            return None
         if self._prev_error_m is not None:
             self._integral_m_s += 0.5 * (self._prev_error_m + error_m) * self._dt_s
         self._prev_error_m = error_m
         values = {"gap_error": error_m, "gap_rate": rate_m_s,
                   "gap_error_integral": self._integral_m_s}
         if "disturbance" in self.names:
-            values["disturbance"] = measured_disturbance_n(info)
+            values["disturbance"] = disturbance_n
         x = np.array([values[n] for n in self.names]) / self._scales
         return np.clip(x, -self._bounds, self._bounds).astype(np.float32)
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """The policy's deterministic action for the normalized features."""
         x = self.features(obs, info)
+        if x is None:
+            return self._guard.held()
         if self._norm is not None:
             c = self._norm["clip_obs"]
             x = np.clip((x - self._mean) / self._std, -c, c).astype(np.float32)
@@ -177,8 +189,8 @@ class SB3Policy:
         h = x.astype(np.float64)
         for layer in self._layers:
             h = h @ layer[0] + layer[1] if isinstance(layer, tuple) else layer(h)
-        return np.clip(h, -1.0, 1.0).astype(np.float32).reshape(1)
+        return self._guard.hold(np.clip(h, -1.0, 1.0).astype(np.float32).reshape(1))
 
     def diagnostics(self) -> dict[str, float | int]:
-        """Steps since the reset."""
-        return {"steps": self._steps}
+        """Steps and rejected readings since the reset."""
+        return {"steps": self._steps, "bad_observations": self._guard.bad_observations}

@@ -11,6 +11,7 @@ import maglev_gym  # noqa: F401
 from agents.base import Agent, StateReader
 from agents.registry import agent_config_dir
 from maglev_gym.common.config import ConfigError
+from maglev_gym.common.paths import policy_dir
 
 NAMES = ["lqr", "lqr-fd", "mpc", "mpc-fd", "pid"]
 PRIVILEGED = {"lqr-fd", "mpc-fd"}
@@ -125,3 +126,38 @@ def test_agent_stabilizes(name, plant, load):
         obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
         assert not terminated, f"{name} lost the magnet at t = {info['time_s']} s"
     assert agent.diagnostics().get("fallbacks", 0) == 0
+
+
+@pytest.mark.parametrize("bad", ["obs", "disturbance"])
+@pytest.mark.parametrize("name", [*NAMES, "mpc-dob", "sb3"])
+def test_agent_recovers_from_one_bad_reading(name, bad):
+    """One NaN reading: the agent holds its last action, clears its state, counts it, and acts
+    finitely again from the next reading on (privileged agents: an infinite load reading too).
+    ``sb3`` is the committed privileged policy ``ppo-fd``."""
+    env = make_env("nonlinear", "steady")
+    if name == "sb3":
+        pytest.importorskip("torch")
+        agent = agents.make(name, env, path=str(policy_dir() / "ppo-fd"))
+    else:
+        agent = agents.make(name, env)
+    if bad == "disturbance" and agent.information != "measured":
+        pytest.skip("reads no disturbance")
+    obs, info = env.reset(seed=1)
+    agent.reset(seed=1)
+    previous = None
+    for k in range(400):
+        if k == 200:
+            if bad == "obs":
+                obs = np.full_like(obs, np.nan)
+            else:
+                info = {**info, "disturbance_n": float("inf")}
+        action = agent.act(obs, info)
+        assert np.isfinite(action).all(), f"step {k}"
+        if k == 200:
+            np.testing.assert_array_equal(action, previous)
+        previous = action
+        obs, _, terminated, _, info = env.step(action)
+        assert not terminated, f"{name} lost the magnet at step {k}"
+    assert agent.diagnostics()["bad_observations"] == 1
+    agent.reset()
+    assert agent.diagnostics()["bad_observations"] == 0

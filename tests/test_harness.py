@@ -1,5 +1,6 @@
 """The evaluation harness: protocol, seeds, parallel = serial, failures, lazy agents import."""
 
+import json
 import subprocess
 import sys
 
@@ -116,3 +117,27 @@ def test_registered_baselines_run():
     for res in run_episodes(tasks, workers=1):
         assert not res.row["failed"]
         assert res.row["information"] in ("none", "estimated", "measured")
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_non_finite_action_fails_its_episode_and_the_run_goes_on(workers):
+    scenario = _quick("paper-steady", 200)
+    spec = AgentSpec("toy_agents:NaNAt50OnSeed1")
+    rows, agg = evaluate(spec, scenario, [0, 1, 2], workers=workers)
+    bad = rows[1]
+    assert bad["failed"] and bad["failure"] == "non-finite action [nan] at step 50"
+    assert bad["steps"] == 50 and bad["failure_time_s"] == pytest.approx(0.05)
+    good, _ = evaluate(AgentSpec("toy_agents:PID"), scenario, [0, 2])
+    for row, ref in zip((rows[0], rows[2]), good):
+        assert not row["failed"] and row["steps"] == 200
+        assert row["peak_gap_deviation_mm"] == ref["peak_gap_deviation_mm"]
+    assert agg["failed"]["mean"] == pytest.approx(1 / 3)
+
+
+def test_cli_evaluate_reports_the_failed_episode(tmp_path, cli):
+    js = tmp_path / "ev.json"
+    r = cli("evaluate", "--agent", "toy_agents:NaNAt50OnSeed1", "--scenario", "paper-steady",
+            "--seeds", "0-2", "--steps", "100", "--workers", "1", "--json", str(js))
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(js.read_text())["rows"]
+    assert [row["failure"] for row in rows] == ["", "non-finite action [nan] at step 50", ""]

@@ -54,3 +54,17 @@ class Falls:
 
     def act(self, obs, info) -> np.ndarray:
         return np.array([-1.0], dtype=np.float32)
+
+
+class NaNAt50OnSeed1(PID):
+    """The toy PID, except that on seed 1 it returns NaN at step 50."""
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self.seed, self.steps = seed, 0
+
+    def act(self, obs, info) -> np.ndarray:
+        self.steps += 1
+        if self.seed == 1 and self.steps == 51:
+            return np.array([np.nan], dtype=np.float32)
+        return super().act(obs, info)

@@ -6,7 +6,8 @@ env's physical truth) is passed to ``act`` on every step, and ``act`` is timed w
 ``time.perf_counter_ns`` (wall time, the real-time criterion) and ``time.thread_time_ns`` (CPU
 time of the thread, which leaves out the time the OS gives to other processes). Seed s resets
 both the agent and the env with ``seed=s``, so every agent meets the same initial gaps and load
-draws. Episodes run in worker processes when
+draws. An action that is not finite ends its episode as a failure (``failure`` says why and
+when); the other episodes keep their results. Episodes run in worker processes when
 ``workers > 1``; the agent must then be given as a picklable factory ``env -> agent`` (such as
 ``AgentSpec``), which is called in the worker.
 """
@@ -80,6 +81,7 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         clock, cpu_clock = time.perf_counter_ns, time.thread_time_ns
         act, step = agent.act, env.step
         terminated = truncated = False
+        agent_failure = ""
         k = 0
         while k < n and not (terminated or truncated):
             c0 = cpu_clock()
@@ -88,6 +90,9 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
             t1 = clock()
             cpu_ns[k] = cpu_clock() - c0
             compute_ns[k] = t1 - t0
+            if not np.all(np.isfinite(action)):
+                agent_failure = f"non-finite action {np.asarray(action).tolist()} at step {k}"
+                break
             obs, _, terminated, truncated, info = step(action)
             for key in keys:
                 samples[key].append(info[key])
@@ -95,7 +100,8 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         arrays = EpisodeArrays(
             **{key: np.asarray(v) for key, v in samples.items()},
             compute_time_s=compute_ns[:k] * 1e-9, compute_cpu_time_s=cpu_ns[:k] * 1e-9,
-            touchdown=bool(info["touchdown"]), levitation_lost=bool(info["levitation_lost"]))
+            touchdown=bool(info["touchdown"]), levitation_lost=bool(info["levitation_lost"]),
+            agent_failure=agent_failure)
         core = cast(MaglevEMSEnv, env.unwrapped)
         spec = core.control_spec
         metrics = episode_metrics(arrays, reference_gap_m=spec.reference_gap_m,

@@ -30,7 +30,8 @@ BASELINES = "baselines"
 
 RANKING_RULE = (
     "Ranking rule (``ScoreRule``, defaults): an episode's score is its peak gap deviation [mm]; "
-    "an episode that fails (touch-down or loss of levitation) scores ``failure_value`` = 10 mm "
+    "an episode that fails (touch-down, loss of levitation, or a non-finite action) scores "
+    "``failure_value`` = 10 mm "
     "instead (the full clearance to the loss-of-levitation limit), whatever it reached before. "
     "For each seed the episode scores are averaged over the suite's scenarios; an agent's score "
     "is the mean of these per-seed scores, with a 95 % Student-t CI over the seeds. Lower ranks "

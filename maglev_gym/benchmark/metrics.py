@@ -70,6 +70,8 @@ class EpisodeArrays:
     compute_cpu_time_s: np.ndarray | None = None
     touchdown: bool = False
     levitation_lost: bool = False
+    agent_failure: str = ""
+    """Why the agent ended the episode (e.g. a non-finite action), "" if it did not."""
 
 
 def gap_error_m(gap_m: np.ndarray, reference_gap_m: float = REFERENCE_GAP_M) -> np.ndarray:
@@ -152,7 +154,7 @@ def episode_metrics(ep: EpisodeArrays, *, reference_gap_m: float = REFERENCE_GAP
     dt = float(np.median(np.diff(t))) if t.size > 1 else period_s
     violated = np.asarray(ep.gap_constraint_violated, dtype=bool)
     saturated = np.asarray(ep.current_saturated, dtype=bool)
-    failed = bool(ep.touchdown or ep.levitation_lost)
+    failed = bool(ep.touchdown or ep.levitation_lost or ep.agent_failure)
     settling = math.nan if failed else settling_time_s(t, e, ep.disturbance_n, settling_band_m)
     applies = not failed and last_load_change_index(ep.disturbance_n) < len(t) - 1
     return {
@@ -170,7 +172,8 @@ def episode_metrics(ep: EpisodeArrays, *, reference_gap_m: float = REFERENCE_GAP
         "constraint_violation_time_s": float(np.count_nonzero(violated)) * dt,
         "current_saturation_time_s": float(np.count_nonzero(saturated)) * dt,
         "failed": failed,
-        "failure": "touchdown" if ep.touchdown else ("levitation_lost" if ep.levitation_lost else ""),
+        "failure": ("touchdown" if ep.touchdown else "levitation_lost" if ep.levitation_lost
+                    else ep.agent_failure),
         "failure_time_s": float(t[-1]) if failed else math.nan,
         **compute_time_stats(ep.compute_time_s, period_s),
         **cpu_time_stats(ep.compute_cpu_time_s, period_s),
