@@ -76,10 +76,17 @@ def test_loading_runs_no_payload(evil, path):
     assert not marker.exists()
 
 
-def test_evaluate_cli_runs_no_payload(evil, cli):
+@pytest.mark.parametrize("command", ["evaluate", "leaderboard"])
+@pytest.mark.parametrize("path", ["evil.zip", "."])
+def test_cli_runs_no_payload(evil, cli, tmp_path, command, path):
     folder, marker = evil
-    r = cli("evaluate", "--agent", str(folder / "evil.zip"), "--scenario", "paper-steady",
-            "--seeds", "0", "--steps", "20", "--workers", "1")
+    agent = str(folder / path)
+    common = ["--seeds", "0", "--steps", "20", "--workers", "1", "--out", str(tmp_path / "out")]
+    if command == "evaluate":
+        r = cli("evaluate", "--agent", agent, "--scenario", "paper-steady", *common)
+    else:
+        r = cli("leaderboard", "--only", "--agent", agent, "--scenarios", "paper-steady",
+                "--robustness", "", "--curve", "", *common)
     assert r.returncode == 0, r.stderr
     assert not marker.exists()
 

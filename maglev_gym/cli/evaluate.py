@@ -31,7 +31,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     """Add the command's options to ``parser``."""
     parser.add_argument("--agent", required=True, metavar="SPEC",
                         help="registered name (pid, mpc, ...), entry point module:Class, "
-                             "or a saved SB3 model .zip")
+                             "or a policy folder of maglev-bench train or its policy.zip "
+                             "(weights only: nothing in it is unpickled)")
     parser.add_argument("--scenario", required=True, metavar="NAME",
                         help="a scenario of configs/scenarios/ or a path to a scenario YAML")
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-4"), metavar="LIST",
