@@ -22,6 +22,7 @@ from maglev_gym.common import files
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.paths import config_dir, resolve_suite_path
+from maglev_gym.dynamics.params import MagnetParams
 
 MIN_SEEDS = 5
 """The fewest seeds of a full run (fewer make a quick run, flagged in the report)."""
@@ -49,6 +50,18 @@ MAIN_METRICS = ("peak_gap_deviation_mm", "rms_gap_error_mm", "iae_gap_error_mm_s
 """Metrics reported per agent, each averaged over the scenarios per seed, then over seeds."""
 
 _NON_SCORES = ("failure", "settled", "failed")
+_PLANT = MagnetParams()
+CLEARANCE_MM = (_PLANT.gap_max_m - _PLANT.nominal_gap_m) * 1e3
+"""The clearance to the loss-of-levitation limit [mm] (10 mm): the worst peak or RMS gap
+deviation an episode can reach without failing, so the least ``failure_value`` of those metrics."""
+_GAP_SCORES = ("peak_gap_deviation_mm", "rms_gap_error_mm")
+
+
+def check_distinct(what: str, names: Sequence[str]) -> None:
+    """Raise ``UserInputError`` naming ``what`` if ``names`` repeats a name."""
+    repeated = sorted({n for n in names if list(names).count(n) > 1})
+    if repeated:
+        raise UserInputError(f"{what} repeats {repeated}; each scenario may be listed once")
 
 
 def default_suite_path() -> Path:
@@ -70,6 +83,11 @@ class ScoreRule:
             if getattr(self, name) not in allowed:
                 raise ValueError(f"score field '{name}' must be one of {allowed}, "
                                  f"got {getattr(self, name)!r}")
+        least = CLEARANCE_MM if self.metric in _GAP_SCORES else 0.0
+        if not self.failure_value >= least:
+            raise ValueError(f"score field 'failure_value' must be at least {least:g} (a failed "
+                             f"episode must score no better than any other), got "
+                             f"{self.failure_value:g}")
 
     def episode_score(self, row: Mapping[str, Any]) -> float:
         """The score of one episode's metric row."""
@@ -87,6 +105,7 @@ class RejectionCurve:
     def __post_init__(self) -> None:
         if not self.scenarios:
             raise ValueError("field 'rejection_curve.scenarios' must name at least one scenario")
+        check_distinct("field 'rejection_curve.scenarios'", self.scenarios)
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"field 'rejection_curve.seeds' must hold distinct seeds, "
                              f"got {self.seeds}")
@@ -107,15 +126,13 @@ class Suite:
     def __post_init__(self) -> None:
         if not self.scenarios:
             raise ValueError("field 'scenarios' must name at least one scenario")
-        if len(set(self.scenarios)) != len(self.scenarios):
-            raise ValueError(f"field 'scenarios' repeats a name: {self.scenarios}")
+        check_distinct("field 'scenarios'", self.scenarios)
         if len(set(self.seeds)) != len(self.seeds) or len(self.seeds) < MIN_SEEDS:
             raise ValueError(f"field 'seeds' must hold at least {MIN_SEEDS} distinct seeds, "
                              f"got {self.seeds}")
         if not self.agents:
             raise ValueError("field 'agents' must name at least one agent (or 'baselines')")
-        if len(set(self.robustness)) != len(self.robustness):
-            raise ValueError(f"field 'robustness' repeats a name: {self.robustness}")
+        check_distinct("field 'robustness'", self.robustness)
 
 
 def rejection_curve(rows: Sequence[Mapping[str, Any]], frequencies_hz: Mapping[str, float],
@@ -295,6 +312,9 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
     curve_names = suite_curve if curve is None else list(curve)
     if not main_names:
         raise UserInputError("the leaderboard needs at least one scenario")
+    for what, names in (("--scenarios", main_names), ("--robustness", robust_names),
+                        ("--curve", curve_names)):
+        check_distinct(what, names)
     main, robust, swept = (_load(names, steps) for names in (main_names, robust_names, curve_names))
     frequencies = _curve_frequencies(swept)
     run_seeds = list(suite.seeds if seeds is None else seeds)

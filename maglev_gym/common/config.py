@@ -4,6 +4,7 @@ types with one clear message naming the file and the field."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from pathlib import Path
@@ -40,6 +41,21 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
+_FLOAT_HINT = (" (a YAML float needs a dot and a signed exponent: write 1.0e+6 or 1000000.0, "
+               "not 1e6 or 1.0e6)")
+
+
+def _looks_numeric(value: Any) -> bool:
+    """True for a string Python reads as a number but YAML 1.1 does not (``1e6``)."""
+    if not isinstance(value, str):
+        return False
+    try:
+        float(value)
+    except ValueError:
+        return False
+    return True
+
+
 def _type_name(tp: Any) -> str:
     return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
 
@@ -51,12 +67,16 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
     if tp is Any:
         return value
     if origin in (typing.Union, types.UnionType):
-        errors = []
-        for arg in args:
+        if value is None and type(None) in args:
+            return None
+        options = [a for a in args if a is not type(None)]
+        if len(options) == 1:  # Optional[X]: X's own error names the problem
+            return _coerce(value, options[0], where)
+        for arg in options:
             try:
                 return _coerce(value, arg, where)
-            except ConfigError as exc:
-                errors.append(str(exc))
+            except ConfigError:
+                pass
         raise ConfigError(f"{where}: expected {' or '.join(_type_name(a) for a in args)}, "
                           f"got {value!r}")
     if tp is type(None):
@@ -87,8 +107,9 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, got {value!r}"
-                              + (" (write 1.0e6, not 1e6, for YAML floats)"
-                                 if isinstance(value, str) else ""))
+                              + (_FLOAT_HINT if _looks_numeric(value) else ""))
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: expected a finite number, got {value!r}")
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):

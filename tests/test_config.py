@@ -1,0 +1,72 @@
+"""Typed YAML configs: values that would give silent wrong results are refused (non-finite
+floats, a failure score better than a real one, repeated scenarios) with one clear line."""
+
+import pytest
+import yaml
+
+from maglev_gym.benchmark.leaderboard import CLEARANCE_MM, ScoreRule, load_suite
+from maglev_gym.benchmark.scenarios import load_scenario
+from maglev_gym.common.config import ConfigError, from_dict
+
+SUITE = "scenarios: [paper-steady]\nseeds: [0, 1, 2, 3, 4]\n"
+
+
+def write(tmp_path, text, name="f.yaml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("value", [".nan", ".inf", "-.inf"])
+def test_non_finite_floats_refused(tmp_path, value):
+    with pytest.raises(ConfigError, match="settling_band_m.*expected a finite number"):
+        load_scenario(write(tmp_path, f"settling_band_m: {value}\n"))
+    with pytest.raises(ConfigError, match="failure_value.*expected a finite number"):
+        load_suite(write(tmp_path, SUITE + f"score: {{failure_value: {value}}}\n"))
+
+
+def test_float_hint_is_what_yaml_reads():
+    """The hint's spellings are floats to PyYAML's safe_load; the refused ones are strings."""
+    assert yaml.safe_load("[1.0e+6, 1000000.0]") == [1e6, 1e6]
+    assert yaml.safe_load("[1e6, 1.0e6]") == ["1e6", "1.0e6"]
+    for text in ("1e6", "1.0e6"):
+        with pytest.raises(ConfigError, match=r"write 1\.0e\+6 or 1000000\.0"):
+            from_dict(ScoreRule, {"failure_value": yaml.safe_load(text)}, "s.yaml")
+    with pytest.raises(ConfigError) as info:
+        from_dict(ScoreRule, {"failure_value": "ten"}, "s.yaml")
+    assert "1.0e+6" not in str(info.value)
+
+
+@pytest.mark.parametrize("value", [-1000, 0, 9.99])
+def test_failure_value_below_the_clearance_refused(tmp_path, value):
+    path = write(tmp_path, SUITE + f"score: {{failure_value: {value}}}\n")
+    with pytest.raises(ConfigError, match=f"'failure_value' must be at least {CLEARANCE_MM:g}"):
+        load_suite(path)
+    assert CLEARANCE_MM == pytest.approx(10.0)
+
+
+def test_failure_value_floor_depends_on_the_metric():
+    assert ScoreRule(failure_value=10.0).failure_value == 10.0
+    assert ScoreRule(metric="coil_energy_j", failure_value=1.0).failure_value == 1.0
+    with pytest.raises(ValueError, match="at least 0"):
+        ScoreRule(metric="coil_energy_j", failure_value=-1.0)
+
+
+@pytest.mark.parametrize("extra, field", [
+    ("scenarios: [paper-steady, paper-steady]\n", "'scenarios'"),
+    ("robustness: [sensor-noise, sensor-noise]\n", "'robustness'"),
+    ("rejection_curve: {scenarios: [a, b, a]}\n", "'rejection_curve.scenarios'"),
+])
+def test_repeated_scenarios_refused(tmp_path, extra, field):
+    text = "seeds: [0, 1, 2, 3, 4]\n" + (extra if extra.startswith("scenarios") else
+                                         "scenarios: [paper-steady]\n" + extra)
+    with pytest.raises(ConfigError, match=f"field {field} repeats"):
+        load_suite(write(tmp_path, text))
+
+
+def test_repeated_scenario_override_refused(cli, tmp_path):
+    r = cli("leaderboard", "--only", "--agent", "toy_agents:PID", "--scenarios",
+            "paper-steady,paper-steady", "--out", str(tmp_path / "out"))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "--scenarios repeats ['paper-steady']" in r.stderr
+    assert not (tmp_path / "out").exists()
