@@ -1,12 +1,17 @@
 """Typed YAML configs: values that would give silent wrong results are refused (non-finite
-floats, a failure score better than a real one, repeated scenarios) with one clear line."""
+floats, a failure score better than a real one, repeated scenarios) with one clear line, and
+hostile files (aliases, oversized) are refused before they expand or parse."""
+
+import re
+import time
 
 import pytest
 import yaml
 
 from maglev_gym.benchmark.leaderboard import CLEARANCE_MM, ScoreRule, load_suite
 from maglev_gym.benchmark.scenarios import load_scenario
-from maglev_gym.common.config import ConfigError, from_dict
+from maglev_gym.common.config import MAX_YAML_BYTES, ConfigError, from_dict, load_yaml
+from maglev_gym.common.errors import QUOTE_LIMIT, quote
 
 SUITE = "scenarios: [paper-steady]\nseeds: [0, 1, 2, 3, 4]\n"
 
@@ -70,3 +75,47 @@ def test_repeated_scenario_override_refused(cli, tmp_path):
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert "--scenarios repeats ['paper-steady']" in r.stderr
     assert not (tmp_path / "out").exists()
+
+
+LAUGHS = "".join([
+    'a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n',
+    *(f"{n}: &{n} [{', '.join([f'*{p}'] * 9)}]\n" for p, n in zip("abcdefgh", "bcdefghi")),
+    "description: [*i, *i, *i, *i, *i, *i, *i, *i, *i]\n"])  # 9**10 strings if expanded
+
+
+def hostile(tmp_path):
+    """A billion-laughs file and a file just over the size limit."""
+    return [(write(tmp_path, LAUGHS, "laughs.yaml"), "alias *a"),
+            (write(tmp_path, "description: " + "x" * MAX_YAML_BYTES + "\n", "big.yaml"),
+             f"larger than {MAX_YAML_BYTES} bytes")]
+
+
+def test_hostile_yaml_refused_fast(tmp_path):
+    for path, needle in hostile(tmp_path):
+        start = time.perf_counter()
+        with pytest.raises(ConfigError, match=re.escape(needle)) as info:
+            load_yaml(path)
+        assert time.perf_counter() - start < 1.0
+        assert str(info.value).startswith(str(path)) and len(str(info.value)) < 300
+
+
+def test_hostile_yaml_refused_by_the_cli(tmp_path, cli):
+    for path, needle in hostile(tmp_path):
+        start = time.perf_counter()
+        r = cli("evaluate", "--agent", "pid", "--scenario", str(path), "--out",
+                str(tmp_path / "out"))
+        assert time.perf_counter() - start < 1.0
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and needle in r.stderr, r.stderr
+        assert not (tmp_path / "out").exists()
+
+
+def test_an_anchor_without_alias_is_harmless_yaml(tmp_path):
+    assert load_yaml(write(tmp_path, "steps: &n 200\n")) == {"steps": 200}
+
+
+def test_errors_quote_a_value_shortened(tmp_path):
+    path = write(tmp_path, "description: [" + ", ".join(["lol"] * 50_000) + "]\n")
+    with pytest.raises(ConfigError, match="expected a string") as info:
+        load_scenario(path)
+    assert len(str(info.value)) < len(str(path)) + 300
+    assert len(quote("x" * 10_000)) <= QUOTE_LIMIT and quote([1, 2]) == "[1, 2]"

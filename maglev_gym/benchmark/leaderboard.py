@@ -20,7 +20,7 @@ from maglev_gym.benchmark.metrics import aggregate, mean_ci95, metric_names
 from maglev_gym.benchmark.scenarios import Scenario, load_scenario
 from maglev_gym.common import files
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
-from maglev_gym.common.errors import UserInputError
+from maglev_gym.common.errors import UserInputError, quote
 from maglev_gym.common.paths import config_dir, resolve_suite_path
 from maglev_gym.dynamics.params import MagnetParams
 
@@ -82,7 +82,7 @@ class ScoreRule:
         for name in ("metric", "tie_break"):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"score field '{name}' must be one of {allowed}, "
-                                 f"got {getattr(self, name)!r}")
+                                 f"got {quote(getattr(self, name))}")
         least = CLEARANCE_MM if self.metric in _GAP_SCORES else 0.0
         if not self.failure_value >= least:
             raise ValueError(f"score field 'failure_value' must be at least {least:g} (a failed "
@@ -108,7 +108,7 @@ class RejectionCurve:
         check_distinct("field 'rejection_curve.scenarios'", self.scenarios)
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"field 'rejection_curve.seeds' must hold distinct seeds, "
-                             f"got {self.seeds}")
+                             f"got {quote(self.seeds)}")
 
 
 @dataclass(frozen=True)
@@ -129,7 +129,7 @@ class Suite:
         check_distinct("field 'scenarios'", self.scenarios)
         if len(set(self.seeds)) != len(self.seeds) or len(self.seeds) < MIN_SEEDS:
             raise ValueError(f"field 'seeds' must hold at least {MIN_SEEDS} distinct seeds, "
-                             f"got {self.seeds}")
+                             f"got {quote(self.seeds)}")
         if not self.agents:
             raise ValueError("field 'agents' must name at least one agent (or 'baselines')")
         check_distinct("field 'robustness'", self.robustness)

@@ -16,6 +16,7 @@ import gymnasium as gym
 
 from maglev_gym.benchmark.metrics import SETTLING_BAND_M
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
+from maglev_gym.common.errors import quote
 from maglev_gym.common.paths import config_dir
 from maglev_gym.envs.options import EnvOptions
 
@@ -113,7 +114,7 @@ def available_scenarios() -> list[str]:
 def scenario_from_mapping(data: dict[str, Any], name: str, source: str) -> Scenario:
     """Validate a mapping (a scenario file's content) into a Scenario; errors name ``source``."""
     if not isinstance(data, dict):
-        raise ConfigError(f"{source}: expected a mapping, got {data!r}")
+        raise ConfigError(f"{source}: expected a mapping, got {quote(data)}")
     if "name" in data:
         raise ConfigError(f"{source}: field 'name' is not allowed (the file name is the name)")
     allowed = [*_SCENARIO_KEYS, *EnvOptions.names()]

@@ -12,7 +12,7 @@ from typing import Any, TypeVar
 
 import yaml
 
-from maglev_gym.common.errors import UserInputError
+from maglev_gym.common.errors import UserInputError, quote
 
 T = TypeVar("T")
 
@@ -21,15 +21,46 @@ class ConfigError(UserInputError):
     """A configuration file or mapping is malformed; the message names the source and field."""
 
 
+MAX_YAML_BYTES = 1_000_000
+"""The largest config file read (1 MB): a bigger one is refused before parsing."""
+
+
+class _AliasError(yaml.YAMLError):
+    """An alias in a config file (``_Loader`` refuses them)."""
+
+    def __init__(self, anchor: str, line: int) -> None:
+        super().__init__(f"line {line}: alias *{anchor} (anchors and aliases are not allowed in "
+                         "config files)")
+
+
+class _Loader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses aliases (``*name``): no billion-laughs expansion."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        """Compose the next node; an alias raises ``_AliasError``."""
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise _AliasError(event.anchor, event.start_mark.line + 1)
+        return super().compose_node(parent, index)
+
+
 def load_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML mapping, raising ConfigError (naming the file) if unreadable or not a mapping."""
+    """Read a YAML mapping, raising ConfigError (naming the file) if unreadable, over
+    ``MAX_YAML_BYTES``, malformed, using aliases, or not a mapping."""
     path = Path(path)
     try:
-        text = path.read_text()
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_YAML_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if len(raw) > MAX_YAML_BYTES:
+        raise ConfigError(f"{path}: larger than {MAX_YAML_BYTES} bytes, the limit of a config file")
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(raw.decode(), Loader=_Loader)  # _Loader is a SafeLoader
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not UTF-8 text") from None
+    except _AliasError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
@@ -78,57 +109,57 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
             except ConfigError:
                 pass
         raise ConfigError(f"{where}: expected {' or '.join(_type_name(a) for a in args)}, "
-                          f"got {value!r}")
+                          f"got {quote(value)}")
     if tp is type(None):
         if value is None:
             return None
-        raise ConfigError(f"{where}: expected null, got {value!r}")
+        raise ConfigError(f"{where}: expected null, got {quote(value)}")
     if origin is typing.Literal:
         if value in args:
             return value
-        raise ConfigError(f"{where}: expected one of {list(args)}, got {value!r}")
+        raise ConfigError(f"{where}: expected one of {list(args)}, got {quote(value)}")
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return from_dict(tp, value, where)
     if origin in (list, tuple):
         if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{where}: expected a list, got {value!r}")
+            raise ConfigError(f"{where}: expected a list, got {quote(value)}")
         if origin is tuple and args and args[-1] is not Ellipsis:
             if len(value) != len(args):
-                raise ConfigError(f"{where}: expected {len(args)} items, got {value!r}")
+                raise ConfigError(f"{where}: expected {len(args)} items, got {quote(value)}")
             return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
         item = args[0] if args else Any
         seq = [_coerce(v, item, f"{where}[{i}]") for i, v in enumerate(value)]
         return tuple(seq) if origin is tuple else seq
     if origin is dict:
         if not isinstance(value, dict):
-            raise ConfigError(f"{where}: expected a mapping, got {value!r}")
+            raise ConfigError(f"{where}: expected a mapping, got {quote(value)}")
         vt = args[1] if args else Any
         return {k: _coerce(v, vt, f"{where}.{k}") for k, v in value.items()}
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: expected a number, got {value!r}"
+            raise ConfigError(f"{where}: expected a number, got {quote(value)}"
                               + (_FLOAT_HINT if _looks_numeric(value) else ""))
         if not math.isfinite(value):
-            raise ConfigError(f"{where}: expected a finite number, got {value!r}")
+            raise ConfigError(f"{where}: expected a finite number, got {quote(value)}")
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
                 return int(value)
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+            raise ConfigError(f"{where}: expected an integer, got {quote(value)}")
         return value
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+            raise ConfigError(f"{where}: expected true or false, got {quote(value)}")
         return value
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
+            raise ConfigError(f"{where}: expected a string, got {quote(value)}")
         return value
     if isinstance(tp, type):
         if isinstance(value, tp):
             return value
-        raise ConfigError(f"{where}: expected {tp.__name__}, got {value!r}")
+        raise ConfigError(f"{where}: expected {tp.__name__}, got {quote(value)}")
     return value
 
 
@@ -140,7 +171,7 @@ def from_dict(cls: type[T], data: Any, source: str) -> T:
     source prefixed).
     """
     if not isinstance(data, dict):
-        raise ConfigError(f"{source}: expected a mapping, got {data!r}")
+        raise ConfigError(f"{source}: expected a mapping, got {quote(data)}")
     hints = typing.get_type_hints(cls)
     flds = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
     unknown = sorted(set(data) - set(flds))

@@ -30,6 +30,7 @@ import yaml
 
 from maglev_gym import ENV_ID
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
+from maglev_gym.common.errors import quote
 from maglev_gym.common.files import atomic_write_json, atomic_write_text, versions, write_run_record
 from maglev_gym.envs.spec import ObservationLayout
 
@@ -235,7 +236,7 @@ def read_policy_description(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: expected a JSON object")
     for key, ok in checks.items():
         if key not in data or not ok(data[key]):
-            raise ConfigError(f"{path}: field {key!r} missing or invalid, got {data.get(key)!r} "
+            raise ConfigError(f"{path}: field {key!r} missing or invalid, got {quote(data.get(key))} "
                               f"(algo in {sorted(ALGOS)}, activation in {sorted(ACTIVATIONS)}, "
                               "net_arch a list of layer sizes 1..4096)")
     return data
