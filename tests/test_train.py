@@ -2,8 +2,10 @@
 
 import importlib.util
 import json
+import pickle
 import subprocess
 import sys
+import zipfile
 
 import gymnasium as gym
 import numpy as np
@@ -15,7 +17,7 @@ pytest.importorskip("stable_baselines3")
 import maglev_gym  # noqa: E402,F401
 from maglev_gym.common.config import ConfigError  # noqa: E402
 from maglev_gym.common.paths import config_dir  # noqa: E402
-from maglev_gym.training.pipeline import load_train_config  # noqa: E402
+from maglev_gym.training.pipeline import latest_checkpoint, load_train_config  # noqa: E402
 
 TINY = {
     "algo": "ppo", "n_timesteps": 256, "n_envs": 2, "policy": "MlpPolicy",
@@ -63,12 +65,18 @@ def test_training_run_writes_policy_and_record(run_dir):
 
 @pytest.mark.slow
 def test_resume_continues_from_checkpoint(run_dir, tmp_path):
+    """A truncated newest checkpoint (a kill while SB3 saved it) is skipped with a warning."""
     out, cfg = run_dir
+    newest = max((out / "checkpoints").glob("rl_model_*_steps.zip"), key=lambda p: p.stat().st_mtime)
+    damaged = newest.with_name("rl_model_100000_steps.zip")
+    damaged.write_bytes(newest.read_bytes()[:1000])
     res = _cli("--algo", "ppo", "--config", str(cfg), "--out", str(out), "--resume",
                "--timesteps", "512", "--no-progress")
     assert res.returncode == 0, res.stderr
+    assert f"skipping damaged checkpoint {damaged}" in res.stderr
     record = json.loads((out / "training.json").read_text())
-    assert record["resumed_from"] >= 128 and record["timesteps"] >= 512
+    assert 128 <= record["resumed_from"] < 100_000 and record["timesteps"] >= 512
+    assert not list(out.rglob(".tmp-*"))
 
 
 @pytest.mark.slow
@@ -108,6 +116,11 @@ def test_save_reload_gives_same_actions_and_matches_the_model(run_dir):
     ({"hyperparams": {"n_stepz": 3}}, "unknown ppo hyperparameter"),
     ({"env_kwargs": {"plant": "warp"}}, "unknown plant"),
     ({"n_timesteps": 0}, "n_timesteps"),
+    ({"policy": "CnnPolicy"}, "field 'policy': 'CnnPolicy' is not supported; allowed: .'MlpPolicy'."),
+    ({"hyperparams": {"batch_size": 1}}, "'hyperparams' or 'policy_kwargs'.*PPO rejects them: "
+                                         "`batch_size` must be greater than 1"),
+    ({"hyperparams": {"clip_range": "wide"}}, "PPO rejects them: .*schedule"),
+    ({"policy_kwargs": {"foo": 1}}, "PPO rejects them: .*unexpected keyword argument 'foo'"),
 ])
 def test_bad_training_config_is_rejected(tmp_path, change, match):
     cfg = tmp_path / "bad.yaml"
@@ -125,6 +138,44 @@ def test_cli_bad_input_one_line_exit_2(tmp_path):
     res = _cli("--algo", "ppo", "--config", str(bad), "--out", str(tmp_path / "y"))
     assert res.returncode == 2 and "malformed YAML" in res.stderr and "Traceback" not in res.stderr
     assert not (tmp_path / "y").exists()
+
+
+@pytest.mark.parametrize("change, extra, needle", [
+    ({"policy": "MultiInputPolicy"}, [], "field 'policy'"),
+    ({"hyperparams": {"batch_size": 1}}, [], "PPO rejects them"),
+    ({}, ["--resume"], "--resume: no intact checkpoint in"),
+])
+def test_cli_refuses_before_writing_the_run_folder(tmp_path, cli, change, extra, needle):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(yaml.safe_dump({**TINY, **change}))
+    r = cli("train", "--algo", "ppo", "--config", str(cfg), "--out", str(tmp_path / "run"), *extra)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and needle in r.stderr, r.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def _fake_checkpoint(folder, steps, intact=True):
+    """A checkpoint pair as SB3 names it: a zip and a VecNormalize pickle; ``intact`` False cuts
+    the zip short, as a kill while saving does."""
+    folder.mkdir(parents=True, exist_ok=True)
+    zp = folder / f"rl_model_{steps}_steps.zip"
+    with zipfile.ZipFile(zp, "w") as zf:
+        zf.writestr("data", "x" * 1000)
+    if not intact:
+        zp.write_bytes(zp.read_bytes()[:200])
+    (folder / f"rl_model_vecnormalize_{steps}_steps.pkl").write_bytes(pickle.dumps({"n": steps}))
+    return zp
+
+
+def test_latest_checkpoint_skips_a_damaged_one(tmp_path):
+    ckpt = tmp_path / "checkpoints"
+    good = _fake_checkpoint(ckpt, 128)
+    _fake_checkpoint(ckpt, 256, intact=False)
+    with pytest.warns(UserWarning, match="skipping damaged checkpoint .*rl_model_256_steps.zip"):
+        assert latest_checkpoint(tmp_path) == (good, ckpt / "rl_model_vecnormalize_128_steps.pkl",
+                                               128)
+    (ckpt / "rl_model_vecnormalize_128_steps.pkl").write_bytes(pickle.dumps({"n": 1})[:5])
+    with pytest.warns(UserWarning):
+        assert latest_checkpoint(tmp_path) is None
 
 
 def test_committed_configs_validate():

@@ -10,18 +10,27 @@ actor layout and activation: what ``agents.sb3_policy`` needs to run the weights
 unpickling anything) and ``training.json`` (config, seed, steps, wall time, env steps/s). SB3 and
 torch are imported lazily (the ``rl`` extra).
 
-``--resume`` loads the newest checkpoint with SB3's own loaders, which unpickle: it must only be
-pointed at run folders this tool wrote.
+Every SB3 check of the config (policy, hyperparameters) runs before the run folder is written.
+Checkpoints and the exported files are written atomically (temporary name, then rename), and
+``policy.json`` goes last, so a kill leaves the previous policy or none, never a mixed one.
+``--resume`` loads the newest intact checkpoint (a damaged newer one is skipped with a warning)
+with SB3's own loaders, which unpickle: it must only be pointed at run folders this tool wrote.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import json
+import os
+import pickle
 import re
 import shutil
 import time
+import warnings
+import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,13 +39,17 @@ import yaml
 
 from maglev_gym import ENV_ID
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
-from maglev_gym.common.errors import quote
+from maglev_gym.common.errors import QUOTE_LIMIT, quote
 from maglev_gym.common.files import atomic_write_json, atomic_write_text, versions, write_run_record
 from maglev_gym.envs.spec import ObservationLayout
 
 ALGOS = {"ppo": "PPO", "sac": "SAC", "td3": "TD3"}
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU"}
 CHECKPOINT_PREFIX = "rl_model"
+POLICY = "MlpPolicy"
+"""The one SB3 policy class trained and exported (a flat observation, an MLP actor)."""
+EXPORT = ("policy.zip", "obs_normalization.json", "training.json")
+"""The exported policy's files written before ``policy.json`` (see ``_export``)."""
 POLICY_DESCRIPTION = "policy.json"
 DEFAULT_ACTORS = {"ppo": ([64, 64], "tanh"), "sac": ([256, 256], "relu"), "td3": ([400, 300], "relu")}
 """SB3's default actor layout (net_arch, activation) of each algorithm's MlpPolicy."""
@@ -63,7 +76,7 @@ class TrainConfig:
     algo: str
     n_timesteps: int
     n_envs: int = 8
-    policy: str = "MlpPolicy"
+    policy: str = POLICY
     hyperparams: dict[str, Any] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
     env_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -104,6 +117,10 @@ class TrainConfig:
             if unknown:
                 raise ValueError(f"field 'hyperparams': unknown {self.algo} hyperparameter(s) "
                                  f"{unknown}; allowed: {sorted(allowed)}")
+        if self.policy != POLICY:
+            raise ValueError(f"field 'policy': {quote(self.policy)} is not supported; allowed: "
+                             f"['{POLICY}'] (the observation is a flat vector and the exported "
+                             "policy is an MLP actor)")
         act = self.policy_kwargs.get("activation_fn")
         if act is not None and act not in ACTIVATIONS:
             raise ValueError(f"field 'policy_kwargs.activation_fn': {act!r} not in {sorted(ACTIVATIONS)}")
@@ -141,7 +158,26 @@ def load_train_config(path: str | Path, algo: str | None = None,
         _check_env_kwargs({**config.env_kwargs, **variant}, f"{path}: field 'env_variants[{j}]'")
     if config.eval_env_kwargs is not None:
         _check_env_kwargs(config.eval_env_kwargs, f"{path}: field 'eval_env_kwargs'")
+    if _algo_class(config.algo, import_sb3=False) is not None:
+        venv = _make_vec_env(config.env_kwargs, config.n_envs, config.seed,
+                             config.max_episode_steps, config.env_variants)
+        _build_model(config, venv, None, str(path)).env.close()
     return config
+
+
+def _build_model(config: TrainConfig, venv: Any, tb_log: str | None,
+                 source: str = "training config") -> Any:
+    """A fresh SB3 model of ``config`` on ``venv``; SB3's own checks of the hyperparameters and
+    policy settings (AssertionError, TypeError, ValueError) become a ConfigError naming them."""
+    algo_cls = _algo_class(config.algo)
+    try:
+        return algo_cls(config.policy, venv, seed=config.seed, device="cpu", verbose=0,
+                        tensorboard_log=tb_log, policy_kwargs=_policy_kwargs(config),
+                        **config.hyperparams)
+    except (AssertionError, TypeError, ValueError) as exc:
+        detail = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise ConfigError(f"{source}: field 'hyperparams' or 'policy_kwargs': stable-baselines3 "
+                          f"{ALGOS[config.algo]} rejects them: {detail[:QUOTE_LIMIT]}") from None
 
 
 def _check_env_kwargs(kwargs: dict[str, Any], where: str) -> None:
@@ -242,46 +278,108 @@ def read_policy_description(path: Path) -> dict[str, Any]:
     return data
 
 
-def latest_checkpoint(out_dir: Path) -> tuple[Path, Path | None, int] | None:
-    """(model zip, vecnormalize pkl or None, steps) of the newest checkpoint, if any."""
-    best = None
+def _zip_intact(path: Path) -> bool:
+    """True if ``path`` is a zip file whose every member reads back with a matching CRC."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return zf.testzip() is None
+    except (OSError, EOFError, zipfile.BadZipFile, ValueError):
+        return False
+
+
+def _checkpoint_intact(model_zip: Path, vecnormalize: Path) -> bool:
+    """True if the checkpoint's zip reads back whole and its VecNormalize pickle is complete."""
+    if not _zip_intact(model_zip):
+        return False
+    try:
+        with vecnormalize.open("rb") as fh:  # a run folder this tool wrote (see the docstring)
+            pickle.load(fh)  # noqa: S301
+    except (OSError, EOFError, pickle.UnpicklingError, ValueError):
+        return False
+    return True
+
+
+def latest_checkpoint(out_dir: Path) -> tuple[Path, Path, int] | None:
+    """(model zip, vecnormalize pkl, steps) of the newest intact checkpoint, if any; a damaged
+    newer one (a kill while it was saved) is skipped with a warning."""
+    found = []
     for zp in (out_dir / "checkpoints").glob(f"{CHECKPOINT_PREFIX}_*_steps.zip"):
         m = re.fullmatch(rf"{CHECKPOINT_PREFIX}_(\d+)_steps\.zip", zp.name)
-        if m and (best is None or int(m.group(1)) > best[2]):
+        if m:
             vn = zp.with_name(f"{CHECKPOINT_PREFIX}_vecnormalize_{m.group(1)}_steps.pkl")
-            best = (zp, vn if vn.exists() else None, int(m.group(1)))
-    return best
+            found.append((zp, vn, int(m.group(1))))
+    for zp, vn, steps in sorted(found, key=lambda c: -c[2]):
+        if _checkpoint_intact(zp, vn):
+            return zp, vn, steps
+        warnings.warn(f"--resume: skipping damaged checkpoint {zp} (unreadable zip or "
+                      f"VecNormalize file)", stacklevel=2)
+    return None
+
+
+def _save_atomic(save: Callable[[str], Any], path: Path) -> None:
+    """Run ``save(temporary path)`` beside ``path`` and rename it into place: a kill leaves
+    the old file or the new one, never a truncated one."""
+    tmp = path.with_name(f".tmp-{path.name}")  # keeps the suffix SB3's savers check
+    try:
+        save(str(tmp))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _atomic_checkpoints(save_freq: int, save_path: Path) -> Any:
+    """SB3's CheckpointCallback (model and VecNormalize every ``save_freq`` calls) with each
+    file written by ``_save_atomic``."""
+    from stable_baselines3.common.callbacks import CheckpointCallback
+
+    class AtomicCheckpoint(CheckpointCallback):
+        def _on_step(self) -> bool:
+            if self.n_calls % self.save_freq == 0:
+                save_path.mkdir(parents=True, exist_ok=True)
+                _save_atomic(self.model.save, Path(self._checkpoint_path(extension="zip")))
+                vn = self.model.get_vec_normalize_env()
+                if vn is not None:
+                    _save_atomic(vn.save, Path(self._checkpoint_path("vecnormalize_", "pkl")))
+            return True
+
+    return AtomicCheckpoint(save_freq=save_freq, save_path=str(save_path),
+                            name_prefix=CHECKPOINT_PREFIX, save_vecnormalize=True)
+
+
+def _export(out: Path, source: str, record: dict[str, Any]) -> None:
+    """Export the ``source`` ("best" or "final") model into the run folder: ``policy.json`` is
+    removed first and written last, so a kill midway leaves a folder the policy loader refuses
+    (no policy.json) rather than a new policy.zip beside an old normalization."""
+    model, norm = ((out / "best" / "best_model.zip", out / "best" / "obs_normalization.json")
+                   if source == "best" else
+                   (out / "final_model.zip", out / "final_obs_normalization.json"))
+    (out / POLICY_DESCRIPTION).unlink(missing_ok=True)
+    for src, name in ((model, EXPORT[0]), (norm, EXPORT[1])):
+        _save_atomic(functools.partial(shutil.copyfile, src), out / name)
+    atomic_write_json(out / EXPORT[2], record)
+    write_policy_description(out)
 
 
 def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
           progress: bool = True, argv: list[str] | None = None) -> dict[str, Any]:
     """Train, export the best (else final) policy into ``out_dir`` and return the record."""
     import torch
-    from stable_baselines3.common.callbacks import (
-        BaseCallback,
-        CallbackList,
-        CheckpointCallback,
-        EvalCallback,
-    )
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(config.torch_threads)
     algo_cls = _algo_class(config.algo)
-    resolved = dataclasses.asdict(config)
-    write_run_record(out, resolved, argv)
-    atomic_write_text(out / "config.yaml", yaml.safe_dump(resolved, sort_keys=False))
+    checkpoint = latest_checkpoint(out) if resume else None
+    if resume and checkpoint is None:
+        raise ConfigError(f"--resume: no intact checkpoint in {out / 'checkpoints'}")
 
     venv = _make_vec_env(config.env_kwargs, config.n_envs, config.seed, config.max_episode_steps,
                          config.env_variants)
     eval_kwargs = config.eval_env_kwargs if config.eval_env_kwargs is not None else config.env_kwargs
     eval_env = _make_vec_env(eval_kwargs, 1, config.eval_seed, config.eval_max_episode_steps)
     norm = config.normalize
-    checkpoint = latest_checkpoint(out) if resume else None
-    if resume and checkpoint is None:
-        raise ConfigError(f"--resume: no checkpoint in {out / 'checkpoints'}")
-    if checkpoint is not None and checkpoint[1] is not None:
+    if checkpoint is not None:
         venv = VecNormalize.load(str(checkpoint[1]), venv)
         venv.training = True
     else:
@@ -293,9 +391,11 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
         model = algo_cls.load(str(checkpoint[0]), env=venv, device="cpu",
                               tensorboard_log=str(out / "tb"))
     else:
-        model = algo_cls(config.policy, venv, seed=config.seed, device="cpu", verbose=0,
-                         tensorboard_log=str(out / "tb"), policy_kwargs=_policy_kwargs(config),
-                         **config.hyperparams)
+        model = _build_model(config, venv, str(out / "tb"))
+    resolved = dataclasses.asdict(config)  # everything is checked: now the run folder is written
+    out.mkdir(parents=True, exist_ok=True)
+    write_run_record(out, resolved, argv)
+    atomic_write_text(out / "config.yaml", yaml.safe_dump(resolved, sort_keys=False))
     done_before = int(model.num_timesteps)
 
     class SaveBestNormalization(BaseCallback):
@@ -323,25 +423,18 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
         eval_freq=max(1, config.eval_freq // per_env), best_model_save_path=str(out / "best"),
         log_path=str(out / "eval"), deterministic=True, verbose=0,
         callback_on_new_best=SaveBestNormalization())
-    checkpoints = CheckpointCallback(save_freq=max(1, config.checkpoint_freq // per_env),
-                                     save_path=str(out / "checkpoints"), name_prefix=CHECKPOINT_PREFIX,
-                                     save_vecnormalize=True)
+    checkpoints = _atomic_checkpoints(max(1, config.checkpoint_freq // per_env), out / "checkpoints")
     remaining = max(0, config.n_timesteps - done_before)
     start = time.perf_counter()
     model.learn(remaining, callback=CallbackList([checkpoints, evaluator, Progress()]),
                 reset_num_timesteps=checkpoint is None, tb_log_name=config.algo)
     wall_s = time.perf_counter() - start
 
-    model.save(str(out / "final_model.zip"))
+    _save_atomic(model.save, out / "final_model.zip")
     _save_normalization(venv, out / "final_obs_normalization.json")
-    best_zip = out / "best" / "best_model.zip"
-    chosen = "best" if best_zip.exists() else "final"
-    if chosen == "best":
-        shutil.copyfile(best_zip, out / "policy.zip")
-        shutil.copyfile(out / "best" / "obs_normalization.json", out / "obs_normalization.json")
-    else:
-        shutil.copyfile(out / "final_model.zip", out / "policy.zip")
-        shutil.copyfile(out / "final_obs_normalization.json", out / "obs_normalization.json")
+    best = out / "best"
+    chosen = ("best" if _zip_intact(best / "best_model.zip")
+              and (best / "obs_normalization.json").is_file() else "final")
     trained = int(model.num_timesteps) - done_before
     record = {
         "algo": config.algo, "seed": config.seed, "timesteps": int(model.num_timesteps),
@@ -354,8 +447,7 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
         "observation_names": list(config.observation_names), "env_id": ENV_ID,
         "config": resolved, "versions": versions(),
     }
-    atomic_write_json(out / "training.json", record)
-    write_policy_description(out)
+    _export(out, chosen, record)
     venv.close()
     eval_env.close()
     return record
