@@ -7,7 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import maglev_gym  # noqa: F401  (registers MaglevEMS-v0)
@@ -303,7 +303,10 @@ def test_fuzz_every_value_stays_finite_even_after_termination(plant, actuator, s
         plant = "nonlinear"  # (the coil's L(z) needs the nonlinear magnet)
     kwargs = dict(plant=plant, actuator=actuator, sensor=sensor, mismatch=mismatch, track=track,
                   load=load)
-    env = MaglevEMSEnv(**kwargs)
+    try:
+        env = MaglevEMSEnv(**kwargs)
+    except ValueError:  # refused with a clear message (e.g. a load the weakest magnet drops)
+        assume(False)
     envs = MaglevEMSVectorEnv(num_envs=2, max_episode_steps=None, **kwargs)
     obs, info = env.reset(seed=seed)
     obs_v, info_v = envs.reset(seed=seed)

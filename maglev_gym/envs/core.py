@@ -423,19 +423,23 @@ class Core:
         s.gap_m = put(s.gap_m, idx, gap_m)
         s.velocity_m_s = put(s.velocity_m_s, idx, velocity_m_s)
         s.current_a = put(s.current_a, idx, self.control_spec.operating_current_a)
-        s.integrator_v = put(s.integrator_v, idx, self.integrator0_v)
-        s.voltage_v = put(s.voltage_v, idx, self.voltage0_v)
-        s.reading_m = put(s.reading_m, idx, gap_m)
-        s.observed_rate_m_s = put(s.observed_rate_m_s, idx, velocity_m_s)
         s.disturbance_n = put(s.disturbance_n, idx, disturbance_n)
         s.integral_m_s = put(s.integral_m_s, idx, 0.0)
         s.steps = put(s.steps, idx, 0)
-        s.track_offset_m = put(s.track_offset_m, idx, track_offset_m)
-        if self.sensor is not None:
-            if idx is None:
-                self.sensor.reset(gap_m if not self.batched else np.array(gap_m, dtype=float))
-            else:
-                self.sensor.reset_at(idx, gap_m)
+        if self._coil:  # (otherwise they keep their rest values)
+            s.integrator_v = put(s.integrator_v, idx, self.integrator0_v)
+            s.voltage_v = put(s.voltage_v, idx, self.voltage0_v)
+        if self.track is not None:
+            s.track_offset_m = put(s.track_offset_m, idx, track_offset_m)
+        if self.sensor is None:  # the reading is the truth
+            s.reading_m, s.observed_rate_m_s = s.gap_m, s.velocity_m_s
+            return
+        s.reading_m = put(s.reading_m, idx, gap_m)
+        s.observed_rate_m_s = put(s.observed_rate_m_s, idx, velocity_m_s)
+        if idx is None:
+            self.sensor.reset(gap_m if not self.batched else np.array(gap_m, dtype=float))
+        else:
+            self.sensor.reset_at(idx, gap_m)
 
     def rest(self, s: State, idx: np.ndarray) -> None:
         """Put the batched envs ``idx`` at rest at z0 under the operating current (the batched
@@ -467,7 +471,7 @@ class Core:
             gap, vel = self.finite_state(gap, vel)
         touchdown, lost = gap <= z_min, gap >= z_max
         if self._either(touchdown, lost):  # the mechanical stops (episodes end there)
-            gap, vel = self.at_stops(gap, vel, touchdown, lost)
+            gap, vel = self.at_stops(gap, vel, touchdown | lost)
         reading, rate = (gap, vel) if self.sense is None else self.sense(s, gap, vel, noise)
         s.integral_m_s = s.integral_m_s + 0.5 * ((s.reading_m - z0) + (reading - z0)) * self.dt_s
         s.gap_m, s.velocity_m_s, s.current_a = gap, vel, current
@@ -521,15 +525,14 @@ class Core:
         gap, vel = np.where(ok, gap_m, limit), np.where(ok, velocity_m_s, 0.0)
         return (gap, vel) if self.batched else (float(gap), float(vel))
 
-    def at_stops(self, gap_m: Any, velocity_m_s: Any, touchdown: Any, lost: Any
-                 ) -> tuple[Any, Any]:
+    def at_stops(self, gap_m: Any, velocity_m_s: Any, ended: Any) -> tuple[Any, Any]:
         """The gap held at the mechanical stops: at touch-down the magnet's skids rest on the
         rail (gap_min_m), after a loss of levitation it rests on its catcher (gap_max_m), at
         rest (an inelastic contact). Episodes end on reaching a stop; the stops keep a state
         stepped beyond that finite and physical."""
         z_min, _, z_max = self._gap_limits
-        gap = np.where(touchdown, z_min, np.where(lost, z_max, gap_m))
-        vel = np.where(touchdown | lost, 0.0, velocity_m_s)
+        gap = np.minimum(np.maximum(gap_m, z_min), z_max)
+        vel = np.where(ended, 0.0, velocity_m_s)
         return (gap, vel) if self.batched else (float(gap), float(vel))
 
     def reward(self, gap_error_m: Any, current_a: Any) -> Any:
