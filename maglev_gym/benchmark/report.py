@@ -191,6 +191,11 @@ def leaderboard_markdown(result: LeaderboardResult) -> str:
     return md + "\n## Provenance\n\n" + _provenance(result.versions, result.hardware) + "\n"
 
 
+LEADERBOARD_FILES = ("leaderboard.md", "leaderboard.json", "rejection_curve.json",
+                     "rejection_curve.png")
+"""Every file ``leaderboard_files`` can return (the curve's only with a rejection curve)."""
+
+
 def leaderboard_files(result: LeaderboardResult, run: dict[str, Any]) -> dict[str, Any]:
     """File name -> content (JSON object, text or PNG bytes) of a leaderboard run; ``run`` is
     the run record stored in ``leaderboard.json``."""
@@ -281,6 +286,14 @@ def reproduction_markdown(result: Reproduction) -> str:
         + paper_table(result) + "\n## Agreement with the paper\n\n" + _bullets(result.findings)
         + "\n" + _choices_markdown(result.choices)
         + "\n## Figures\n\n" + "".join(f"![{load}]({name})\n" for load, (name, _) in FIGURES.items()))
+
+
+EVALUATE_FILES = ("evaluate.json",)
+"""The file ``maglev-bench evaluate --out`` writes (besides ``run.json``)."""
+REPRODUCTION_FILES = ("report.md", "reproduce.json", *(name for name, _ in FIGURES.values()))
+"""Every file ``reproduction_files`` returns."""
+BENCH_FILES = ("benchmarks.json", "benchmarks.md")
+"""The files ``maglev-bench bench`` writes (besides ``run.json``)."""
 
 
 def reproduction_files(result: Reproduction, run: dict[str, Any]) -> dict[str, Any]:

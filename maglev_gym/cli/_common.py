@@ -77,26 +77,28 @@ seed_int = bounded_int(0, SEED_LIMIT - 1)
 
 def check_output(path: str | Path, folder: bool) -> Path:
     """``path`` as an output folder (``folder``) or file, checked before any work: no existing
-    file or folder of the wrong kind on the way, and its nearest existing folder writable (a
-    temporary file is made and removed there). Nothing is left behind; ``UsageError`` if not."""
+    file or folder of the wrong kind on the way, and the nearest existing folder above it (and
+    an existing output folder itself) writable (a temporary file is made and removed there).
+    Nothing is left behind; ``UsageError`` if not."""
     path = Path(path)
     what = "output folder" if folder else "output file"
     if path.exists() and path.is_dir() != folder:
         raise UsageError(f"{what} {path} is {'not a folder' if folder else 'a folder'}")
     if path.exists() and not folder and not path.is_file():
         raise UsageError(f"{what} {path} is not a regular file")
-    probe = path.absolute()
+    probe = path.absolute().parent  # temporary files and folders are made beside the path
     while not probe.exists():
         probe = probe.parent
     if not probe.is_dir():
         raise UsageError(f"{what} {path}: {probe} is not a folder")
-    try:
-        fd, tmp = tempfile.mkstemp(dir=probe, prefix=".maglev-bench-probe.")
-        os.close(fd)
-        os.unlink(tmp)
-    except OSError as exc:
-        raise UsageError(f"{what} {path}: cannot write in {probe} "
-                         f"({exc.strerror or exc})") from None
+    for where in (probe, path) if path.is_dir() else (probe,):  # an existing folder is written in
+        try:
+            fd, tmp = tempfile.mkstemp(dir=where, prefix=".maglev-bench-probe.")
+            os.close(fd)
+            os.unlink(tmp)
+        except OSError as exc:
+            raise UsageError(f"{what} {path}: cannot write in {where} "
+                             f"({exc.strerror or exc})") from None
     return path
 
 

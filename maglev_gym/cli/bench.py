@@ -53,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from maglev_gym.benchmark import speed as bench
+    from maglev_gym.benchmark.report import BENCH_FILES
     from maglev_gym.common import files as io
 
     settings = bench.BenchSettings.quick() if args.quick else bench.BenchSettings()
@@ -86,9 +87,8 @@ def run(args: argparse.Namespace) -> int:
     argv = ["maglev-bench", "bench", *sys.argv[2:]] if sys.argv[1:2] == ["bench"] else sys.argv
     record = {"command": argv, "settings": asdict(settings), "hardware": io.hardware(),
               "versions": io.versions(), "targets": bench.TARGETS, "results": results}
-    io.atomic_write_json(out / "benchmarks.json", record)
     markdown = bench.format_markdown(record)
-    io.atomic_write_text(out / "benchmarks.md", markdown)
-    io.write_run_record(out, asdict(settings), argv)
+    io.write_outputs(out, {"benchmarks.json": record, "benchmarks.md": markdown}, asdict(settings),
+                     owned=BENCH_FILES, argv=argv)
     print(markdown)
     return 0

@@ -8,7 +8,7 @@ import sys
 from maglev_gym.benchmark.agent_spec import AgentSpec, information_tier
 from maglev_gym.benchmark.harness import EpisodeTask, check_agent, run_episodes
 from maglev_gym.benchmark.metrics import aggregate
-from maglev_gym.benchmark.report import fmt_ci, run_record
+from maglev_gym.benchmark.report import EVALUATE_FILES, fmt_ci, run_record
 from maglev_gym.benchmark.scenarios import load_scenario
 from maglev_gym.cli._common import (
     MAX_SEEDS,
@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         io.atomic_write_json(args.json, io.json_safe(report))
     if args.out:
-        io.write_outputs(args.out, {"evaluate.json": report}, config)
+        io.write_outputs(args.out, {"evaluate.json": report}, config, owned=EVALUATE_FILES)
     print(f"{spec.label} on {scenario.name}, seeds {args.seeds} (information: {information})")
     for key in SUMMARY:
         if key in agg:

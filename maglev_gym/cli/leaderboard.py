@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
             scenarios=args.scenarios, robustness=args.robustness, curve=args.curve,
             steps=args.steps, workers=args.workers, progress=bar.start)
     files = report.leaderboard_files(result, report.run_record(result.config))
-    write_outputs(args.out, files, result.config)
+    write_outputs(args.out, files, result.config, owned=report.LEADERBOARD_FILES)
     table = report.leaderboard_table(result.entries)
     if args.update_readme:
         update_marked_section(args.update_readme, README_MARK, table)

@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         result = run_reproduction(dict(args.controllers), steps=args.steps, workers=args.workers,
                                   progress=bar.start)
     files = report.reproduction_files(result, report.run_record(result.config))
-    write_outputs(args.out, files, result.config)
+    write_outputs(args.out, files, result.config, owned=report.REPRODUCTION_FILES)
     if args.update_readme:
         update_marked_section(args.update_readme, README_MARK, report.paper_summary(result))
     print(report.paper_table(result) + "\n" + "\n".join(result.findings))

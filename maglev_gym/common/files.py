@@ -6,6 +6,7 @@ import json
 import math
 import os
 import platform
+import shutil
 import sys
 import tempfile
 from importlib import metadata
@@ -15,6 +16,8 @@ from typing import Any
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 
+RUN_RECORD = "run.json"
+"""The run record every output folder gets (``write_run_record``)."""
 PACKAGES = ("maglev-gym", "gymnasium", "numpy", "scipy", "qpsolvers", "proxsuite", "daqp",
             "quadprog", "stable-baselines3", "torch")
 
@@ -91,7 +94,7 @@ def write_run_record(out_dir: str | Path, config: Any, argv: list[str] | None = 
     """Write ``run.json`` (command line, resolved config, versions, hardware) into ``out_dir``."""
     record = {"command": list(sys.argv if argv is None else argv), "config": config,
               "versions": versions(), "hardware": hardware()}
-    return atomic_write_json(Path(out_dir) / "run.json", record)
+    return atomic_write_json(Path(out_dir) / RUN_RECORD, record)
 
 
 def json_safe(obj: Any) -> Any:
@@ -110,17 +113,34 @@ def json_safe(obj: Any) -> Any:
     return obj
 
 
-def write_outputs(out_dir: str | Path, files: dict[str, Any], config: Any) -> list[Path]:
-    """Write ``files`` (name -> JSON object, str or bytes) and ``run.json`` atomically."""
+def write_outputs(out_dir: str | Path, files: dict[str, Any], config: Any,
+                  owned: tuple[str, ...] = (), argv: list[str] | None = None) -> list[Path]:
+    """Write ``files`` (name -> JSON object, str or bytes) and ``run.json`` into ``out_dir``
+    as one set.
+
+    Everything is first written into a temporary sibling folder, so a failure midway leaves
+    the previous outputs as they were. Then ``run.json`` and the ``owned`` files (every name
+    the command can write) that this run does not write are removed, and the new files are
+    renamed in, ``run.json`` last: a folder without ``run.json`` is an unfinished one. Files the
+    command does not own are kept. ``argv`` is the command line recorded (default: sys.argv).
+    """
     out = Path(out_dir)
-    written = []
-    for name, content in files.items():
-        path = out / name
-        if isinstance(content, bytes):
-            written.append(atomic_write_bytes(path, content))
-        elif isinstance(content, str):
-            written.append(atomic_write_text(path, content))
-        else:
-            written.append(atomic_write_json(path, json_safe(content)))
-    written.append(write_run_record(out, json_safe(config)))
-    return written
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
+    try:
+        for name, content in files.items():
+            if isinstance(content, bytes):
+                atomic_write_bytes(staging / name, content)
+            elif isinstance(content, str):
+                atomic_write_text(staging / name, content)
+            else:
+                atomic_write_json(staging / name, json_safe(content))
+        write_run_record(staging, json_safe(config), argv)
+        out.mkdir(exist_ok=True)
+        for name in (RUN_RECORD, *(n for n in owned if n not in files)):
+            (out / name).unlink(missing_ok=True)
+        for name in (*files, RUN_RECORD):
+            os.replace(staging / name, out / name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return [out / name for name in (*files, RUN_RECORD)]
