@@ -12,9 +12,10 @@ seeds: [0, 1, 2, 3, 4]
 # add entry points (module:Class) or SB3 model paths here or with --agent.
 agents: [baselines, results/policies/ppo, results/policies/ppo-fd]  # + the committed PPO policies (issue 6)
 # Ranking rule: an episode scores its peak |gap - 10 mm| in mm, a failed episode (touch-down or
-# loss of levitation) scores failure_value; per seed the scores are averaged over the scenarios;
-# the agent's score is the mean over seeds (95 % Student-t CI). Lower ranks first; ties go to
-# the lower RMS gap error.
+# loss of levitation) scores failure_value (at least 10 mm, the clearance to the loss-of-
+# levitation limit, so that no failure scores better than a real episode); per seed the scores
+# are averaged over the scenarios; the agent's score is the mean over seeds (95 % Student-t CI).
+# Lower ranks first; ties go to the lower RMS gap error.
 score:
   metric: peak_gap_deviation_mm
   failure_value: 10.0
