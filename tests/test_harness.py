@@ -1,8 +1,13 @@
 """The evaluation harness: protocol, seeds, parallel = serial, failures, lazy agents import."""
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
+import uuid
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -141,3 +146,49 @@ def test_cli_evaluate_reports_the_failed_episode(tmp_path, cli):
     assert r.returncode == 0, r.stderr
     rows = json.loads(js.read_text())["rows"]
     assert [row["failure"] for row in rows] == ["", "non-finite action [nan] at step 50", ""]
+
+
+def _tagged_pids(tag: str) -> list[int]:
+    """Processes whose environment carries ``tag`` (the CLI, its forkserver and workers)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if tag.encode() in (entry / "environ").read_bytes():
+                    pids.append(int(entry.name))
+            except OSError:
+                pass
+    return pids
+
+
+def _wait(condition, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.1)
+    return condition()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs Linux /proc")
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGKILL, -9)])
+def test_a_killed_run_leaves_no_worker_behind(tmp_path, sig, code):
+    """SIGTERM stops the workers and exits 143 with nothing half-written; after SIGKILL the
+    workers die with their parent (PR_SET_PDEATHSIG) and the forkserver with its pipe."""
+    tag = f"MAGLEV_TEST_TAG_{uuid.uuid4().hex}"
+    env = {**os.environ, tag: "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "maglev_gym.cli", "evaluate", "--agent", "pid", "--scenario",
+         "nonlinear-step", "--seeds", "0-39", "--workers", "2", "--out", str(tmp_path / "out")],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        assert _wait(lambda: len(_tagged_pids(tag)) >= 3, 60.0), "workers never started"
+        time.sleep(2.0)  # (and are running episodes)
+        proc.send_signal(sig)
+        assert proc.wait(timeout=30) == code, proc.stderr.read().decode()[-2000:]
+        assert _wait(lambda: not _tagged_pids(tag), 20.0), f"left behind: {_tagged_pids(tag)}"
+        assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+    finally:
+        if proc.poll() is None:
+            proc.kill()

@@ -14,8 +14,12 @@ when); the other episodes keep their results. Episodes run in worker processes w
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import multiprocessing
 import os
+import signal
+import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -117,13 +121,37 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         env.close()
 
 
+def _die_with_parent(parent_pid: int) -> None:
+    """Worker initializer: on Linux, ask the kernel to kill this worker when the process that
+    started it dies, even by SIGKILL (``prctl(PR_SET_PDEATHSIG)``), and exit at once if it
+    died before this ran; elsewhere nothing. SIGINT is left to the parent, which stops the
+    pool."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform != "linux":
+        return
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # pragma: no cover - no prctl: best effort
+        return
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
 def _pool(workers: int) -> ProcessPoolExecutor:
-    methods = multiprocessing.get_all_start_methods()
-    method = "forkserver" if "forkserver" in methods else "spawn"
-    ctx = multiprocessing.get_context(method)
-    if method == "forkserver":
-        ctx.set_forkserver_preload(["maglev_gym.benchmark.harness", "agents"])  # ImportError: ignored
-    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    """Worker processes started by ``spawn``: direct children, so that they die with this
+    process (``_die_with_parent``); a forkserver would outlive a killed parent."""
+    ctx = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_die_with_parent,
+                               initargs=(os.getpid(),))
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and kill the workers (an interrupted run ends now)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.kill()
 
 
 ProgressFactory = Callable[[int], Callable[[EpisodeResult], None]]
@@ -156,13 +184,18 @@ def run_episodes(tasks: Sequence[EpisodeTask], workers: int | None = None,
         if live:
             raise ValueError(f"parallel runs need agent factories, got live agent(s) {live}; "
                              "pass an AgentSpec or use workers=1")
-        with _pool(min(workers, len(tasks))) as pool:
+        pool = _pool(min(workers, len(tasks)))
+        try:
             results = []
             for result in pool.map(run_episode, tasks):
                 if progress:
                     progress(result)
                 results.append(result)
-            return results
+        except BaseException:  # interrupted (SIGINT/SIGTERM) or failed: no worker outlives it
+            _stop(pool)
+            raise
+        pool.shutdown()
+        return results
     results = []
     for task in tasks:
         result = run_episode(task)
