@@ -5,6 +5,7 @@ import json
 import pickle
 import subprocess
 import sys
+import time
 import zipfile
 
 import gymnasium as gym
@@ -77,6 +78,40 @@ def test_resume_continues_from_checkpoint(run_dir, tmp_path):
     record = json.loads((out / "training.json").read_text())
     assert 128 <= record["resumed_from"] < 100_000 and record["timesteps"] >= 512
     assert not list(out.rglob(".tmp-*"))
+
+
+@pytest.mark.slow
+def test_a_training_run_killed_midway_resumes(tmp_path):
+    """SIGKILL a real training run once it has written checkpoints (whatever it was doing);
+    ``--resume`` continues from the newest intact checkpoint and exports a loadable policy."""
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump({**TINY, "n_timesteps": 100_000}))
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "maglev_gym.cli.main", "train", "--algo",
+                             "ppo", "--config", str(cfg), "--out", str(out), "--no-progress"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while len(list((out / "checkpoints").glob("rl_model_*_steps.zip"))) < 2:
+            assert time.monotonic() < deadline and proc.poll() is None, "no checkpoints"
+            time.sleep(0.05)
+        proc.kill()
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert not (out / "policy.zip").exists()  # killed before the export
+    res = _cli("--algo", "ppo", "--config", str(cfg), "--out", str(out), "--resume",
+               "--timesteps", "1024", "--no-progress")
+    assert res.returncode == 0, res.stderr
+    record = json.loads((out / "training.json").read_text())
+    assert record["resumed_from"] >= 128 and record["timesteps"] >= 1024
+    env = gym.make(maglev_gym.ENV_ID, **TINY["env_kwargs"])
+    import agents
+
+    agent = agents.make("sb3", env, path=str(out))
+    obs, info = env.reset(seed=0)
+    assert np.isfinite(agent.act(obs, info)).all()
 
 
 @pytest.mark.slow
