@@ -45,6 +45,10 @@ MM_PER_M = 1e3
 SOFTENED_TOL_MM = 1e-6
 
 
+MAX_HORIZON = 1000
+"""Longest prediction horizon P accepted (1 s at 1 kHz; Table 2 uses 20)."""
+
+
 @dataclass(frozen=True)
 class MPCSettings:
     """MPC settings; defaults from paper Table 2 where it gives them.
@@ -78,10 +82,11 @@ class MPCSettings:
     unconstrained_shortcut: bool = False
 
     def __post_init__(self) -> None:
-        if self.horizon < 1:
-            raise ValueError(f"field 'horizon' must be >= 1, got {self.horizon!r}")
-        if self.max_iter < 1:
-            raise ValueError(f"field 'max_iter' must be >= 1, got {self.max_iter!r}")
+        if not 1 <= self.horizon <= MAX_HORIZON:
+            raise ValueError(f"field 'horizon' must be >= 1 and <= {MAX_HORIZON} (the QP has "
+                             f"horizon unknowns and horizon^2 matrix entries), got {self.horizon!r}")
+        if not 1 <= self.max_iter <= 1_000_000:
+            raise ValueError(f"field 'max_iter' must be >= 1 and <= 1000000, got {self.max_iter!r}")
         check_nonnegative("correction", self.correction)
         check_nonnegative("output_weight", self.output_weight)
         check_positive("control_weight", self.control_weight)  # > 0: u(k+P-1) moves no output

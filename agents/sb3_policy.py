@@ -84,6 +84,17 @@ def _state_dict(model_path: Path) -> dict[str, np.ndarray]:
     return {k: v.detach().numpy().astype(np.float64) for k, v in tensors.items()}
 
 
+def _read_normalization(path: Path) -> dict[str, Any]:
+    """``obs_normalization.json`` as a mapping (one line naming the file if it is not one)."""
+    try:
+        norm = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise UserInputError(f"SB3 policy {path}: not readable JSON ({exc})") from None
+    if not isinstance(norm, dict):
+        raise UserInputError(f"SB3 policy {path}: expected a JSON object")
+    return norm
+
+
 def actor_layers(weights: dict[str, np.ndarray], description: dict[str, Any],
                  where: str) -> list[tuple[np.ndarray, np.ndarray] | Callable]:
     """The deterministic actor as numpy layers: [(W, b) or activation, ...].
@@ -130,7 +141,7 @@ class SB3Policy:
         model_path, norm_path, description_path = _policy_files(settings.path)
         self.settings = settings
         self.description = read_policy_description(description_path)
-        norm = json.loads(norm_path.read_text())
+        norm = _read_normalization(norm_path)
         self.names = tuple(self.description["observation_names"])
         unknown = sorted(set(self.names) - set(OBSERVATION_FIELDS))
         if unknown:
@@ -144,8 +155,18 @@ class SB3Policy:
         self._bounds = np.array([OBSERVATION_FIELDS[n][1] for n in self.names])
         self._norm = norm if norm.get("norm_obs") else None
         if self._norm is not None:
-            self._mean = np.asarray(norm["mean"])
-            self._std = np.sqrt(np.asarray(norm["var"]) + norm["epsilon"])
+            n = len(self.names)
+            try:
+                self._mean = np.asarray(norm["mean"], dtype=float)
+                self._std = np.sqrt(np.asarray(norm["var"], dtype=float) + float(norm["epsilon"]))
+                float(norm["clip_obs"])
+            except (KeyError, TypeError, ValueError):
+                self._mean = self._std = np.zeros(0)
+            if self._mean.shape != (n,) or self._std.shape != (n,) \
+                    or not (np.isfinite(self._mean).all() and np.isfinite(self._std).all()):
+                raise UserInputError(
+                    f"SB3 policy {norm_path}: needs finite 'mean' and 'var' of length {n} (one "
+                    f"per observation field {list(self.names)}), 'epsilon' and 'clip_obs'")
         self._guard = ObservationGuard()
         self.reset()
 

@@ -206,3 +206,10 @@ def test_unconstrained_shortcut_is_exact(load, kwargs, options, band):
     assert diag["shortcut_steps"] > 0
     assert diag["qp_solves"] == (diag["steps"] - diag["shortcut_steps"])
     assert (diag["qp_solves"] > 0) == (band is not None)
+
+
+def test_horizon_is_bounded():
+    """``--set horizon=100000`` would need tens of GiB of QP matrices: refused with the limit."""
+    env = gym.make("MaglevEMS-v0", plant="linear")
+    with pytest.raises(ValueError, match="horizon.*<= 1000"):
+        agents.make("mpc", env, horizon=100_000)

@@ -157,3 +157,25 @@ def test_numpy_actor_matches_sb3_predict(tmp_path, algo, policy_kwargs):
         action = agent.act(obs, info)
         np.testing.assert_allclose(action, expected, atol=1e-5)
         obs, _, _, _, info = env.step(action)
+
+
+@pytest.mark.parametrize("change", [
+    {"mean": [0.0]},                      # one entry for a four-field observation
+    {"mean": None},
+    {"var": [1.0, 1.0, float("nan"), 1.0]},
+    {"epsilon": "small"},
+    "drop mean",
+])
+def test_broken_normalization_refused_in_one_line(tmp_path, change):
+    """A mean of the wrong length used to be broadcast silently; a missing one gave KeyError."""
+    folder = tmp_path / "policy"
+    shutil.copytree(policy_dir() / "ppo-fd", folder)
+    path = folder / "obs_normalization.json"
+    norm = json.loads(path.read_text())
+    if change == "drop mean":
+        del norm["mean"]
+    else:
+        norm.update(change)
+    path.write_text(json.dumps(norm))
+    with pytest.raises(UserInputError, match="obs_normalization.json: needs finite 'mean'"):
+        agents.make("sb3", gym.make(maglev_gym.ENV_ID, observe_disturbance=True), path=str(folder))

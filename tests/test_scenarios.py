@@ -62,3 +62,10 @@ def test_bad_scenario_files(tmp_path, text, needle):
 def test_unknown_scenario_lists_the_available_ones():
     with pytest.raises(ConfigError, match="paper-steady"):
         load_scenario("no-such-scenario")
+
+
+def test_scenario_length_is_bounded(tmp_path):
+    path = tmp_path / "long.yaml"
+    path.write_text("plant: linear\nsteps: 1000000000\n")
+    with pytest.raises(ConfigError, match=r"steps.*<= 1000000"):
+        load_scenario(path)

@@ -26,6 +26,9 @@ def scenario_dir() -> Path:
     return config_dir() / "scenarios"
 
 
+MAX_SCENARIO_STEPS = 1_000_000
+"""Longest scenario: 1000 s at 1 kHz (the same bound as ``maglev-bench --steps``)."""
+
 SCENARIO_DEFAULTS: dict[str, Any] = {"initial_gap_offset_m": 0.0}
 """Where a scenario's default differs from the env's: scenarios start at the equilibrium gap
 (as the paper's do) unless they say otherwise. (``load_kwargs`` and ``params`` default to an
@@ -56,8 +59,9 @@ class Scenario:
     settling_band_m: float = SETTLING_BAND_M
 
     def __post_init__(self) -> None:
-        if self.steps < 1:
-            raise ValueError(f"field 'steps' must be >= 1, got {self.steps}")
+        if not 1 <= self.steps <= MAX_SCENARIO_STEPS:
+            raise ValueError(f"field 'steps' must be >= 1 and <= {MAX_SCENARIO_STEPS}, "
+                             f"got {self.steps}")
         if not self.settling_band_m > 0:
             raise ValueError(f"field 'settling_band_m' must be > 0, got {self.settling_band_m}")
 
