@@ -317,3 +317,49 @@ def test_fuzz_every_value_stays_finite_even_after_termination(plant, actuator, s
         assert 0.0 <= reward <= 1.0 and not truncated
         obs_v, reward_v, _, _, info_v = envs.step(np.full((2, 1), a, np.float32))
         assert _all_finite(obs_v, reward_v, info_v) and envs.observation_space.contains(obs_v)
+
+
+ENV_BAD_INPUT = [  # the hardening issue's probe cases: each a ValueError naming the limit, at once
+    (dict(dt_s=1e308), "dt_s must be a number in"),
+    (dict(dt_s=1e-320), "dt_s must be a number in"),
+    (dict(dt_s=1e3, actuator="voltage"), "dt_s must be a number in"),
+    (dict(substeps=10**9), "substeps must be an integer <= 100"),
+    (dict(substeps="abc", plant="linear"), "substeps must be an integer"),
+    (dict(initial_gap_offset_m=[None, 1]), "initial_gap_offset_m"),
+    (dict(initial_gap_offset_m=None), "initial_gap_offset_m"),
+    (dict(params={"turns": 1e200}), r"MagnetParams.turns must lie in"),
+    (dict(params={"mass_kg": 1e-320}), r"MagnetParams.mass_kg must lie in"),
+    (dict(load_kwargs={"magnitude_n": 1e308}), "must lie within"),
+    (dict(load_kwargs={"ramp_time_s": 1e-320}), "ramp_time_s must be >="),
+    (dict(load="harmonic", load_kwargs={"frequency_hz": 1e5}), "frequency_hz must be <="),
+    (dict(sensor={"delay_steps": 10**9}), "delay_steps must be an integer <= 10000"),
+    (dict(sensor={"gap_noise_std_m": 1e308}), "gap_noise_std_m must be at most"),
+    (dict(track={"n_components": 10**8}), "n_components must be an integer <= 10000"),
+    (dict(track={"speed_m_s": 1e308}), "speed_m_s must be at most"),
+    (dict(actuator="voltage_loop", current_loop_bandwidth_hz=1e308), "bandwidth_hz must be at most"),
+    (dict(actuator="voltage_loop", current_loop_bandwidth_hz=1e5), "RK4 substeps"),
+    (dict(voltage_max_v=1e308, actuator="voltage"), "voltage_max_v must be at most"),
+    (dict(mismatch={"mass_factor": [None, 2]}), "range must be"),
+    (dict(mismatch={"mass_factor": 3.0, "pole_area_factor": 0.5}), "holds at most"),
+    (dict(params=[1, 2]), "params must be"), (dict(sensor=[1]), "sensor must be"),
+    (dict(track=42), "track must be"), (dict(load=None), "load must be"),
+    (dict(plant=None), "unknown plant"), (dict(speed=1), "unknown MaglevEMS-v0 option"),
+]
+
+
+@pytest.mark.parametrize("kwargs, match", ENV_BAD_INPUT, ids=[str(k)[:40] for k, _ in ENV_BAD_INPUT])
+def test_env_bad_input_is_one_clear_value_error(kwargs, match):
+    for make in (lambda: MaglevEMSEnv(**kwargs), lambda: MaglevEMSVectorEnv(num_envs=2, **kwargs)):
+        with pytest.raises(ValueError, match=match):
+            make()
+
+
+@pytest.mark.parametrize("options, match", [
+    (42, "reset options must be None or a dict"), ([1], "reset options must be None or a dict"),
+    ({"gap_m": None}, r"options\['gap_m'\] must be a number"),
+    ({"gap_m": "x"}, r"options\['gap_m'\] must be a number"),
+    ({"velocity_m_s": 1e308}, r"options\['velocity_m_s'\] must be a number in"),
+])
+def test_bad_reset_options_are_one_clear_value_error(options, match):
+    with pytest.raises(ValueError, match=match):
+        MaglevEMSEnv().reset(seed=0, options=options)
