@@ -137,11 +137,9 @@ class ArrayOps:
         return [np.minimum(np.maximum(v * inv, -b), b) for v, (inv, b) in zip(values, scaling)]
 
     @staticmethod
-    def put(old: np.ndarray, idx: np.ndarray | None, new: Any) -> np.ndarray:
-        """``old`` with entries ``idx`` (None: all) set to ``new``; in place unless ``old`` is
-        read-only (handed out in an ``info``), then in a copy."""
-        if idx is None:
-            return np.array(np.broadcast_to(new, old.shape), dtype=old.dtype)
+    def put(old: np.ndarray, idx: np.ndarray, new: Any) -> np.ndarray:
+        """``old`` with entries ``idx`` set to ``new``; in place unless ``old`` is read-only
+        (handed out in an ``info``), then in a copy."""
         if not old.flags.writeable:
             old = old.copy()
         old[idx] = new
@@ -436,8 +434,8 @@ class Core:
             return
         s.reading_m = put(s.reading_m, idx, gap_m)
         s.observed_rate_m_s = put(s.observed_rate_m_s, idx, velocity_m_s)
-        if idx is None:
-            self.sensor.reset(gap_m if not self.batched else np.array(gap_m, dtype=float))
+        if idx is None:  # one env (the batched env always starts sub-envs by index)
+            self.sensor.reset(gap_m)
         else:
             self.sensor.reset_at(idx, gap_m)
 

@@ -17,6 +17,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from maglev_gym.common.validate import check_keys
 from maglev_gym.dynamics.plants import LinearPlant
 from maglev_gym.dynamics.track import TrackProfile
 from maglev_gym.envs.core import Core, State, checked_actions
@@ -257,10 +258,7 @@ class MaglevEMSVectorEnv(VectorEnv):
         n = self.num_envs
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; allowed: "
-                             f"{[*RESET_OPTIONS, 'reset_mask']}")
+        check_keys("reset option", options, [*RESET_OPTIONS, "reset_mask"])
         if mask is None:
             idx = np.arange(n)
         else:
