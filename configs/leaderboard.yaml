@@ -1,34 +1,51 @@
 # The leaderboard suite of `maglev-bench leaderboard` (validated by maglev_gym.benchmark.leaderboard.Suite).
 # Every agent runs every scenario with every seed (the same seeds for all agents).
 description: the paper's two loads on the paper model, and steady, harmonic and step loads on the nonlinear plant
+# Every ranked scenario starts at the 10 mm equilibrium with the operating current, as the
+# paper's simulations do (Section 4: the load is applied, from 0, to the magnet suspended at its
+# equilibrium point z0 = 10 mm of Table 1, the desired gap), so the peak gap deviation measures
+# the response to the load, not a start gap drawn by the seed. Recovery from a start offset is
+# reported apart (recovery, below).
 scenarios:
   - paper-steady        # deterministic: all seeds give the same episode (zero-width CI)
   - paper-harmonic      # deterministic, as above
-  - nonlinear-steady    # per seed: final load 6-10 kN, start gap 10 +- 0.5 mm
-  - nonlinear-harmonic  # per seed: amplitude, frequency, phase, start gap
-  - nonlinear-step      # per seed: step size and time, start gap
-seeds: [0, 1, 2, 3, 4]
+  - nonlinear-steady    # per seed: final load 6-10 kN
+  - nonlinear-harmonic  # per seed: amplitude, frequency, phase
+  - nonlinear-step      # per seed: step size and time
+# 20 seeds: the interquartile mean's bootstrap interval and the paired comparison of
+# neighbouring ranks need more draws of the randomized scenarios than 5.
+seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19]
 # "baselines" stands for every agent registered in agents/ (except the SB3 model loader);
 # add entry points (module:Class) or SB3 model paths here or with --agent.
 agents: [baselines, results/policies/ppo, results/policies/ppo-fd]  # + the committed PPO policies (issue 6)
-# Ranking rule: an episode scores its peak |gap - 10 mm| in mm, a failed episode (touch-down or
-# loss of levitation) scores failure_value (at least 10 mm, the clearance to the loss-of-
-# levitation limit, so that no failure scores better than a real episode); per seed the scores
-# are averaged over the scenarios; the agent's score is the mean over seeds (95 % Student-t CI).
-# Lower ranks first; ties go to the lower RMS gap error.
+# Ranking rule (maglev_gym.benchmark.leaderboard.RANKING_RULE): an episode scores its peak
+# |gap - 10 mm| in mm over the whole episode (from t = 0), a failed episode (touch-down, loss of
+# levitation, a non-finite action, or a read of info its tier does not give) scores
+# failure_value (at least 10 mm, the clearance to the loss-of-levitation limit, so that no
+# failure scores better than a real episode); per seed the scores are averaged over the
+# scenarios; the agent's score is the mean over seeds (95 % Student-t CI), shown beside the
+# interquartile mean with a percentile-bootstrap 95 % interval. Lower ranks first; ties go to the
+# lower RMS gap error. Each agent is compared with the one ranked above on the same seeds (mean
+# and 95 % CI of the per-seed differences): where the interval covers zero they are tied.
 score:
   metric: peak_gap_deviation_mm
   failure_value: 10.0
   tie_break: rms_gap_error_mm
 # Robustness (beyond the paper): ranked by the same rule in a separate table of leaderboard.md, so
 # the main score above stays comparable with the paper's setting. Each is nonlinear-step under one
-# realism option (5 s episodes): sensor noise and delay, plant/model mismatch drawn per seed, the
-# voltage-driven coil under a 200 Hz current loop, and track irregularity at 300 km/h.
+# realism option (5 s episodes from the equilibrium, the same 20 seeds): sensor noise and delay,
+# plant/model mismatch drawn per seed, the voltage-driven coil under a 200 Hz current loop, and
+# track irregularity at 300 km/h.
 robustness:
   - robust-noise-delay
   - robust-mismatch
   - robust-voltage
   - robust-track
+# Recovery from a start offset (not ranked, its own table of leaderboard.md): no load, the start
+# gap 10 +- 0.5 mm drawn per seed (the same seeds); overshoot past 10 mm, settling time into the
+# 0.1 mm band, IAE.
+recovery:
+  - nonlinear-recovery
 # The disturbance-rejection curve: peak gap deviation against the frequency of a 2 kN harmonic
 # load (rejection_curve.png / .json); deterministic scenarios, so one seed.
 rejection_curve:

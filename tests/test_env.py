@@ -15,7 +15,8 @@ from maglev_gym.envs.single import MaglevEMSEnv
 from maglev_gym.envs.vector import MaglevEMSVectorEnv
 
 INFO_KEYS = {"gap_m", "velocity_m_s", "acceleration_m_s2", "current_a", "disturbance_n", "time_s",
-             "gap_constraint_violated", "current_saturated", "touchdown", "levitation_lost"}
+             "gap_constraint_violated", "current_saturated", "touchdown", "levitation_lost",
+             "measured_gap_m", "measured_rate_m_s"}
 VARIANTS = [dict(plant=p, load=ld, observe_disturbance=d, observe_integral=i)
             for p in ("linear", "nonlinear") for ld in ("steady", "harmonic", "step", "none")
             for d, i in ((False, False), (True, True))]

@@ -26,7 +26,7 @@ def _quick(name: str, steps: int = 300):
 
 
 class Recorder(toy_agents.PID):
-    """Checks that act gets the env's info on every step."""
+    """Checks that act gets its tier's view of the env's info on every step."""
 
     def __init__(self, env):
         super().__init__(env)
@@ -38,7 +38,7 @@ class Recorder(toy_agents.PID):
         self.episode_calls = 0
 
     def act(self, obs, info):
-        assert {"gap_m", "disturbance_n", "time_s", "current_a"} <= set(info)
+        assert set(info) == {"time_s", "measured_gap_m", "measured_rate_m_s", "current_a"}
         assert info["time_s"] == pytest.approx(self.episode_calls * 1e-3)
         self.calls += 1
         self.episode_calls += 1

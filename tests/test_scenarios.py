@@ -28,10 +28,12 @@ def test_make_env_applies_the_scenario():
     assert env.unwrapped.plant.name == "nonlinear"
     assert env.spec.max_episode_steps == 7
     _, info0 = env.reset(seed=3)
-    g3 = info0["gap_m"]
-    _, info1 = env.reset(seed=4)
-    assert g3 != info1["gap_m"]                    # the start gap is drawn per seed
-    assert env.reset(seed=3)[1]["gap_m"] == g3
+    assert info0["gap_m"] == 0.01                  # the ranked scenarios start at equilibrium
+    recovery = load_scenario("nonlinear-recovery").make_env()
+    g3 = recovery.reset(seed=3)[1]["gap_m"]
+    assert g3 != recovery.reset(seed=4)[1]["gap_m"]  # the recovery's start gap is drawn per seed
+    assert recovery.reset(seed=3)[1]["gap_m"] == g3
+    assert abs(g3 - 0.01) <= 0.0005
 
 
 def test_suite_is_valid():

@@ -7,7 +7,7 @@ load: step
 load_kwargs:
   magnitude_n: [2000.0, 6000.0]
   time_s: [1.0, 2.0]
-initial_gap_offset_m: 0.0005
+initial_gap_offset_m: 0.0  # the equilibrium, as in the paper (start offsets: nonlinear-recovery)
 actuator: voltage_loop
 current_loop_bandwidth_hz: 200.0
 steps: 5000

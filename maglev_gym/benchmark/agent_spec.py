@@ -17,11 +17,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from maglev_gym.benchmark.tiers import INFORMATION_TIERS, information_tier  # noqa: F401 (re-exported)
 from maglev_gym.common.errors import UserInputError
-
-INFORMATION_TIERS = ("none", "estimated", "measured")
-"""What an agent knows of the disturbance: nothing, an estimate from the gap signals, or the
-measured (privileged) force."""
 
 SB3_NAME = "sb3"
 
@@ -37,8 +34,8 @@ class Agent(Protocol):
     def reset(self, seed: int | None = None) -> None:
         """Start an episode."""
 
-    def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        """The action for this control period."""
+    def act(self, obs: np.ndarray, info: Mapping[str, Any]) -> np.ndarray:
+        """The action for this control period (``info``: the tier's view, see ``tiers``)."""
 
 
 def _agents_module():
@@ -148,14 +145,9 @@ class AgentSpec:
         return agents.make(self.spec, env, **overrides)
 
 
-def information_tier(agent: Any) -> str:
-    """The agent's ``information`` tier, or ``"unknown"`` if it does not declare one."""
-    tier = getattr(agent, "information", None)
-    return tier if tier in INFORMATION_TIERS else "unknown"
-
-
 def diagnostics(agent: Any) -> dict[str, Any]:
     """``agent.diagnostics()`` if the agent has it, else an empty mapping."""
     fn = getattr(agent, "diagnostics", None)
     out = fn() if callable(fn) else {}
     return dict(out) if isinstance(out, Mapping) else {"diagnostics": out}
+

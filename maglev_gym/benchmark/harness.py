@@ -1,8 +1,12 @@
 """The evaluation harness: run agents on scenarios over a seed list, one flat metric row per
 episode, plus the aggregate over seeds.
 
-Any object with ``reset(seed=None)`` and ``act(obs, info) -> action`` is an agent; ``info`` (the
-env's physical truth) is passed to ``act`` on every step, and ``act`` is timed with
+Any object with ``reset(seed=None)`` and ``act(obs, info) -> action`` is an agent. ``act`` gets
+the observation and only what the agent's information tier allows of ``info``
+(``maglev_gym.benchmark.tiers``: a fresh read-only view per step); the harness keeps the env's
+full ``info`` (the physical truth) for the metrics, and the row's ``information`` is the tier it
+enforced. Reading a key the tier does not give fails the episode (``failure`` names the key and
+the tier). ``act`` is timed with
 ``time.perf_counter_ns`` (wall time, the real-time criterion) and ``time.thread_time_ns`` (CPU
 time of the thread, which leaves out the time the OS gives to other processes). Seed s resets
 both the agent and the env with ``seed=s``, so every agent meets the same initial gaps and load
@@ -28,9 +32,11 @@ from typing import Any, cast
 
 import numpy as np
 
-from maglev_gym.benchmark.agent_spec import Agent, AgentSpec, diagnostics, information_tier
+from maglev_gym.benchmark.agent_spec import Agent, AgentSpec, diagnostics
 from maglev_gym.benchmark.metrics import EpisodeArrays, aggregate, episode_metrics
 from maglev_gym.benchmark.scenarios import Scenario
+from maglev_gym.benchmark.tiers import forbidden_read, information_tier, tier_view
+from maglev_gym.common.errors import UserInputError
 from maglev_gym.envs.single import MaglevEMSEnv
 
 AgentFactory = Callable[[Any], Agent]
@@ -74,6 +80,9 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
     env = scenario.make_env()
     try:
         agent = task.agent if isinstance(task.agent, Agent) else task.agent(env)
+        tier = information_tier(agent)
+        check_observation(tier, env)
+        view = tier_view(tier)
         agent.reset(seed=task.seed)
         obs, info = env.reset(seed=task.seed)
         n = scenario.steps
@@ -88,9 +97,17 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         agent_failure = ""
         k = 0
         while k < n and not (terminated or truncated):
+            seen = view(info)
             c0 = cpu_clock()
             t0 = clock()
-            action = act(obs, info)
+            try:
+                action = act(obs, seen)
+            except Exception as exc:
+                forbidden = forbidden_read(exc)
+                if forbidden is None:
+                    raise
+                agent_failure = f"{forbidden} at step {k}"
+                break
             t1 = clock()
             cpu_ns[k] = cpu_clock() - c0
             compute_ns[k] = t1 - t0
@@ -112,13 +129,24 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
                                   settling_band_m=scenario.settling_band_m, period_s=spec.dt_s,
                                   coil_resistance_ohm=core.params.coil_resistance_ohm)
         row: Row = {"agent": task.label, "scenario": scenario.name, "seed": task.seed,
-                    "information": information_tier(agent), "steps": k,
+                    "information": tier, "steps": k,
                     "duration_s": float(arrays.time_s[-1]), **metrics}
         trace = Trace(arrays.time_s, arrays.gap_m, arrays.current_a,
                       arrays.disturbance_n) if task.keep_trace else None
         return EpisodeResult(row, diagnostics(agent), trace)
     finally:
         env.close()
+
+
+def check_observation(tier: str, env: Any) -> None:
+    """Refuse (``UserInputError``) an agent below tier ``measured`` on an env whose observation
+    holds the load (``observe_disturbance``): the observation would give it what its tier
+    forbids."""
+    layout = cast(MaglevEMSEnv, env.unwrapped).control_spec.observation
+    if tier != "measured" and "disturbance" in layout.names:
+        raise UserInputError(f"an agent of information tier {tier!r} cannot run an env that "
+                             "observes the disturbance (observe_disturbance: true); only tier "
+                             "'measured' may")
 
 
 def _die_with_parent(parent_pid: int) -> None:
@@ -162,7 +190,9 @@ def check_agent(spec: AgentSpec, scenario: Scenario) -> Agent:
     """Build the agent once on ``scenario`` (so bad input fails before any episode runs)."""
     env = scenario.make_env()
     try:
-        return spec.build(env)
+        agent = spec.build(env)
+        check_observation(information_tier(agent), env)
+        return agent
     finally:
         env.close()
 

@@ -16,7 +16,13 @@ import numpy as np
 
 from maglev_gym.benchmark.agent_spec import AgentSpec, AgentSpecError, registered_baselines
 from maglev_gym.benchmark.harness import EpisodeTask, ProgressFactory, Row, check_agent, run_episodes
-from maglev_gym.benchmark.metrics import aggregate, mean_ci95, metric_names
+from maglev_gym.benchmark.metrics import (
+    aggregate,
+    iqm_ci95,
+    mean_ci95,
+    metric_names,
+    paired_difference_ci95,
+)
 from maglev_gym.benchmark.scenarios import Scenario, load_scenario
 from maglev_gym.common import files
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
@@ -30,18 +36,30 @@ BASELINES = "baselines"
 """The entry of ``agents`` that stands for every registered baseline."""
 
 RANKING_RULE = (
-    "Ranking rule (``ScoreRule``, defaults): an episode's score is its peak gap deviation [mm]; "
-    "an episode that fails (touch-down, loss of levitation, or a non-finite action) scores "
-    "``failure_value`` = 10 mm "
-    "instead (the full clearance to the loss-of-levitation limit), whatever it reached before. "
-    "For each seed the episode scores are averaged over the suite's scenarios; an agent's score "
-    "is the mean of these per-seed scores, with a 95 % Student-t CI over the seeds. Lower ranks "
-    "first; ties go to the lower mean of ``tie_break`` (RMS gap error). Robustness (beyond the "
-    "paper): the suite's ``robustness`` scenarios (sensor noise and delay, plant mismatch, "
-    "voltage drive, track irregularity) are ranked in a separate table by the same rule, so the "
-    "main score stays the paper-comparable one; the ``rejection_curve`` scenarios (one harmonic "
-    "load frequency each) give each agent's peak gap deviation against load frequency, shown as "
-    "a curve and not ranked.")
+    "Ranking rule (``ScoreRule``, defaults): an episode's score is its peak gap deviation [mm], "
+    "taken over the whole episode (window: from the first sample, t = 0, to the end; every "
+    "ranked scenario starts at the 10 mm equilibrium with the operating current, as the "
+    "paper's do, so the peak measures the response to the load and not a start gap); an "
+    "episode that fails (touch-down, loss of levitation, a non-finite action, or a read of "
+    "``info`` its information tier does not give) scores ``failure_value`` = 10 mm instead (the "
+    "full clearance to the loss-of-levitation limit), whatever it reached before. For each seed "
+    "the episode scores are averaged over the suite's scenarios; an agent's score is the mean "
+    "of these per-seed scores, with a 95 % Student-t CI over the seeds; beside it the "
+    "interquartile mean (IQM) of the per-seed scores with a percentile-bootstrap 95 % interval "
+    "(2000 resamples, fixed RNG seed). Lower ranks first; ties of the mean go to the lower mean "
+    "of ``tie_break`` (RMS gap error, same window). Each agent is compared with the one ranked "
+    "just above it on the same seeds: the mean of the per-seed score differences with its 95 % "
+    "Student-t CI; where that interval covers zero the two are marked tied (the order between "
+    "them is not supported by the seeds). The other metrics use the whole episode too, except "
+    "the settling time (from the last load change to the end). Robustness (beyond the paper): "
+    "the suite's ``robustness`` scenarios (sensor noise and delay, plant mismatch, voltage "
+    "drive, track irregularity; also started at the equilibrium) are ranked in a separate table "
+    "by the same rule, so the main score stays the paper-comparable one. Recovery from a start "
+    "offset is reported apart and not ranked: the ``recovery`` scenarios (no load, start gap "
+    "drawn per seed) give the overshoot past 10 mm (window: the whole episode, on the far side "
+    "of the start error), the settling time into the 0.1 mm band (window: from t = 0) and the "
+    "IAE. The ``rejection_curve`` scenarios (one harmonic load frequency each) give each agent's "
+    "peak gap deviation (whole episode) against load frequency, shown as a curve and not ranked.")
 """How agents are scored and ranked (printed in ``leaderboard.md``)."""
 
 MAIN_METRICS = ("peak_gap_deviation_mm", "rms_gap_error_mm", "iae_gap_error_mm_s",
@@ -49,7 +67,7 @@ MAIN_METRICS = ("peak_gap_deviation_mm", "rms_gap_error_mm", "iae_gap_error_mm_s
                 "constraint_violation_time_s")
 """Metrics reported per agent, each averaged over the scenarios per seed, then over seeds."""
 
-_NON_SCORES = ("failure", "settled", "failed")
+_NON_SCORES = ("failure", "settled", "failed", "start_gap_error_mm")
 _PLANT = MagnetParams()
 CLEARANCE_MM = (_PLANT.gap_max_m - _PLANT.nominal_gap_m) * 1e3
 """The clearance to the loss-of-levitation limit [mm] (10 mm): the worst peak or RMS gap
@@ -121,6 +139,7 @@ class Suite:
     score: ScoreRule = field(default_factory=ScoreRule)
     description: str = ""
     robustness: list[str] = field(default_factory=list)
+    recovery: list[str] = field(default_factory=list)
     rejection_curve: RejectionCurve | None = None
 
     def __post_init__(self) -> None:
@@ -133,6 +152,7 @@ class Suite:
         if not self.agents:
             raise ValueError("field 'agents' must name at least one agent (or 'baselines')")
         check_distinct("field 'robustness'", self.robustness)
+        check_distinct("field 'recovery'", self.recovery)
 
 
 def rejection_curve(rows: Sequence[Mapping[str, Any]], frequencies_hz: Mapping[str, float],
@@ -161,24 +181,31 @@ def load_suite(path: str | Path | None = None) -> Suite:
     return from_dict(Suite, load_yaml(path), str(path))
 
 
-def _per_seed_mean(rows: Sequence[Mapping[str, Any]],
-                   value: Callable[[Mapping[str, Any]], Any]) -> list[float]:
-    """For each seed, the mean over scenarios of ``value(row)`` (NaNs ignored)."""
+def _per_seed(rows: Sequence[Mapping[str, Any]],
+              value: Callable[[Mapping[str, Any]], Any]) -> dict[int, float]:
+    """Seed -> the mean over scenarios of ``value(row)`` (NaNs ignored), seeds ascending."""
     by_seed: dict[int, list[float]] = {}
     for r in rows:
         v = value(r)
         by_seed.setdefault(int(r["seed"]), []).append(math.nan if v is None else float(v))
-    out = []
+    out = {}
     for seed in sorted(by_seed):
         x = np.asarray(by_seed[seed])
-        out.append(float(np.mean(x[~np.isnan(x)])) if np.any(~np.isnan(x)) else math.nan)
+        out[seed] = float(np.mean(x[~np.isnan(x)])) if np.any(~np.isnan(x)) else math.nan
     return out
+
+
+def _per_seed_mean(rows: Sequence[Mapping[str, Any]],
+                   value: Callable[[Mapping[str, Any]], Any]) -> list[float]:
+    """For each seed (ascending), the mean over scenarios of ``value(row)`` (NaNs ignored)."""
+    return list(_per_seed(rows, value).values())
 
 
 def summarize_agent(rows: Sequence[Mapping[str, Any]], rule: ScoreRule) -> dict[str, Any]:
     """One leaderboard entry: score, main metrics (mean and CI over seeds), failures, compute
     time, and the per-scenario aggregates."""
-    score = mean_ci95(_per_seed_mean(rows, rule.episode_score))
+    seed_scores = _per_seed(rows, rule.episode_score)
+    score = mean_ci95(seed_scores.values())
     tie = mean_ci95(_per_seed_mean(rows, lambda r: r[rule.tie_break]))
     metrics = {m: mean_ci95(_per_seed_mean(rows, operator.itemgetter(m))).as_dict()
                for m in MAIN_METRICS}
@@ -188,6 +215,9 @@ def summarize_agent(rows: Sequence[Mapping[str, Any]], rule: ScoreRule) -> dict[
         "information": rows[0]["information"],
         "privileged": rows[0]["information"] == "measured",
         "score": score.as_dict(),
+        "score_iqm": iqm_ci95(seed_scores.values()).as_dict(),
+        "seeds": list(seed_scores),
+        "seed_scores": list(seed_scores.values()),
         "tie_break": tie.as_dict(),
         "metrics": metrics,
         "episodes": len(rows),
@@ -205,8 +235,21 @@ def summarize_agent(rows: Sequence[Mapping[str, Any]], rule: ScoreRule) -> dict[
     }
 
 
+def paired_comparison(above: Mapping[str, Any], below: Mapping[str, Any]) -> dict[str, Any]:
+    """``below`` against the entry ranked just above it on the seeds both ran: the mean and
+    95 % CI of the per-seed score differences (below - above) and ``tied`` (the interval
+    covers zero; None when it is undefined: fewer than two common seeds)."""
+    a = dict(zip(above["seeds"], above["seed_scores"]))
+    b = dict(zip(below["seeds"], below["seed_scores"]))
+    diff = paired_difference_ci95(a, b)
+    tied = None if math.isnan(diff.ci95) else bool(abs(diff.mean) <= diff.ci95)
+    return {"agent": above["agent"], "rank": above["rank"], "difference": diff.as_dict(),
+            "tied": tied}
+
+
 def rank(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Sort by score, then tie-break (NaN last), and number the ranks from 1."""
+    """Sort by score, then tie-break (NaN last), number the ranks from 1, and compare each
+    entry with the one above it (``vs_above``: ``paired_comparison``; None for the first)."""
     def key(e: dict[str, Any]) -> tuple[bool, float, bool, float]:
         s, t = e["score"]["mean"], e["tie_break"]["mean"]
         return (math.isnan(s), s, math.isnan(t), t)
@@ -214,7 +257,24 @@ def rank(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
     ordered = sorted(entries, key=key)
     for i, e in enumerate(ordered, 1):
         e["rank"] = i
+        e["vs_above"] = paired_comparison(ordered[i - 2], e) if i > 1 else None
     return ordered
+
+
+RECOVERY_METRICS = ("overshoot_mm", "settling_time_s", "iae_gap_error_mm_s")
+"""What the recovery table reports per agent (mean and CI over the seeds)."""
+
+
+def summarize_recovery(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """One agent's recovery entry (not ranked): the recovery metrics over its episodes, the
+    start offsets, failures and episodes that did not settle."""
+    return {
+        "agent": rows[0]["agent"], "information": rows[0]["information"],
+        "metrics": {m: mean_ci95(r[m] for r in rows).as_dict() for m in RECOVERY_METRICS},
+        "start_error_mm": mean_ci95(abs(float(r["start_gap_error_mm"])) for r in rows).as_dict(),
+        "episodes": len(rows), "failures": int(sum(bool(r["failed"]) for r in rows)),
+        "unsettled": int(sum(r["settled"] is False for r in rows)),
+    }
 
 
 @dataclass(frozen=True)
@@ -235,6 +295,10 @@ class LeaderboardResult:
     rows: list[Row]
     robustness_entries: list[dict[str, Any]]
     robustness_rows: list[Row]
+    recovery: list[Scenario]
+    recovery_entries: list[dict[str, Any]]
+    """Per agent (in the main ranking's order), ``summarize_recovery``: not ranked."""
+    recovery_rows: list[Row]
     curve_rows: list[Row]
     curve: dict[str, Any] | None
     versions: dict[str, str]
@@ -246,11 +310,12 @@ class LeaderboardResult:
         curve_names = [s.name for s in self.curve_scenarios]
         return {"suite": {"scenarios": [s.name for s in self.scenarios],
                           "robustness": [s.name for s in self.robustness],
+                          "recovery": [s.name for s in self.recovery],
                           "rejection_curve": {"scenarios": curve_names, "seeds": self.curve_seeds},
                           "seeds": self.seeds, "agents": [s.spec for s in self.agents],
                           "score": self.suite.score, "description": self.suite.description},
-                "scenarios": {s.name: s.as_dict()
-                              for s in self.scenarios + self.robustness + self.curve_scenarios},
+                "scenarios": {s.name: s.as_dict() for s in self.scenarios + self.robustness
+                              + self.recovery + self.curve_scenarios},
                 "quick": self.quick}
 
 
@@ -296,26 +361,30 @@ def _curve_frequencies(scenarios: Sequence[Scenario]) -> dict[str, float]:
 def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = False,
                     seeds: Sequence[int] | None = None, scenarios: Sequence[str] | None = None,
                     robustness: Sequence[str] | None = None, curve: Sequence[str] | None = None,
+                    recovery: Sequence[str] | None = None,
                     steps: int | None = None, workers: int | None = None,
                     progress: ProgressFactory | None = None) -> LeaderboardResult:
     """Run ``suite`` and rank its agents (see ``RANKING_RULE``).
 
     ``agents`` adds SPECs to the suite's agents (``only``: ranks just these); ``seeds`` and the
-    scenario names ``scenarios``, ``robustness`` and ``curve`` replace the suite's; ``steps``
+    scenario names ``scenarios``, ``robustness``, ``recovery`` and ``curve`` replace the suite's;
+    ``steps``
     shortens every episode. Anything but the suite as configured makes a quick run. Every
     scenario is loaded and every agent built once before the first episode runs, so bad input
     raises a ``UserInputError`` early.
     """
     main_names = list(suite.scenarios if scenarios is None else scenarios)
     robust_names = list(suite.robustness if robustness is None else robustness)
+    recovery_names = list(suite.recovery if recovery is None else recovery)
     suite_curve = list(suite.rejection_curve.scenarios) if suite.rejection_curve else []
     curve_names = suite_curve if curve is None else list(curve)
     if not main_names:
         raise UserInputError("the leaderboard needs at least one scenario")
     for what, names in (("--scenarios", main_names), ("--robustness", robust_names),
-                        ("--curve", curve_names)):
+                        ("--recovery", recovery_names), ("--curve", curve_names)):
         check_distinct(what, names)
-    main, robust, swept = (_load(names, steps) for names in (main_names, robust_names, curve_names))
+    main, robust, recovering, swept = (_load(names, steps) for names in (
+        main_names, robust_names, recovery_names, curve_names))
     frequencies = _curve_frequencies(swept)
     run_seeds = list(suite.seeds if seeds is None else seeds)
     if not run_seeds:
@@ -331,23 +400,28 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
     groups = [[EpisodeTask(spec.label, spec, sc, seed)
                for spec in specs for sc in group for seed in group_seeds]
               for group, group_seeds in ((main, run_seeds), (robust, run_seeds),
-                                         (swept, curve_seeds))]
+                                         (recovering, run_seeds), (swept, curve_seeds))]
     tasks = [t for group in groups for t in group]
     results = [r.row for r in run_episodes(tasks, workers, progress(len(tasks)) if progress else None)]
-    n_main, n_robust = len(groups[0]), len(groups[1])
-    rows, robust_rows = results[:n_main], results[n_main:n_main + n_robust]
-    curve_rows = results[n_main + n_robust:]
+    ends = np.cumsum([len(g) for g in groups]).tolist()
+    rows, robust_rows, recovery_rows, curve_rows = (
+        results[lo:hi] for lo, hi in zip([0, *ends[:-1]], ends))
 
     def ranked(group_rows: list[Row]) -> list[dict[str, Any]]:
         return rank([summarize_agent([r for r in group_rows if r["agent"] == s.label], suite.score)
                      for s in specs])
 
     quick = (len(run_seeds) < MIN_SEEDS or bool(steps) or main_names != list(suite.scenarios)
-             or robust_names != list(suite.robustness) or curve_names != suite_curve)
+             or robust_names != list(suite.robustness) or recovery_names != list(suite.recovery)
+             or curve_names != suite_curve)
+    entries = ranked(rows)
     return LeaderboardResult(
         suite=suite, agents=specs, scenarios=main, robustness=robust, curve_scenarios=swept,
-        seeds=run_seeds, curve_seeds=curve_seeds, quick=quick, entries=ranked(rows), rows=rows,
+        seeds=run_seeds, curve_seeds=curve_seeds, quick=quick, entries=entries, rows=rows,
         robustness_entries=ranked(robust_rows) if robust else [], robustness_rows=robust_rows,
+        recovery=recovering, recovery_rows=recovery_rows,
+        recovery_entries=[summarize_recovery([r for r in recovery_rows if r["agent"] == e["agent"]])
+                          for e in entries] if recovering else [],
         curve_rows=curve_rows,
         curve=rejection_curve(curve_rows, frequencies, suite.score) if swept else None,
         versions=files.versions(), hardware=files.hardware())

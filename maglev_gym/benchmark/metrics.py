@@ -13,6 +13,9 @@ harness reports. Definitions where the paper or the issue leave room:
   of the episode. NaN when it does not apply (the load is still changing at the end, e.g. a
   harmonic load, or the episode failed) or when the gap has not settled by the end of the
   episode; ``settled`` says which (True, False, or None where it does not apply).
+* **overshoot** (recovery from a start offset): the largest excursion past 10 mm on the far
+  side of the start error, ``max(0, max(-sign(e_0) e))`` in mm; NaN for an episode that starts
+  at the reference (|e_0| < ``START_AT_REFERENCE_M``) or fails.
 * **coil energy** = R_coil * integral(i^2) dt with ``COIL_RESISTANCE_OHM`` (the paper gives no
   resistance; see that constant). The energy is proportional to R, so rankings do not depend on it.
 * **constraint violations**: the gap outside 10 +- 4 mm (``gap_constraint_violated``); the count
@@ -24,6 +27,9 @@ harness reports. Definitions where the paper or the issue leave room:
 * aggregates over seeds: mean and the half-width of the two-sided 95 % Student-t confidence
   interval of the mean, ``t_{0.975, n-1} * s / sqrt(n)`` (sample standard deviation s); NaN
   values (a metric that did not apply) are left out and the count n says how many remained.
+  Beside it the interquartile mean (IQM, the mean of the middle half; robust to a few outlying
+  seeds) with a percentile-bootstrap 95 % interval (``iqm_ci95``: 2000 resamples, fixed seed),
+  and the paired difference of two agents on the same seeds (``paired_difference_ci95``).
 """
 
 from __future__ import annotations
@@ -45,6 +51,9 @@ SETTLING_BAND_M = 1.0e-4
 
 LOAD_CHANGE_TOL_N = 1.0e-3
 """A sample-to-sample change of f_d above this counts as a load change."""
+
+START_AT_REFERENCE_M = 1.0e-9
+"""A start error below this (1 nm) counts as starting at the reference: no overshoot to measure."""
 
 COIL_RESISTANCE_OHM = MagnetParams.coil_resistance_ohm
 """Coil resistance R_coil for the I^2 R energy (not in the paper): the default
@@ -124,6 +133,15 @@ def settling_time_s(time_s: np.ndarray, error_m: np.ndarray, disturbance_n: np.n
     return float(t[first_inside] - t[start])
 
 
+def overshoot_m(error_m: np.ndarray, start_tol_m: float = START_AT_REFERENCE_M) -> float:
+    """The largest excursion past the reference on the far side of the start error [m] (0 if
+    the error never changes sign); NaN if the episode starts within ``start_tol_m`` of it."""
+    e = np.asarray(error_m, dtype=float)
+    if not e.size or abs(e[0]) < start_tol_m:
+        return math.nan
+    return float(max(0.0, np.max(-np.sign(e[0]) * e)))
+
+
 def interval_count(flags: np.ndarray) -> int:
     """Number of separate runs of True in ``flags``."""
     f = np.asarray(flags, dtype=bool)
@@ -159,10 +177,12 @@ def episode_metrics(ep: EpisodeArrays, *, reference_gap_m: float = REFERENCE_GAP
     applies = not failed and last_load_change_index(ep.disturbance_n) < len(t) - 1
     return {
         "peak_gap_deviation_mm": peak_abs(e) * 1e3,
+        "start_gap_error_mm": float(e[0]) * 1e3 if e.size else math.nan,
         "rms_gap_error_mm": rms(e) * 1e3,
         "iae_gap_error_mm_s": integral_abs(t, e) * 1e3,
         "settling_time_s": settling,
         "settled": (not math.isnan(settling)) if applies else None,
+        "overshoot_mm": math.nan if failed else overshoot_m(e) * 1e3,
         "peak_current_a": peak_abs(ep.current_a),
         "rms_current_a": rms(ep.current_a),
         "coil_energy_j": coil_energy_j(t, ep.current_a, coil_resistance_ohm),
@@ -222,6 +242,66 @@ def mean_ci95(values: Iterable[float | None], confidence: float = 0.95) -> MeanC
     from scipy import stats  # here: importing scipy.stats costs every command ~1 s of startup
 
     return MeanCI(mean, float(stats.t.ppf(0.5 + confidence / 2.0, n - 1) * s / math.sqrt(n)), n)
+
+
+IQM_RESAMPLES = 2000
+"""Bootstrap resamples of the IQM interval."""
+IQM_SEED = 0
+"""Seed of the bootstrap's RNG: the interval is deterministic."""
+
+
+@dataclass(frozen=True)
+class BootstrapCI:
+    """A statistic over seeds and its percentile-bootstrap 95 % interval [low, high]."""
+
+    value: float
+    low: float
+    high: float
+    n: int
+    resamples: int
+    seed: int
+
+    def as_dict(self) -> dict[str, float | int]:
+        """The fields as a mapping."""
+        return {"value": self.value, "low": self.low, "high": self.high, "n": self.n,
+                "resamples": self.resamples, "seed": self.seed}
+
+
+def _finite(values: Iterable[float | None]) -> np.ndarray:
+    x = np.asarray([math.nan if v is None else float(v) for v in values], dtype=float)
+    return x[~np.isnan(x)]
+
+
+def iqm(values: Iterable[float | None]) -> float:
+    """The interquartile mean: the mean of the values left after cutting ``int(n / 4)`` from
+    each end of the sorted values (``scipy.stats.trim_mean(x, 0.25)``); NaNs dropped."""
+    x = np.sort(_finite(values))
+    cut = int(0.25 * x.size)
+    return float(np.mean(x[cut:x.size - cut])) if x.size else math.nan
+
+
+def iqm_ci95(values: Iterable[float | None], resamples: int = IQM_RESAMPLES, seed: int = IQM_SEED,
+             confidence: float = 0.95) -> BootstrapCI:
+    """The IQM and its percentile-bootstrap interval: the seeds resampled with replacement
+    ``resamples`` times (``numpy.random.default_rng(seed)``), the IQM of each resample, and the
+    ``(1 -+ confidence) / 2`` percentiles of those; NaN bounds with fewer than two values."""
+    x = _finite(values)
+    n = int(x.size)
+    if n < 2:
+        return BootstrapCI(iqm(x), math.nan, math.nan, n, resamples, seed)
+    rng = np.random.default_rng(seed)
+    samples = np.sort(x[rng.integers(0, n, size=(resamples, n))], axis=1)
+    cut = int(0.25 * n)
+    stats_ = samples[:, cut:n - cut].mean(axis=1)
+    tail = 50.0 * (1.0 - confidence)
+    low, high = np.percentile(stats_, [tail, 100.0 - tail])
+    return BootstrapCI(iqm(x), float(low), float(high), n, resamples, seed)
+
+
+def paired_difference_ci95(a: Mapping[int, float], b: Mapping[int, float]) -> MeanCI:
+    """Mean and 95 % Student-t CI of ``b[s] - a[s]`` over the seeds s both have (a paired
+    comparison on the same seeds; NaN differences dropped)."""
+    return mean_ci95(b[s] - a[s] for s in sorted(set(a) & set(b)))
 
 
 def numeric_fields(row: Mapping[str, Any]) -> list[str]:

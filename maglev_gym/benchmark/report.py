@@ -63,15 +63,46 @@ def _table(head: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def fmt_interval(value: float | None, low: float | None, high: float | None,
+                 digits: int = 3) -> str:
+    """``0.123 [0.100, 0.150]`` (no brackets when the interval is undefined)."""
+    def bad(x: float | None) -> bool:
+        return x is None or (isinstance(x, float) and math.isnan(x))
+
+    if bad(value):
+        return "n/a"
+    if bad(low) or bad(high):
+        return f"{value:.{digits}f}"
+    return f"{value:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def vs_above(entry: dict[str, Any], digits: int = 3) -> str:
+    """The paired comparison with the entry ranked above: ``= #k`` (tied: the 95 % CI of the
+    per-seed differences covers zero) or ``+0.123 ± 0.045`` (worse by that much on the same
+    seeds); ``—`` for the first entry."""
+    cmp = entry.get("vs_above")
+    if not cmp:
+        return "—"
+    d = cmp["difference"]
+    diff = fmt_ci(d["mean"], d["ci95"], digits)
+    if cmp["tied"]:
+        return f"= #{cmp['rank']} (tied: {diff if diff.startswith('-') else '+' + diff})"
+    return diff if diff.startswith(("-", "n/a")) else "+" + diff
+
+
 def leaderboard_table(entries: list[dict[str, Any]]) -> str:
-    """The main table: rank, agent, information, score, main metrics, failures, compute time."""
-    head = ["rank", "agent", "privileged info", "score (mm)"] + [c[1] for c in LEADERBOARD_COLUMNS] + [
+    """The main table: rank, agent, information, score (mean and IQM), the paired comparison
+    with the rank above, main metrics, failures, compute time."""
+    head = ["rank", "agent", "privileged info", "score (mm)", "IQM [95 % bootstrap] (mm)",
+            "vs rank above (mm)"] + [c[1] for c in LEADERBOARD_COLUMNS] + [
         "failures", "compute median / p99 (µs)", "misses of 1 ms (wall / CPU)"]
     rows = []
     for e in entries:
+        iqm = e["score_iqm"]
         cells = [str(e["rank"]), f"`{e['agent']}`",
                  f"yes ({e['information']})" if e["privileged"] else f"no ({e['information']})",
-                 _fmt(e["score"], 3)]
+                 _fmt(e["score"], 3), fmt_interval(iqm["value"], iqm["low"], iqm["high"]),
+                 vs_above(e)]
         cells += [_fmt(e["metrics"][m], d, 1e-3 if m == "coil_energy_j" else 1.0)
                   for m, _, d in LEADERBOARD_COLUMNS]
         cells += [f"{e['failures']}/{e['episodes']}",
@@ -88,11 +119,25 @@ def _scenario_table(entries: list[dict[str, Any]], scenarios: list[str]) -> str:
 
 
 def _robustness_table(entries: list[dict[str, Any]], scenarios: list[str]) -> str:
-    head = ["rank", "agent", "information", "robustness score (mm)"] + scenarios + ["failures"]
+    head = ["rank", "agent", "information", "robustness score (mm)", "IQM [95 % bootstrap]",
+            "vs rank above"] + scenarios + ["failures"]
     return _table(head, [
-        [str(e["rank"]), f"`{e['agent']}`", e["information"], _fmt(e["score"], 3)]
+        [str(e["rank"]), f"`{e['agent']}`", e["information"], _fmt(e["score"], 3),
+         fmt_interval(e["score_iqm"]["value"], e["score_iqm"]["low"], e["score_iqm"]["high"]),
+         vs_above(e)]
         + [_fmt(e["per_scenario"][s]["peak_gap_deviation_mm"], 2) for s in scenarios]
         + [f"{e['failures']}/{e['episodes']}"] for e in entries])
+
+
+def recovery_table(entries: list[dict[str, Any]]) -> str:
+    """Recovery from a start offset (not ranked): overshoot, settling time, IAE, failures."""
+    head = ["agent", "information", "overshoot past 10 mm (mm)", "settling time (s)",
+            "IAE (mm s)", "unsettled", "failures"]
+    return _table(head, [
+        [f"`{e['agent']}`", e["information"], _fmt(e["metrics"]["overshoot_mm"], 3),
+         _fmt(e["metrics"]["settling_time_s"], 3), _fmt(e["metrics"]["iae_gap_error_mm_s"], 3),
+         f"{e['unsettled']}/{e['episodes']}", f"{e['failures']}/{e['episodes']}"]
+        for e in entries])
 
 
 def _curve_table(curve: dict[str, Any]) -> str:
@@ -167,8 +212,13 @@ def leaderboard_markdown(result: LeaderboardResult) -> str:
           "`act()` per step, median over episodes of the per-step median, and the worst "
           "episode's 99th percentile; misses count steps over the 1 ms period, in wall time "
           "(includes the time the OS gave other processes) and in the thread's CPU time. "
-          "Information tiers: `none` (gap and gap rate only), `estimated` (the agent estimates "
-          "the load itself, e.g. `mpc-dob`), `measured` (reads the measured load: privileged)."
+          "Information tiers, enforced by the harness (each agent sees only its tier's `info` "
+          "keys): `none` (time, the gap sensor's reading and rate, the coil current), "
+          "`estimated` (the same; the agent estimates the load itself, e.g. `mpc-dob`), "
+          "`measured` (additionally the measured load: privileged). IQM: the interquartile mean "
+          "of the per-seed scores with its percentile-bootstrap 95 % interval. \"vs rank above\": "
+          "the mean ± 95 % CI of the per-seed score differences from the agent ranked just "
+          "above, on the same seeds; `= #k` where that interval covers zero (tied with rank k)."
           "\n\n"
           + leaderboard_table(result.entries) + "\n## Ranking rule\n\n" + RANKING_RULE
           + "\n\n## Peak gap deviation per scenario (mm)\n\n"
@@ -182,6 +232,17 @@ def leaderboard_markdown(result: LeaderboardResult) -> str:
                f"{result.suite.score.failure_value:g} mm), separately from it; columns: peak gap "
                "deviation per scenario (mm).\n\n"
                + _robustness_table(result.robustness_entries, robust_names))
+    if result.recovery_entries:
+        md += ("\n## Recovery from a start offset (not ranked)\n\n"
+               f"Scenarios: {', '.join(s.name for s in result.recovery)}; seeds {result.seeds}; "
+               f"{result.recovery[0].steps} steps per episode. No load; the start gap is drawn "
+               "per seed (mean |start error| "
+               + fmt_ci(result.recovery_entries[0]["start_error_mm"]["mean"],
+                        result.recovery_entries[0]["start_error_mm"]["ci95"], 3)
+               + " mm). Overshoot: the largest excursion past 10 mm on the far side of the start "
+               "error; settling time: from t = 0 until the error stays within 0.1 mm; IAE over "
+               "the episode. Means over seeds ± 95 % CI; not part of any score.\n\n"
+               + recovery_table(result.recovery_entries))
     if result.curve is not None:
         md += ("\n## Disturbance-rejection curve\n\n"
                f"Peak gap deviation (mm) against the frequency of a harmonic load "
@@ -202,6 +263,7 @@ def leaderboard_files(result: LeaderboardResult, run: dict[str, Any]) -> dict[st
     report = {"entries": result.entries, "rows": result.rows,
               "robustness_entries": result.robustness_entries,
               "robustness_rows": result.robustness_rows,
+              "recovery_entries": result.recovery_entries, "recovery_rows": result.recovery_rows,
               "rejection_curve_rows": result.curve_rows, "score_rule": result.suite.score,
               "env": env_info(), "versions": result.versions, "hardware": result.hardware,
               "run": run}

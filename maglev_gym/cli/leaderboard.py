@@ -44,6 +44,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="override the suite's scenarios (comma-separated)")
     parser.add_argument("--robustness", type=_names, default=None, metavar="A,B",
                         help="override the suite's robustness scenarios ('' for none)")
+    parser.add_argument("--recovery", type=_names, default=None, metavar="A,B",
+                        help="override the suite's recovery scenarios ('' for none)")
     parser.add_argument("--curve", type=_names, default=None, metavar="A,B",
                         help="override the suite's rejection-curve scenarios ('' for none)")
     parser.add_argument("--update-readme", metavar="FILE", type=output_file,
@@ -58,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         result = run_leaderboard(
             load_suite(args.suite), agents=args.agents, only=args.only, seeds=args.seeds,
             scenarios=args.scenarios, robustness=args.robustness, curve=args.curve,
-            steps=args.steps, workers=args.workers, progress=bar.start)
+            recovery=args.recovery, steps=args.steps, workers=args.workers, progress=bar.start)
     files = report.leaderboard_files(result, report.run_record(result.config))
     write_outputs(args.out, files, result.config, owned=report.LEADERBOARD_FILES)
     table = report.leaderboard_table(result.entries)

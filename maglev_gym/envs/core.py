@@ -325,7 +325,6 @@ class Core:
             else self.sensor_options.smoothing(self.dt_s)
         self.sense = self._sense if self.sensor is not None else None
         self.info_keys = INFO_KEYS + (("coil_voltage_v",) if coil else ()) \
-            + (("measured_gap_m",) if self.sensor is not None else ()) \
             + (("track_offset_m",) if self.track is not None else ())
         self._extra_info = len(self.info_keys) > len(INFO_KEYS)
 
@@ -553,7 +552,7 @@ class Core:
         return self._clip_scaled(values, self._scaling)
 
     def info(self, s: State, touchdown: Any, lost: Any, saturated: Any) -> dict[str, Any]:
-        """The physical truth: ``info_keys`` in that order."""
+        """The physical truth and the sensor's reading: ``info_keys`` in that order."""
         z0, band = self._z0_band
         f, b = self._as_float, self._as_bool
         felt = s.disturbance_n if s.load_share is None else s.load_share * s.disturbance_n
@@ -568,12 +567,12 @@ class Core:
             "current_saturated": b(saturated),
             "touchdown": b(touchdown),
             "levitation_lost": b(lost),
+            "measured_gap_m": f(s.reading_m),
+            "measured_rate_m_s": f(s.observed_rate_m_s),
         }
         if self._extra_info:
             if self.actuator != "current":
                 info["coil_voltage_v"] = f(s.voltage_v)
-            if self.sensor is not None:
-                info["measured_gap_m"] = f(s.reading_m)
             if self.track is not None:
                 info["track_offset_m"] = f(s.track_offset_m)
         return info

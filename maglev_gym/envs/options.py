@@ -23,8 +23,11 @@ RESET_OPTIONS = ("gap_m", "velocity_m_s")
 """Keys ``reset(options=...)`` accepts besides the batched env's ``reset_mask``."""
 
 INFO_KEYS = ("gap_m", "velocity_m_s", "acceleration_m_s2", "current_a", "disturbance_n", "time_s",
-             "gap_constraint_violated", "current_saturated", "touchdown", "levitation_lost")
-"""The keys of ``info`` on every reset and step (arrays of shape (N,) in the batched env)."""
+             "gap_constraint_violated", "current_saturated", "touchdown", "levitation_lost",
+             "measured_gap_m", "measured_rate_m_s")
+"""The keys of ``info`` on every reset and step (arrays of shape (N,) in the batched env):
+the physical truth, and what the gap sensor gives (``measured_gap_m``, ``measured_rate_m_s``:
+the reading and the observed rate, equal to the truth without a sensor)."""
 
 Actuator = Literal["current", "voltage", "voltage_loop"]
 ACTUATORS: tuple[str, ...] = get_args(Actuator)
