@@ -96,8 +96,8 @@ def make(name_or_entry_point: str, env: Any, **overrides: Any):
         where = source + (f" with overrides {sorted(overrides)}" if overrides else "")
         settings = from_dict(settings_type, {**config.settings, **overrides}, where)
         agent = cls(control_spec_of(env), settings)
-    info = getattr(agent, "information", None)
-    if info not in INFORMATION_LEVELS:
+    info = getattr(agent, "information", None)  # None: the harness enforces tier "none"
+    if info is not None and info not in INFORMATION_LEVELS:
         raise UserInputError(f"{config.entry_point}: attribute 'information' must be one of "
                              f"{list(INFORMATION_LEVELS)}, got {info!r}")
     return agent

@@ -57,3 +57,18 @@ def test_the_leaderboard_reports_recovery_in_its_own_table():
     assert f"| `toy_agents:PID` | none | {entry['metrics']['overshoot_mm']['mean']:.3f}" in md
     files = report.leaderboard_files(result, {})
     assert files["leaderboard.json"]["recovery_entries"] == result.recovery_entries
+
+
+def test_cli_leaderboard_recovery_option(tmp_path, cli):
+    base = ["leaderboard", "--only", "--agent", "toy_agents:PID", "--scenarios", "paper-steady",
+            "--robustness", "", "--curve", "", "--seeds", "0-1", "--steps", "100",
+            "--workers", "1"]
+    r = cli(*base, "--recovery", "nonlinear-recovery", "--out", str(tmp_path / "a"))
+    assert r.returncode == 0, r.stderr
+    md = (tmp_path / "a" / "leaderboard.md").read_text()
+    assert "## Recovery from a start offset (not ranked)" in md
+    r = cli(*base, "--recovery", "", "--out", str(tmp_path / "b"))
+    assert r.returncode == 0, r.stderr
+    assert "## Recovery" not in (tmp_path / "b" / "leaderboard.md").read_text()
+    r = cli(*base, "--recovery", "no-such-scenario", "--out", str(tmp_path / "c"))
+    assert r.returncode == 2 and "unknown scenario 'no-such-scenario'" in r.stderr

@@ -217,3 +217,26 @@ def test_every_baseline_and_policy_runs_in_its_tier():
     assert {a: t for a, t in seen.items() if a in expected} == \
         {a: t for a, t in expected.items() if a in seen}
     assert {"lqr-fd", "mpc-fd", "mpc-dob", "pid"} <= set(seen)
+
+
+def test_cli_evaluate_reports_the_forbidden_read_and_the_enforced_tier(tmp_path, cli):
+    """The issue's case: declared ``none``, reads the true gap, on robust-noise-delay."""
+    js = tmp_path / "ev.json"
+    r = cli("evaluate", "--agent", "toy_agents:ReadsTrueGap", "--scenario", "robust-noise-delay",
+            "--seeds", "0-1", "--steps", "50", "--workers", "1", "--json", str(js))
+    assert r.returncode == 0, r.stderr
+    assert "(information: none)" in r.stdout
+    import json
+
+    rows = json.loads(js.read_text())["rows"]
+    assert all(row["failed"] and row["information"] == "none" for row in rows)
+    assert all(row["failure"].startswith("read info['gap_m'], which tier 'none' does not give")
+               for row in rows)
+
+
+def test_cli_an_undeclared_entry_point_runs_as_tier_none(tmp_path, cli):
+    js = tmp_path / "ev.json"
+    r = cli("evaluate", "--agent", "toy_agents:Undeclared", "--scenario", "paper-steady",
+            "--seeds", "0", "--steps", "20", "--workers", "1", "--json", str(js))
+    assert r.returncode == 0, r.stderr
+    assert "(information: none)" in r.stdout

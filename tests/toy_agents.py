@@ -68,3 +68,24 @@ class NaNAt50OnSeed1(PID):
         if self.seed == 1 and self.steps == 51:
             return np.array([np.nan], dtype=np.float32)
         return super().act(obs, info)
+
+
+class ReadsTrueGap(PID):
+    """Declares tier ``none`` but reads the true gap from ``info`` (the harness forbids it)."""
+
+    def act(self, obs, info) -> np.ndarray:
+        e = float(info["gap_m"]) - 0.01
+        return super().act(np.array([e * 1e3, obs[1]], dtype=np.float32), info)
+
+
+class Undeclared:
+    """No ``information`` attribute (the harness enforces tier ``none``); holds the current."""
+
+    def __init__(self, env) -> None:
+        pass
+
+    def reset(self, seed=None) -> None:
+        pass
+
+    def act(self, obs, info) -> np.ndarray:
+        return np.zeros(1, dtype=np.float32)
