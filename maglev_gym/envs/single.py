@@ -93,7 +93,8 @@ class MaglevEMSEnv(gym.Env):
     ``info`` on reset and on every step holds the physical truth: ``gap_m``, ``velocity_m_s``,
     ``acceleration_m_s2``, ``current_a``, ``disturbance_n``, ``time_s``, and the flags
     ``gap_constraint_violated`` (outside 10 +- 4 mm), ``current_saturated`` (command clipped),
-    ``touchdown`` and ``levitation_lost``.
+    ``touchdown`` and ``levitation_lost``; and what the gap sensor gives: ``measured_gap_m``,
+    ``measured_rate_m_s`` (the truth without a sensor; what the harness shows agents).
 
     >>> import gymnasium as gym, maglev_gym
     >>> env = gym.make("MaglevEMS-v0", plant="linear", load="harmonic")
