@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from maglev_gym.benchmark import entries
 from maglev_gym.benchmark.agent_spec import AgentSpec, AgentSpecError, registered_baselines
-from maglev_gym.benchmark.harness import EpisodeTask, ProgressFactory, Row, check_agent, run_episodes
+from maglev_gym.benchmark.harness import ProgressFactory, Row, check_agent
 from maglev_gym.benchmark.metrics import aggregate, mean_ci95, metric_names
 from maglev_gym.benchmark.scenarios import Scenario, load_scenario
 from maglev_gym.common import files
@@ -239,6 +240,10 @@ class LeaderboardResult:
     curve: dict[str, Any] | None
     versions: dict[str, str]
     hardware: dict[str, Any]
+    stored: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """The entry behind each ranked agent, by label (``maglev_gym.benchmark.entries``)."""
+    entry_status: dict[str, str] = field(default_factory=dict)
+    """Per label, whether its entry was reused, re-run (and why) or is a verified outside one."""
 
     @property
     def config(self) -> dict[str, Any]:
@@ -251,7 +256,7 @@ class LeaderboardResult:
                           "score": self.suite.score, "description": self.suite.description},
                 "scenarios": {s.name: s.as_dict()
                               for s in self.scenarios + self.robustness + self.curve_scenarios},
-                "quick": self.quick}
+                "quick": self.quick, "entries": dict(self.entry_status)}
 
 
 def agent_specs(suite: Suite, extra: Sequence[str] = (), only: bool = False) -> list[AgentSpec]:
@@ -297,7 +302,9 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
                     seeds: Sequence[int] | None = None, scenarios: Sequence[str] | None = None,
                     robustness: Sequence[str] | None = None, curve: Sequence[str] | None = None,
                     steps: int | None = None, workers: int | None = None,
-                    progress: ProgressFactory | None = None) -> LeaderboardResult:
+                    progress: ProgressFactory | None = None,
+                    entries_dir: str | Path | None = None, rerun: bool = False,
+                    suite_name: str = "leaderboard") -> LeaderboardResult:
     """Run ``suite`` and rank its agents (see ``RANKING_RULE``).
 
     ``agents`` adds SPECs to the suite's agents (``only``: ranks just these); ``seeds`` and the
@@ -305,6 +312,11 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
     shortens every episode. Anything but the suite as configured makes a quick run. Every
     scenario is loaded and every agent built once before the first episode runs, so bad input
     raises a ``UserInputError`` early.
+
+    The rows come from stored entries (``maglev_gym.benchmark.entries``): with ``entries_dir``,
+    an agent whose entry there still matches (agent, suite, scenarios, env version) is reused,
+    the others (all with ``rerun``) are run and their new entries written there; verified
+    outside entries of the same suite found there are ranked too.
     """
     main_names = list(suite.scenarios if scenarios is None else scenarios)
     robust_names = list(suite.robustness if robustness is None else robustness)
@@ -328,19 +340,28 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
     for spec in specs:
         check_agent(spec, main[0])
 
-    groups = [[EpisodeTask(spec.label, spec, sc, seed)
-               for spec in specs for sc in group for seed in group_seeds]
-              for group, group_seeds in ((main, run_seeds), (robust, run_seeds),
-                                         (swept, curve_seeds))]
-    tasks = [t for group in groups for t in group]
-    results = [r.row for r in run_episodes(tasks, workers, progress(len(tasks)) if progress else None)]
-    n_main, n_robust = len(groups[0]), len(groups[1])
-    rows, robust_rows = results[:n_main], results[n_main:n_main + n_robust]
-    curve_rows = results[n_main + n_robust:]
+    parts = {"main": main, "robustness": robust, "rejection_curve": swept}
+    block, hashes = entries.suite_block(suite_name, parts, run_seeds, curve_seeds)
+    stored = entries.stored_entries(entries_dir) if entries_dir is not None else {}
+    got = entries.collect_entries(specs, parts, block, hashes, stored, rerun=rerun,
+                                  workers=workers, progress=progress)
+    if entries_dir is not None:
+        for label in got.fresh:
+            entries.write_entry(entries_dir, got.entries[label])
+    for label, entry in stored.items():  # verified outside entries of this very suite
+        if label in got.entries or not entries.is_verified(entry):
+            continue
+        reason = entries.stale_reason(entry, entry["agent"]["hash"], block, hashes)
+        if reason is None:
+            got.entries[label] = entry
+        got.status[label] = ("verified outside entry" if reason is None
+                             else f"verified outside entry, not included ({reason})")
+    used = list(got.entries.values())
+    rows, robust_rows, curve_rows = ([r for e in used for r in e["rows"][p]] for p in entries.PARTS)
 
     def ranked(group_rows: list[Row]) -> list[dict[str, Any]]:
-        return rank([summarize_agent([r for r in group_rows if r["agent"] == s.label], suite.score)
-                     for s in specs])
+        return rank([summarize_agent([r for r in group_rows if r["agent"] == label], suite.score)
+                     for label in got.entries])
 
     quick = (len(run_seeds) < MIN_SEEDS or bool(steps) or main_names != list(suite.scenarios)
              or robust_names != list(suite.robustness) or curve_names != suite_curve)
@@ -350,4 +371,5 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
         robustness_entries=ranked(robust_rows) if robust else [], robustness_rows=robust_rows,
         curve_rows=curve_rows,
         curve=rejection_curve(curve_rows, frequencies, suite.score) if swept else None,
-        versions=files.versions(), hardware=files.hardware())
+        versions=files.versions(), hardware=files.hardware(), stored=got.entries,
+        entry_status=got.status)

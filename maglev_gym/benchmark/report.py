@@ -9,6 +9,7 @@ import sys
 from typing import Any
 
 import maglev_gym
+from maglev_gym.benchmark import webpage
 from maglev_gym.benchmark.leaderboard import RANKING_RULE, LeaderboardResult
 from maglev_gym.benchmark.paper import (
     CONTROLLERS,
@@ -192,8 +193,20 @@ def leaderboard_markdown(result: LeaderboardResult) -> str:
 
 
 LEADERBOARD_FILES = ("leaderboard.md", "leaderboard.json", "rejection_curve.json",
-                     "rejection_curve.png")
-"""Every file ``leaderboard_files`` can return (the curve's only with a rejection curve)."""
+                     "rejection_curve.png", "index.html", "screenshot.png")
+"""Every file ``leaderboard_files`` can return (the curve's only with a rejection curve), and
+the page's screenshot (``maglev-bench leaderboard --screenshot``)."""
+
+
+def entries_markdown(result: LeaderboardResult) -> str:
+    """The section of ``leaderboard.md`` that says where each agent's rows came from."""
+    lines = ["", "## Stored entries", "",
+             "Each agent's rows come from its stored entry (`entries/<agent>.json`, "
+             "schema version 1): reused when its agent, suite, scenarios and env version are "
+             "unchanged, else re-run; verified outside entries were checked by "
+             "`maglev-bench verify`. The page: [index.html](index.html).", ""]
+    lines += [f"- `{label}`: {status}" for label, status in result.entry_status.items()]
+    return "\n".join(lines) + "\n"
 
 
 def leaderboard_files(result: LeaderboardResult, run: dict[str, Any]) -> dict[str, Any]:
@@ -204,9 +217,9 @@ def leaderboard_files(result: LeaderboardResult, run: dict[str, Any]) -> dict[st
               "robustness_rows": result.robustness_rows,
               "rejection_curve_rows": result.curve_rows, "score_rule": result.suite.score,
               "env": env_info(), "versions": result.versions, "hardware": result.hardware,
-              "run": run}
-    files: dict[str, Any] = {"leaderboard.md": leaderboard_markdown(result),
-                             "leaderboard.json": report}
+              "entry_status": result.entry_status, "run": run}
+    files: dict[str, Any] = {"leaderboard.md": leaderboard_markdown(result) + entries_markdown(result),
+                             "leaderboard.json": report, "index.html": webpage.page_html(result)}
     if result.curve is not None:
         files["rejection_curve.json"] = {**result.curve, "seeds": result.curve_seeds,
                                          "env": env_info()}

@@ -1,14 +1,19 @@
 """``maglev-bench leaderboard``: every registered baseline (and any agents given) on the suite
-of ``configs/leaderboard.yaml``; writes ``leaderboard.md``, ``leaderboard.json`` and ``run.json``,
-and with the suite's robustness part ``rejection_curve.png`` and ``rejection_curve.json``.
+of ``configs/leaderboard.yaml``; writes ``leaderboard.md``, ``leaderboard.json``, the web page
+``index.html`` (with ``--screenshot`` also ``screenshot.png``) and ``run.json``, and with the
+suite's robustness part ``rejection_curve.png`` and ``rejection_curve.json``. Each agent's
+results are kept as a stored entry in ``<out>/entries/``, reused while it matches the suite and
+re-run when its agent, suite, scenarios or env version changed (``--rerun``: all).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
-from maglev_gym.benchmark import report
+from maglev_gym.benchmark import report, webpage
+from maglev_gym.benchmark.entries import ENTRIES_DIR
 from maglev_gym.benchmark.leaderboard import MIN_SEEDS, load_suite, run_leaderboard
 from maglev_gym.cli._common import (
     ProgressBar,
@@ -46,6 +51,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="override the suite's robustness scenarios ('' for none)")
     parser.add_argument("--curve", type=_names, default=None, metavar="A,B",
                         help="override the suite's rejection-curve scenarios ('' for none)")
+    parser.add_argument("--rerun", action="store_true",
+                        help=f"re-run every agent, even where its stored entry (<out>/{ENTRIES_DIR}/) "
+                             "still matches")
+    parser.add_argument("--screenshot", action="store_true",
+                        help="also write screenshot.png of index.html (needs Chromium)")
     parser.add_argument("--update-readme", metavar="FILE", type=output_file,
                         help=f"rewrite the '{README_MARK}' marked section of FILE with the table")
 
@@ -58,13 +68,19 @@ def run(args: argparse.Namespace) -> int:
         result = run_leaderboard(
             load_suite(args.suite), agents=args.agents, only=args.only, seeds=args.seeds,
             scenarios=args.scenarios, robustness=args.robustness, curve=args.curve,
-            steps=args.steps, workers=args.workers, progress=bar.start)
+            steps=args.steps, workers=args.workers, progress=bar.start,
+            entries_dir=Path(args.out) / ENTRIES_DIR, rerun=args.rerun,
+            suite_name=Path(args.suite).stem if args.suite else "leaderboard")
     files = report.leaderboard_files(result, report.run_record(result.config))
+    if args.screenshot:
+        files["screenshot.png"] = webpage.screenshot(files["index.html"])
     write_outputs(args.out, files, result.config, owned=report.LEADERBOARD_FILES)
     table = report.leaderboard_table(result.entries)
     if args.update_readme:
         update_marked_section(args.update_readme, README_MARK, table)
     print(table)
+    for label, status in result.entry_status.items():
+        print(f"entry {label}: {status}")
     print(f"wrote {args.out}/" + ", ".join([*files, "run.json"]))
     sys.stdout.flush()
     return 0
