@@ -96,7 +96,8 @@ def suite_block(name: str, parts: Mapping[str, Sequence[Scenario]], seeds: Seque
     block = {"name": name, "hash": _suite_hash(names, hashes, seeds, curve_seeds),
              "scenarios": names["main"], "robustness": names["robustness"],
              "rejection_curve": names["rejection_curve"], "seeds": [int(s) for s in seeds],
-             "curve_seeds": [int(s) for s in curve_seeds]}
+             "curve_seeds": [int(s) for s in curve_seeds],
+             "steps": {s.name: s.steps for p in PARTS for s in parts[p]}}
     return block, hashes
 
 
@@ -287,9 +288,10 @@ def check_entry(entry: Any, source: str) -> dict[str, Any]:
     suite, hashes = entry["suite"], entry["scenario_hashes"]
     names = part_names(suite)
     wanted = sorted({n for p in PARTS for n in names[p]})
-    if sorted(hashes) != wanted:
-        raise EntryError(f"{source}: field 'scenario_hashes' must name the suite's scenarios "
-                         f"{wanted}, got {sorted(hashes)}")
+    for what, mapping in (("scenario_hashes", hashes), ("suite.steps", suite["steps"])):
+        if sorted(mapping) != wanted:
+            raise EntryError(f"{source}: field '{what}' must name the suite's scenarios "
+                             f"{wanted}, got {sorted(mapping)}")
     if _suite_hash(names, hashes, suite["seeds"], suite["curve_seeds"]) != suite["hash"]:
         raise EntryError(f"{source}: field 'suite.hash' does not match the suite's scenarios, "
                          "hashes and seeds")

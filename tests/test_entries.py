@@ -1,0 +1,144 @@
+"""Stored leaderboard entries: the schema, the hashes, and the leaderboard built from entries
+(reused while nothing changed, re-run when the agent, suite, scenarios or env version did)."""
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from maglev_gym.benchmark import entries
+from maglev_gym.benchmark.agent_spec import AgentSpec
+from maglev_gym.benchmark.scenarios import load_scenario
+from maglev_gym.common.paths import policy_dir
+
+QUICK = ("--only", "--agent", "toy_agents:PID", "--seeds", "0-1", "--steps", "60", "--workers", "1",
+         "--scenarios", "paper-steady,nonlinear-step", "--robustness", "", "--curve", "")
+
+
+def run_board(cli, out, *extra):
+    r = cli("leaderboard", "--out", str(out), *QUICK, *extra)
+    assert r.returncode == 0, r.stderr
+    return r
+
+
+def test_the_schema_file_is_a_valid_json_schema_and_ships_in_the_package():
+    import jsonschema
+
+    schema = json.loads(entries.SCHEMA_FILE.read_text())
+    jsonschema.Draft202012Validator.check_schema(schema)
+    assert schema["properties"]["schema_version"] == {"const": entries.SCHEMA_VERSION,
+                                                      "description": "The version of this schema."}
+    pyproject = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
+    assert "schema/*.json" in pyproject
+
+
+def test_scenario_hash_follows_the_options_not_the_description():
+    a = load_scenario("nonlinear-step")
+    b = load_scenario("nonlinear-step").with_steps(a.steps)
+    assert entries.scenario_hash(a) == entries.scenario_hash(b)
+    import dataclasses
+    assert entries.scenario_hash(dataclasses.replace(a, description="other words")) == \
+        entries.scenario_hash(a)
+    assert entries.scenario_hash(a.with_steps(a.steps + 1)) != entries.scenario_hash(a)
+    assert entries.scenario_hash(load_scenario("paper-steady")) != entries.scenario_hash(a)
+
+
+def test_agent_hash_follows_the_policy_files_and_the_overrides(tmp_path):
+    pytest.importorskip("agents")
+    folder = tmp_path / "ppo"
+    shutil.copytree(policy_dir() / "ppo", folder)
+    h = entries.agent_hash(AgentSpec(str(folder)))
+    assert h == entries.agent_hash(AgentSpec(str(policy_dir() / "ppo")))  # the bytes, not the path
+    (folder / "run.json").write_text("{}")  # not read by the agent: same hash
+    assert entries.agent_hash(AgentSpec(str(folder))) == h
+    norm = folder / "obs_normalization.json"
+    norm.write_text(norm.read_text().replace("1", "2", 1))
+    assert entries.agent_hash(AgentSpec(str(folder))) != h
+    assert entries.agent_hash(AgentSpec("pid")) != entries.agent_hash(AgentSpec("pid", {"kp_a_m": 1.0}))
+    assert entries.agent_hash(AgentSpec("pid")) != entries.agent_hash(AgentSpec("mpc"))
+
+
+def test_leaderboard_stores_valid_entries_and_reuses_them(tmp_path, cli):
+    out = tmp_path / "board"
+    r = run_board(cli, out)
+    assert "entry toy_agents:PID: re-run (missing)" in r.stdout
+    path = out / "entries" / "toy_agents_PID.json"
+    entry = entries.load_entry(path)  # validates
+    board = json.loads((out / "leaderboard.json").read_text())
+    assert entry["rows"]["main"] == board["rows"] and len(board["rows"]) == 4
+    assert entry["label"] == "toy_agents:PID" and entry["agent"]["kind"] == "entry_point"
+    assert entry["information"] == "none" and entry["env_version"] == entries.env_version()
+    assert entry["suite"]["seeds"] == [0, 1] and entry["suite"]["steps"]["paper-steady"] == 60
+    assert set(entry["traces"]) == {"paper-steady"}  # the paper scenarios of the suite only
+    trace = entry["traces"]["paper-steady"]
+    assert trace["seed"] == 0 and len(trace["gap_mm"]) == len(trace["time_s"]) == 4  # 0..60 ms / 20
+    assert trace["gap_mm"][0] == pytest.approx(10.0)
+    assert not list((out / "entries").glob(".*"))  # atomic writes leave no temporary files
+
+    before = path.read_bytes()
+    r = run_board(cli, out)
+    assert "reused (created" in r.stdout and path.read_bytes() == before
+    assert "`toy_agents:PID`: reused" in (out / "leaderboard.md").read_text()
+    assert json.loads((out / "leaderboard.json").read_text())["entries"] == board["entries"]
+
+    assert "re-run (--rerun)" in run_board(cli, out, "--rerun").stdout
+    longer = (*QUICK[:-6], "--steps", "70", *QUICK[-6:])
+    r = cli("leaderboard", "--out", str(out), *longer)
+    assert "re-run (scenarios changed)" in r.stdout, r.stdout
+    r = cli("leaderboard", "--out", str(out), *longer, "--seeds", "0-2")
+    assert "re-run (suite changed)" in r.stdout, r.stdout
+
+
+def test_a_changed_agent_or_env_version_is_re_run(tmp_path, cli, monkeypatch):
+    out = tmp_path / "board"
+    run_board(cli, out)
+    path = out / "entries" / "toy_agents_PID.json"
+    entry = json.loads(path.read_text())
+    entry["agent"]["hash"] = "sha256:" + "0" * 64
+    path.write_text(json.dumps(entry))
+    assert "re-run (agent changed)" in run_board(cli, out).stdout
+    monkeypatch.setattr(entries, "ENV_VERSION", entries.ENV_VERSION + 1)
+    assert "re-run (env version changed" in run_board(cli, out).stdout
+    assert entries.load_entry(path)["env_version"]["env"] == entries.ENV_VERSION
+
+
+def test_a_malformed_stored_entry_is_re_run_not_trusted(tmp_path, cli):
+    out = tmp_path / "board"
+    run_board(cli, out)
+    path = out / "entries" / "toy_agents_PID.json"
+    path.write_text("{not json")
+    assert "re-run (missing)" in run_board(cli, out).stdout
+    entries.load_entry(path)
+
+
+@pytest.fixture(scope="module")
+def genuine(tmp_path_factory):
+    from maglev_gym.cli.main import main
+
+    out = tmp_path_factory.mktemp("board")
+    assert main(["leaderboard", "--out", str(out), *QUICK]) == 0
+    return json.loads((out / "entries" / "toy_agents_PID.json").read_text())
+
+
+@pytest.mark.parametrize("doctor, field", [
+    (lambda e: e.pop("commit"), "commit"),
+    (lambda e: e.update(schema_version=2), "schema_version"),
+    (lambda e: e["agent"].update(hash="md5:1"), "agent.hash"),
+    (lambda e: e["rows"]["main"][1].pop("seed"), "rows.main[1]"),
+    (lambda e: e["rows"]["main"][0].update(failed="no"), "rows.main[0].failed"),
+    (lambda e: e["rows"]["main"].pop(), "rows.main"),
+    (lambda e: e["rows"]["main"][0].pop("rms_gap_error_mm"), "rows.main[0]"),
+    (lambda e: e["rows"]["main"][0].update(agent="other"), "rows.main[0].agent"),
+    (lambda e: e["suite"].update(seeds=[0, 3]), "suite"),
+    (lambda e: e["scenario_hashes"].pop("paper-steady"), "scenario_hashes"),
+    (lambda e: e.update(extra=1), "(top level)"),
+])
+def test_malformed_entries_are_refused_naming_the_field(genuine, doctor, field):
+    entry = json.loads(json.dumps(genuine))
+    entries.check_entry(entry, "x.json")
+    doctor(entry)
+    with pytest.raises(entries.EntryError) as err:
+        entries.check_entry(entry, "x.json")
+    message = str(err.value)
+    assert "\n" not in message and message.startswith("x.json: ") and field in message, message
