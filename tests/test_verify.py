@@ -1,0 +1,186 @@
+"""``maglev-bench verify``: a genuine entry made by the project is accepted (and ranked by the
+leaderboard as verified); a doctored, malformed, other-version or other-agent entry is refused,
+and an entry-point agent runs only with the user's permission."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from maglev_gym.benchmark import entries, verification
+from maglev_gym.cli.main import main
+
+TESTS = Path(__file__).resolve().parent
+SUITE = """\
+description: a tiny suite for the verify tests
+scenarios: [paper-steady, nonlinear-step]
+seeds: [0, 1, 2, 3, 4]
+agents: [pid]
+robustness: [robust-noise-delay]
+rejection_curve:
+  scenarios: [sweep-harmonic-1hz]
+  seeds: [0]
+"""
+STEPS = ("--steps", "80")
+
+
+def bench(*args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]),
+           "MPLBACKEND": "Agg"}
+    env.pop("MAGLEV_BENCH_TRACEBACK", None)
+    return subprocess.run([sys.executable, "-m", "maglev_gym.cli.main", *args], capture_output=True,
+                          text=True, env=env, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory):
+    """A submitter's run: the tiny suite's pid and an entry point, entries in ``board/entries``."""
+    pytest.importorskip("agents")
+    root = tmp_path_factory.mktemp("submit")
+    suite = root / "tiny.yaml"
+    suite.write_text(SUITE)
+    out = root / "board"
+    assert main(["leaderboard", "--suite", str(suite), "--out", str(out), "--agent", "toy_agents:PID",
+                 *STEPS, "--workers", "1"]) == 0
+    return {"suite": suite, "pid": out / "entries" / "pid.json",
+            "toy": out / "entries" / "toy_agents_PID.json"}
+
+
+def doctored(tmp_path, source, change):
+    entry = json.loads(Path(source).read_text())
+    change(entry)
+    path = tmp_path / "entry.json"
+    path.write_text(json.dumps(entry))
+    return path
+
+
+def test_verify_accepts_a_genuine_entry_and_the_leaderboard_ranks_it_as_verified(made, tmp_path):
+    store = tmp_path / "maintainer"
+    report = tmp_path / "verify.json"
+    r = bench("verify", str(made["pid"]), "--accept", "--out", str(store), "--workers", "2",
+              "--json", str(report))
+    assert r.returncode == 0, r.stderr
+    assert "accepted 'pid' (4 episodes match)" in r.stdout and "| main | paper-steady |" in r.stdout
+    stored = entries.load_entry(store / "entries" / "pid.json")
+    assert entries.is_verified(stored) and stored["verification"]["tolerance"]["rel"] == 1e-6
+    assert {(e["part"], e["scenario"]) for e in stored["verification"]["episodes"]} == {
+        ("main", "paper-steady"), ("main", "nonlinear-step"), ("robustness", "robust-noise-delay"),
+        ("rejection_curve", "sweep-harmonic-1hz")}
+    genuine = json.loads(made["pid"].read_text())
+    assert {k: v for k, v in stored.items() if k != "verification"} == \
+        {k: v for k, v in genuine.items() if k != "verification"}
+    assert all(e["max_rel_diff"] <= 1e-6 for e in json.loads(report.read_text())["episodes"])
+
+    # the maintainer's leaderboard of the same suite ranks the verified entry beside its own agent
+    r = bench("leaderboard", "--suite", str(made["suite"]), "--out", str(store), "--only",
+              "--agent", "lqr", *STEPS, "--workers", "1")
+    assert r.returncode == 0, r.stderr
+    board = json.loads((store / "leaderboard.json").read_text())
+    assert sorted(e["agent"] for e in board["entries"]) == ["lqr", "pid"]
+    assert board["entry_status"]["pid"] == "verified outside entry"
+    assert "`pid`: verified outside entry" in (store / "leaderboard.md").read_text()
+    page = (store / "index.html").read_text()
+    data = json.loads(page.split('type="application/json">')[1].split("</script>")[0])
+    assert {p["agent"]: p["verified"] for p in data["provenance"]} == {"lqr": False, "pid": True}
+
+    # another suite (more steps): the verified entry is kept but not ranked
+    r = bench("leaderboard", "--suite", str(made["suite"]), "--out", str(store), "--only",
+              "--agent", "lqr", "--steps", "90", "--workers", "1")
+    assert r.returncode == 0, r.stderr
+    assert "entry pid: verified outside entry, not included (scenarios changed)" in r.stdout
+    assert [e["agent"] for e in json.loads((store / "leaderboard.json").read_text())["entries"]] == ["lqr"]
+
+
+def test_verify_refuses_a_doctored_entry(made, tmp_path):
+    entry = json.loads(made["pid"].read_text())
+    part, name, seed = verification.sample_episodes(entry)[1]  # the nonlinear-step episode re-run
+
+    def change(e):
+        row = next(r for r in e["rows"][part] if r["scenario"] == name and r["seed"] == seed)
+        row["peak_gap_deviation_mm"] *= 0.99
+
+    r = bench("verify", str(doctored(tmp_path, made["pid"], change)), "--accept", "--out",
+              str(tmp_path / "store"), "--workers", "1")
+    assert r.returncode == 2, r.stdout
+    assert "refused: 1 of 4 re-run episodes differ" in r.stderr and "peak_gap_deviation_mm" in r.stderr
+    assert r.stderr.count("\n") == 1 and "| DIFFERS" not in r.stderr
+    assert not (tmp_path / "store").exists()
+
+
+def test_verify_refuses_a_doctored_trace(made, tmp_path, cli):
+    def change(e):
+        e["traces"]["paper-steady"]["gap_mm"][2] += 0.01
+
+    r = cli("verify", str(doctored(tmp_path, made["pid"], change)), "--workers", "1")
+    assert r.returncode == 2 and "trace gap_mm[2]" in r.stderr, r.stderr
+
+
+def test_within_the_tolerance_is_a_match_and_compute_time_is_not_compared():
+    row = {"peak_gap_deviation_mm": 1.0, "constraint_violation_time_s": 0.0, "failed": False,
+           "failure": "", "compute_median_us": 5.0, "deadline_misses": 0}
+    same = {**row, "peak_gap_deviation_mm": 1.0 + 5e-7, "constraint_violation_time_s": 5e-10,
+            "compute_median_us": 900.0, "deadline_misses": 12}
+    assert verification.compare_rows(row, same)[0] == []
+    assert verification.compare_rows(row, {**same, "peak_gap_deviation_mm": 1.0 + 2e-6})[0]
+    assert verification.compare_rows(row, {**same, "constraint_violation_time_s": 2e-9})[0]
+    assert verification.compare_rows(row, {**same, "failed": True})[0] == \
+        ["failed: False stored vs True re-run"]
+    assert verification.compare_rows(row, {**same, "failed": 0})[0]  # not the same type
+    assert verification.compare_rows({**row, "x": None}, {**same, "x": float("nan")})[0] == []
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda e: e.pop("created"), "field '(top level)': 'created' is a required property"),
+    (lambda e: e.update(schema_version=0), "field 'schema_version' must be 1, got 0"),
+    (lambda e: e["env_version"].update(env=entries.ENV_VERSION + 1), "made with env version"),
+    (lambda e: e["agent"].update(hash="sha256:" + "1" * 64), "its hash differs"),
+    (lambda e: e["agent"].update(spec="mpc"), "its hash differs"),
+    (lambda e: e["agent"].update(spec="/nonexistent/agent.yaml"), "imports and runs code"),
+])
+def test_verify_refuses_a_malformed_or_foreign_entry(made, tmp_path, cli, change, message):
+    r = cli("verify", str(doctored(tmp_path, made["pid"], change)), "--workers", "1")
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert r.stderr.startswith("maglev-bench verify: error: ") and r.stderr.count("\n") == 1
+
+
+def test_verify_refuses_a_file_that_is_not_json(tmp_path, cli):
+    (tmp_path / "x.json").write_text("{")
+    r = cli("verify", str(tmp_path / "x.json"))
+    assert r.returncode == 2 and "not valid JSON" in r.stderr
+
+
+def test_an_entry_point_agent_runs_only_with_permission(made, tmp_path, cli):
+    r = cli("verify", str(made["toy"]), "--workers", "1")
+    assert r.returncode == 2, r.stdout
+    assert "entry point 'toy_agents:PID', which imports and runs code" in r.stderr
+    assert "--agent toy_agents:PID" in r.stderr
+    r = cli("verify", str(made["toy"]), "--agent", "toy_agents:Measured", "--workers", "1")
+    assert r.returncode == 2 and "is not the entry's agent" in r.stderr
+    for permission in (("--agent", "toy_agents:PID"), ("--allow-code",)):
+        r = cli("verify", str(made["toy"]), *permission, "--workers", "1")
+        assert r.returncode == 0 and "accepted 'toy_agents:PID'" in r.stdout, r.stderr
+
+
+def test_the_sample_covers_every_scenario_and_follows_the_seed(made):
+    entry = json.loads(made["pid"].read_text())
+    one = verification.sample_episodes(entry, 1, 0)
+    assert [(p, n) for p, n, _ in one] == [("main", "paper-steady"), ("main", "nonlinear-step"),
+                                           ("robustness", "robust-noise-delay"),
+                                           ("rejection_curve", "sweep-harmonic-1hz")]
+    assert one[0][2] == entry["traces"]["paper-steady"]["seed"]  # the traced episode, always
+    three = verification.sample_episodes(entry, 3, 7)
+    assert len(three) == 3 + 3 + 3 + 1 and three == verification.sample_episodes(entry, 3, 7)
+    draws = {tuple(verification.sample_episodes(entry, 2, s)) for s in range(8)}
+    assert len(draws) > 1
+
+
+def test_accept_refuses_to_overwrite_another_agents_entry(made, tmp_path, cli):
+    store = tmp_path / "store"
+    other = json.loads(made["pid"].read_text())
+    other["agent"]["hash"] = "sha256:" + "2" * 64
+    entries.write_entry(store / "entries", other)
+    r = cli("verify", str(made["pid"]), "--accept", "--out", str(store), "--workers", "1")
+    assert r.returncode == 2 and "an entry of another agent is stored as 'pid'" in r.stderr
