@@ -20,8 +20,8 @@ def test_leaderboard_rerun_without_the_curve_removes_the_old_curve(tmp_path, cli
             "--steps", "50", "--workers", "1", "--scenarios", "paper-steady", "--robustness", "",
             "--curve", "")
     assert r.returncode == 0, r.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["leaderboard.json", "leaderboard.md",
-                                                     "notes.txt", "run.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["entries", "index.html", "leaderboard.json",
+                                                     "leaderboard.md", "notes.txt", "run.json"]
     assert (out / "notes.txt").read_text() == "old"  # not the command's: kept
     assert [p.name for p in tmp_path.iterdir()] == ["board"]  # no staging folder left
 

@@ -156,11 +156,11 @@ def _scale(lo: float, hi: float, a: float, b: float, log: bool = False):
 
 def _svg_frame(width: int, height: int, title: str, body: list[str], legend: list[tuple[str, str]],
                xlabel: str, ylabel: str) -> str:
-    rows = [f'<text x="{width - 170}" y="{30 + 16 * i}" font-size="11" fill="{c}">&#9632; '
+    rows = [f'<text x="{width - 200}" y="{30 + 16 * i}" font-size="11" fill="{c}">&#9632; '
             f'{html.escape(n)}</text>' for i, (n, c) in enumerate(legend)]
     return (f'<svg xmlns="http://www.w3.org/2000/svg" class="chart" viewBox="0 0 {width} {height}" '
             f'role="img" aria-label="{html.escape(title)}"><title>{html.escape(title)}</title>'
-            f'<text x="{(width - 180) / 2:.0f}" y="{height - 6}" font-size="12" '
+            f'<text x="{(width - 210) / 2 + 30:.0f}" y="{height - 6}" font-size="12" '
             f'text-anchor="middle">{html.escape(xlabel)}</text>'
             f'<text x="14" y="{height / 2:.0f}" font-size="12" text-anchor="middle" '
             f'transform="rotate(-90 14 {height / 2:.0f})">{html.escape(ylabel)}</text>'
@@ -179,7 +179,7 @@ def _ticks(lo: float, hi: float, log: bool) -> list[float]:
 
 
 def _chart(series: Sequence[tuple[str, Sequence[float], Sequence[float | None]]], *, title: str,
-           xlabel: str, ylabel: str, log: bool, width: int = 760, height: int = 320) -> str:
+           xlabel: str, ylabel: str, log: bool, width: int = 680, height: int = 280) -> str:
     """A line chart of ``(name, x, y)`` series (None values skipped) as an SVG string."""
     pts = [(x, y) for _, xs, ys in series for x, y in zip(xs, ys)
            if y is not None and math.isfinite(y) and (not log or (x > 0 and y > 0))]
@@ -190,7 +190,7 @@ def _chart(series: Sequence[tuple[str, Sequence[float], Sequence[float | None]]]
     if not log:
         pad = 0.05 * ((y1 - y0) or 1.0)
         y0, y1 = y0 - pad, y1 + pad
-    left, right, top, bottom = 60, width - 185, 14, height - 40
+    left, right, top, bottom = 60, width - 210, 14, height - 40
     fx, fy = _scale(x0, x1, left, right, log), _scale(y0, y1, bottom, top, log)
     body = [f'<rect x="{left}" y="{top}" width="{right - left}" height="{bottom - top}" '
             'fill="none" stroke="#999"/>']
@@ -235,17 +235,20 @@ def trace_svgs(result: LeaderboardResult) -> dict[str, str]:
 
 
 CSS = """
-body{font:14px/1.45 system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:24px;color:#222;max-width:1400px}
+body{font:14px/1.45 system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:24px;color:#222;
+max-width:1400px}
 h1{font-size:22px;margin:0 0 4px}h2{font-size:17px;margin:28px 0 8px;border-bottom:1px solid #ddd}
 .note{color:#555;max-width:1100px}.quick{background:#fff3cd;padding:6px 10px;border-radius:4px}
 .wrap{overflow-x:auto}table{border-collapse:collapse;font-size:12.5px;white-space:nowrap}
 th,td{border-bottom:1px solid #e5e5e5;padding:4px 8px;text-align:right}
 th{cursor:pointer;background:#f6f6f6;position:sticky;top:0;user-select:none}
 th[aria-sort=ascending]::after{content:" \\25B2"}th[aria-sort=descending]::after{content:" \\25BC"}
-td.text,th.text{text-align:left}.badge{display:inline-block;padding:0 6px;border-radius:9px;font-size:11px;color:#fff}
+td.text,th.text{text-align:left}
+.badge{display:inline-block;padding:0 6px;border-radius:9px;font-size:11px;color:#fff}
 .tier-none{background:#2e7d32}.tier-estimated{background:#1565c0}.tier-measured{background:#c62828}
 .tier-unknown{background:#757575}.verified{background:#6a1b9a;margin-left:4px}
-svg.bar{vertical-align:middle;margin-left:6px}svg.chart{max-width:900px;width:100%;height:auto}
+svg.bar{vertical-align:middle;margin-left:6px}svg.chart{width:680px;max-width:100%;height:auto}
+.charts{display:flex;flex-wrap:wrap;gap:8px 24px}.charts h3{font-size:14px;margin:4px 0}
 code{font-size:12px}.prov td{text-align:left}
 """
 
@@ -362,8 +365,10 @@ def page_html(result: LeaderboardResult) -> str:
         parts.append("<h2>Disturbance-rejection curve</h2>" + curve_svg(result.curve))
     traces = trace_svgs(result)
     if traces:
-        parts.append("<h2>Gap traces on the paper scenarios</h2>"
-                     + "".join(f"<h3>{esc(n)}</h3>{svg}" for n, svg in traces.items()))
+        parts.append("<h2>Gap traces on the paper scenarios</h2><p class=\"note\">Seed "
+                     f"{result.seeds[0]}, every {stored.TRACE_EVERY_S * 1e3:g} ms.</p><div class=\"charts\">"
+                     + "".join(f"<div><h3>{esc(n)}</h3>{svg}</div>" for n, svg in traces.items())
+                     + "</div>")
     run = data["run"]
     pkgs = ", ".join(f"{k} {v}" for k, v in run["versions"].items() if v != "not installed")
     parts += ["<h2>Provenance</h2>",
