@@ -184,3 +184,20 @@ def test_accept_refuses_to_overwrite_another_agents_entry(made, tmp_path, cli):
     entries.write_entry(store / "entries", other)
     r = cli("verify", str(made["pid"]), "--accept", "--out", str(store), "--workers", "1")
     assert r.returncode == 2 and "an entry of another agent is stored as 'pid'" in r.stderr
+
+
+def test_verify_help_names_its_options_and_default_store(tmp_path, cli, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = cli("verify", "--help")
+    text = " ".join(r.stdout.split())
+    assert r.returncode == 0 and "(default: ./results/leaderboard" in text
+    for option in ("--agent", "--allow-code", "--sample", "--seed", "--accept", "--json"):
+        assert option in text
+
+
+def test_an_entry_names_scenarios_never_files(tmp_path):
+    yaml_file = tmp_path / "mine.yaml"
+    yaml_file.write_text("plant: linear\n")
+    with pytest.raises(verification.VerificationError, match="unknown scenario"):
+        verification.entry_scenarios({"suite": {"steps": {str(yaml_file): 10}},
+                                      "scenario_hashes": {str(yaml_file): "sha256:" + "0" * 64}})

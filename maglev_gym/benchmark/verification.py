@@ -19,7 +19,7 @@ from typing import Any
 from maglev_gym.benchmark import entries as stored
 from maglev_gym.benchmark.agent_spec import AgentSpec, registered_agents
 from maglev_gym.benchmark.harness import EpisodeTask, ProgressFactory, check_agent, run_episodes
-from maglev_gym.benchmark.scenarios import Scenario, load_scenario
+from maglev_gym.benchmark.scenarios import Scenario, available_scenarios, load_scenario
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.files import json_safe
 
@@ -125,7 +125,10 @@ def entry_scenarios(entry: Mapping[str, Any]) -> dict[str, Scenario]:
     """This installation's scenarios of the entry (with its episode lengths), each checked
     against the entry's scenario hash."""
     out = {}
+    known = available_scenarios()
     for name, steps in entry["suite"]["steps"].items():
+        if name not in known:  # a name, never a path to some file
+            raise VerificationError(f"unknown scenario {name!r} in the entry; available: {known}")
         scenario = load_scenario(name)
         if scenario.steps != steps:
             scenario = scenario.with_steps(steps)
