@@ -201,3 +201,34 @@ def test_an_entry_names_scenarios_never_files(tmp_path):
     with pytest.raises(verification.VerificationError, match="unknown scenario"):
         verification.entry_scenarios({"suite": {"steps": {str(yaml_file): 10}},
                                       "scenario_hashes": {str(yaml_file): "sha256:" + "0" * 64}})
+
+
+def test_a_policy_folder_entry_is_verified_from_where_it_lies_here(tmp_path, cli):
+    """A policy is weights only: it runs without permission, from the folder --agent names (its
+    hash must be the entry's)."""
+    pytest.importorskip("agents")
+    import shutil
+
+    from maglev_gym.common.paths import policy_dir
+
+    sent = tmp_path / "sent" / "ppo"
+    shutil.copytree(policy_dir() / "ppo", sent)
+    out = tmp_path / "board"
+    r = cli("leaderboard", "--out", str(out), "--only", "--agent", str(sent), "--seeds", "0",
+            "--steps", "60", "--workers", "1", "--scenarios", "paper-steady", "--robustness", "",
+            "--curve", "")
+    assert r.returncode == 0, r.stderr
+    entry_file = out / "entries" / "ppo.json"
+    assert json.loads(entry_file.read_text())["agent"]["kind"] == "sb3"
+    here = tmp_path / "here" / "ppo"
+    shutil.move(str(sent), here)  # the maintainer keeps the sent folder elsewhere
+    r = cli("verify", str(entry_file), "--workers", "1")
+    assert r.returncode == 2 and "is not here; pass --agent DIR" in r.stderr, r.stderr
+    r = cli("verify", str(entry_file), "--agent", str(here), "--workers", "1")
+    assert r.returncode == 0 and "accepted 'ppo'" in r.stdout, r.stderr
+    norm = here / "obs_normalization.json"
+    norm.write_text(norm.read_text().replace("1", "2", 1))  # other weights: another agent
+    r = cli("verify", str(entry_file), "--agent", str(here), "--workers", "1")
+    assert r.returncode == 2 and "its hash differs" in r.stderr, r.stderr
+    r = cli("verify", str(entry_file), "--agent", "toy_agents:PID", "--workers", "1")
+    assert r.returncode == 2 and "is not a policy folder" in r.stderr, r.stderr

@@ -112,6 +112,9 @@ def permitted_spec(entry: Mapping[str, Any], agent: str | None = None,
         return AgentSpec(spec, overrides, label)
     if kind == "sb3":
         where = spec if agent is None else agent
+        if agent is None and AgentSpec(where).kind != "sb3":
+            raise VerificationError(f"the entry's policy {spec!r} is not here; pass --agent DIR "
+                                    "(the folder of its files)")
         if AgentSpec(where).kind != "sb3":
             raise VerificationError(f"--agent {where!r} is not a policy folder or SB3 .zip, as "
                                     "the entry's agent is")
