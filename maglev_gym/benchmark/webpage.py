@@ -175,11 +175,13 @@ def _ticks(lo: float, hi: float, log: bool) -> list[float]:
     step = 10 ** math.floor(math.log10((hi - lo) or 1.0))
     while (hi - lo) / step > 8:
         step *= 2
+    while (hi - lo) / step < 4:
+        step /= 2
     return [round(k * step, 10) for k in range(math.ceil(lo / step), math.floor(hi / step) + 1)]
 
 
 def _chart(series: Sequence[tuple[str, Sequence[float], Sequence[float | None]]], *, title: str,
-           xlabel: str, ylabel: str, log: bool, width: int = 680, height: int = 280) -> str:
+           xlabel: str, ylabel: str, log: bool, width: int = 640, height: int = 280) -> str:
     """A line chart of ``(name, x, y)`` series (None values skipped) as an SVG string."""
     pts = [(x, y) for _, xs, ys in series for x, y in zip(xs, ys)
            if y is not None and math.isfinite(y) and (not log or (x > 0 and y > 0))]
@@ -247,7 +249,7 @@ td.text,th.text{text-align:left}
 .badge{display:inline-block;padding:0 6px;border-radius:9px;font-size:11px;color:#fff}
 .tier-none{background:#2e7d32}.tier-estimated{background:#1565c0}.tier-measured{background:#c62828}
 .tier-unknown{background:#757575}.verified{background:#6a1b9a;margin-left:4px}
-svg.bar{vertical-align:middle;margin-left:6px}svg.chart{width:680px;max-width:100%;height:auto}
+svg.bar{vertical-align:middle;margin-left:6px}svg.chart{width:640px;max-width:100%;height:auto}
 .charts{display:flex;flex-wrap:wrap;gap:8px 24px}.charts h3{font-size:14px;margin:4px 0}
 code{font-size:12px}.prov td{text-align:left}
 """
@@ -258,6 +260,7 @@ JS = """
 var data=JSON.parse(document.getElementById('leaderboard-data').textContent);
 function fmt(v){if(v===null||v===undefined)return 'n/a';if(typeof v==='number'){
  if(!isFinite(v))return 'n/a';var a=Math.abs(v);if(Number.isInteger(v))return String(v);
+ if(a<1e-12)return '0';
  return a>=1000?v.toFixed(0):a>=100?v.toFixed(1):a>=1?v.toFixed(2):v.toPrecision(3);}
  return String(v);}
 function sortValue(col,v){if(v===null||v===undefined)return null;
