@@ -154,6 +154,9 @@ def _stop(pool: ProcessPoolExecutor) -> None:
         process.kill()
 
 
+BACKENDS = ("local", "ray")
+"""Where ``run_episodes`` runs episodes: local processes, or Ray tasks (``ray_backend``)."""
+
 ProgressFactory = Callable[[int], Callable[[EpisodeResult], None]]
 """Called once with the number of episodes; returns the callback for each finished episode."""
 
@@ -173,11 +176,23 @@ def default_workers(n_tasks: int) -> int:
 
 
 def run_episodes(tasks: Sequence[EpisodeTask], workers: int | None = None,
-                 progress: Callable[[EpisodeResult], None] | None = None) -> list[EpisodeResult]:
+                 progress: Callable[[EpisodeResult], None] | None = None,
+                 backend: str = "local", address: str | None = None) -> list[EpisodeResult]:
     """Run ``tasks`` (in parallel processes if ``workers > 1``); results in task order.
 
     ``progress`` is called once per finished episode (e.g. to advance a progress bar).
+    ``backend="ray"`` runs every episode as a Ray task (``ray_backend``), on the cluster at
+    ``address`` or on a local Ray with ``workers`` CPUs.
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; allowed: {list(BACKENDS)}")
+    if backend == "ray":
+        from maglev_gym.benchmark.ray_backend import run_episodes_ray
+
+        live = [t.label for t in tasks if isinstance(t.agent, Agent)]
+        if live:
+            raise ValueError(f"the ray backend needs agent factories, got live agent(s) {live}")
+        return run_episodes_ray(tasks, workers, progress, address)
     workers = default_workers(len(tasks)) if workers is None else max(1, workers)
     if workers > 1 and len(tasks) > 1:
         live = [t.label for t in tasks if isinstance(t.agent, Agent)]

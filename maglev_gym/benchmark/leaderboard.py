@@ -297,14 +297,15 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
                     seeds: Sequence[int] | None = None, scenarios: Sequence[str] | None = None,
                     robustness: Sequence[str] | None = None, curve: Sequence[str] | None = None,
                     steps: int | None = None, workers: int | None = None,
-                    progress: ProgressFactory | None = None) -> LeaderboardResult:
+                    progress: ProgressFactory | None = None, backend: str = "local",
+                    address: str | None = None) -> LeaderboardResult:
     """Run ``suite`` and rank its agents (see ``RANKING_RULE``).
 
     ``agents`` adds SPECs to the suite's agents (``only``: ranks just these); ``seeds`` and the
     scenario names ``scenarios``, ``robustness`` and ``curve`` replace the suite's; ``steps``
     shortens every episode. Anything but the suite as configured makes a quick run. Every
     scenario is loaded and every agent built once before the first episode runs, so bad input
-    raises a ``UserInputError`` early.
+    raises a ``UserInputError`` early. ``backend`` and ``address``: see ``run_episodes``.
     """
     main_names = list(suite.scenarios if scenarios is None else scenarios)
     robust_names = list(suite.robustness if robustness is None else robustness)
@@ -333,7 +334,8 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
               for group, group_seeds in ((main, run_seeds), (robust, run_seeds),
                                          (swept, curve_seeds))]
     tasks = [t for group in groups for t in group]
-    results = [r.row for r in run_episodes(tasks, workers, progress(len(tasks)) if progress else None)]
+    results = [r.row for r in run_episodes(tasks, workers, progress(len(tasks)) if progress else None,
+                                           backend, address)]
     n_main, n_robust = len(groups[0]), len(groups[1])
     rows, robust_rows = results[:n_main], results[n_main:n_main + n_robust]
     curve_rows = results[n_main + n_robust:]

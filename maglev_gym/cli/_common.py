@@ -13,7 +13,7 @@ from typing import Any
 
 import yaml
 
-from maglev_gym.benchmark.harness import EpisodeResult
+from maglev_gym.benchmark.harness import BACKENDS, EpisodeResult
 from maglev_gym.common import files as io
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.paths import results_dir
@@ -158,6 +158,31 @@ def add_run_options(parser: argparse.ArgumentParser, kind: str | None) -> None:
     parser.add_argument("--steps", type=bounded_int(1, MAX_STEPS), default=None, metavar="N",
                         help=f"override the episode length in steps, at most {MAX_STEPS} "
                              "(quick runs)")
+
+
+def add_backend_options(parser: argparse.ArgumentParser) -> None:
+    """``--backend local|ray`` and ``--address`` (a Ray cluster); read them back with
+    ``backend_options(args)``."""
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="where episodes run: local worker processes (default) or Ray tasks "
+                             "(the 'distributed' extra; a local Ray with --workers CPUs unless "
+                             "--address is given)")
+    parser.add_argument("--address", metavar="ADDR", default=None,
+                        help="with --backend ray: the Ray cluster to use ('auto', host:6379 or "
+                             "ray://host:10001, e.g. after `ray start --head`)")
+
+
+def backend_options(args: argparse.Namespace) -> dict[str, Any]:
+    """``{"backend": ..., "address": ...}`` from ``add_backend_options``'s options, for
+    ``run_episodes(..., **backend_options(args))``; ``--address`` needs ``--backend ray``, and
+    the ray backend needs Ray installed (checked here, before any work)."""
+    if args.address is not None and args.backend != "ray":
+        raise UsageError("--address needs --backend ray")
+    if args.backend == "ray":
+        from maglev_gym.benchmark.ray_backend import import_ray
+
+        import_ray()
+    return {"backend": args.backend, "address": args.address}
 
 
 class ProgressBar:

@@ -13,7 +13,9 @@ from maglev_gym.benchmark.scenarios import load_scenario
 from maglev_gym.cli._common import (
     MAX_SEEDS,
     ProgressBar,
+    add_backend_options,
     add_run_options,
+    backend_options,
     output_file,
     parse_assignment,
     parse_seeds,
@@ -43,6 +45,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", metavar="FILE", type=output_file,
                         help="write the results as JSON to FILE")
     add_run_options(parser, None)
+    add_backend_options(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,12 +53,13 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.steps:
         scenario = scenario.with_steps(args.steps)
+    backend = backend_options(args)
     spec = AgentSpec(args.agent, dict(args.overrides))
     information = information_tier(check_agent(spec, scenario))
 
     tasks = [EpisodeTask(spec.label, spec, scenario, s) for s in args.seeds]
     with ProgressBar(f"evaluate {spec.label}") as bar:
-        results = run_episodes(tasks, args.workers, bar.start(len(tasks)))
+        results = run_episodes(tasks, args.workers, bar.start(len(tasks)), **backend)
     rows = [r.row for r in results]
     agg = aggregate(rows)
     config = {"agent": {"spec": spec.spec, "overrides": dict(spec.overrides),

@@ -12,7 +12,9 @@ from maglev_gym.benchmark import report
 from maglev_gym.benchmark.leaderboard import MIN_SEEDS, load_suite, run_leaderboard
 from maglev_gym.cli._common import (
     ProgressBar,
+    add_backend_options,
     add_run_options,
+    backend_options,
     check_marked_section,
     output_file,
     parse_seeds,
@@ -32,6 +34,7 @@ def _names(text: str) -> list[str]:
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the command's options to ``parser``."""
     add_run_options(parser, "leaderboard")
+    add_backend_options(parser)
     parser.add_argument("--suite", metavar="FILE", default=None,
                         help="suite YAML (default: configs/leaderboard.yaml)")
     parser.add_argument("--agent", dest="agents", action="append", default=[], metavar="SPEC",
@@ -52,13 +55,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the suite, write the outputs, print the table."""
+    backend = backend_options(args)
     if args.update_readme:
         check_marked_section(args.update_readme, README_MARK)
     with ProgressBar("leaderboard") as bar:
         result = run_leaderboard(
             load_suite(args.suite), agents=args.agents, only=args.only, seeds=args.seeds,
             scenarios=args.scenarios, robustness=args.robustness, curve=args.curve,
-            steps=args.steps, workers=args.workers, progress=bar.start)
+            steps=args.steps, workers=args.workers, progress=bar.start, **backend)
     files = report.leaderboard_files(result, report.run_record(result.config))
     write_outputs(args.out, files, result.config, owned=report.LEADERBOARD_FILES)
     table = report.leaderboard_table(result.entries)

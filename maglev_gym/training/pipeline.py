@@ -361,8 +361,14 @@ def _export(out: Path, source: str, record: dict[str, Any]) -> None:
 
 
 def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
-          progress: bool = True, argv: list[str] | None = None) -> dict[str, Any]:
-    """Train, export the best (else final) policy into ``out_dir`` and return the record."""
+          progress: bool = True, argv: list[str] | None = None,
+          on_validation: Callable[[int, float], None] | None = None) -> dict[str, Any]:
+    """Train, export the best (else final) policy into ``out_dir`` and return the record.
+
+    ``on_validation(steps, score)`` is called after every validation with the env steps so far
+    and the validation score (the mean episode reward on the validation env), e.g. to report it
+    to a Ray Tune sweep (``training.sweep``).
+    """
     import torch
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
@@ -417,12 +423,18 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
         def _on_training_end(self) -> None:
             self.bar.close()
 
+    class Validated(BaseCallback):
+        def _on_step(self) -> bool:
+            if on_validation is not None:
+                on_validation(int(self.model.num_timesteps), float(evaluator.last_mean_reward))
+            return True
+
     per_env = max(1, config.n_envs)
     evaluator = EvalCallback(
         eval_env, n_eval_episodes=config.n_eval_episodes,
         eval_freq=max(1, config.eval_freq // per_env), best_model_save_path=str(out / "best"),
         log_path=str(out / "eval"), deterministic=True, verbose=0,
-        callback_on_new_best=SaveBestNormalization())
+        callback_on_new_best=SaveBestNormalization(), callback_after_eval=Validated())
     checkpoints = _atomic_checkpoints(max(1, config.checkpoint_freq // per_env), out / "checkpoints")
     remaining = max(0, config.n_timesteps - done_before)
     start = time.perf_counter()

@@ -1,0 +1,162 @@
+"""The Ray backend of ``harness.run_episodes``: every episode is a Ray task.
+
+The tasks are the harness's own picklable ``EpisodeTask``s (an ``AgentSpec`` builds the agent
+in the worker) run by ``harness.run_episode``, so a row equals the local backend's, metric for
+metric (compute times aside). Results come back in task order; ``progress`` is called as
+episodes finish (``ray.wait``). A task whose worker dies (a crash, ``os._exit``, the OOM killer,
+a lost node) is retried ``MAX_RETRIES`` times by Ray; one that still dies becomes a failed
+episode row whose ``failure`` gives the reason, so no episode is lost. An error raised by the
+episode itself (a bug) propagates as it does locally. An interrupt (Ctrl-C, SIGTERM) cancels
+the outstanding tasks, and a Ray started for the run is shut down when the run ends.
+
+Ray is the optional ``distributed`` extra and is imported only when this backend runs.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+from maglev_gym.common.errors import UserInputError
+
+MISSING_RAY = "{what} needs the 'distributed' extra: pip install \"maglev-gym[distributed]\""
+"""The one-line error when Ray is not installed."""
+MAX_RETRIES = 2
+"""Retries of an episode whose worker died (Ray's task ``max_retries``)."""
+
+
+def import_ray(what: str = "--backend ray") -> Any:
+    """``ray``, or a one-line ``UserInputError`` naming the extra to install."""
+    try:
+        import ray
+    except ImportError:
+        raise UserInputError(MISSING_RAY.format(what=what)) from None
+    return ray
+
+
+@contextmanager
+def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iterator[Any]:
+    """A connected ``ray``: the one already initialised in this process, the cluster at
+    ``address`` (``"auto"``, ``"host:6379"``, ``"ray://host:10001"``), or else a local Ray with
+    ``num_cpus`` CPUs (default: all) started here and shut down on exit. A local Ray's workers
+    get this process's import path (``PYTHONPATH``), so agents importable here import there."""
+    ray = import_ray()
+    if ray.is_initialized():
+        yield ray
+        return
+    if address is not None:
+        try:
+            ray.init(address=address, logging_level="WARNING", log_to_driver=True)
+        except (ConnectionError, ValueError, RuntimeError) as exc:
+            detail = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise UserInputError(f"--address {address!r}: cannot connect to a Ray cluster: "
+                                 f"{detail[:200]}") from None
+    else:
+        previous = os.environ.get("PYTHONPATH")
+        os.environ["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+        try:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, logging_level="WARNING")
+        finally:
+            if previous is None:
+                os.environ.pop("PYTHONPATH", None)
+            else:
+                os.environ["PYTHONPATH"] = previous
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+_remote: dict[str, Any] = {}
+
+
+def _episode_task(ray: Any) -> Any:
+    """``harness.run_episode`` as a Ray remote function (made once per process)."""
+    if "run_episode" not in _remote:
+        from maglev_gym.benchmark.harness import run_episode
+
+        _remote["run_episode"] = ray.remote(run_episode)
+    return _remote["run_episode"]
+
+
+_DEATHS = ("WorkerCrashedError", "NodeDiedError", "OutOfMemoryError", "TaskUnschedulableError",
+           "ActorDiedError", "LocalRayletDiedError", "ObjectLostError", "OwnerDiedError")
+"""Ray errors that mean the episode's worker (not the episode) failed."""
+
+
+def failed_result(task: Any, reason: str) -> Any:
+    """The row of an episode that never finished (its worker kept dying): the scenario's
+    initial state, no steps, ``failed`` with ``failure`` = ``reason``; built here, in the
+    driver, so the row has the same columns as a finished one."""
+    from maglev_gym.benchmark.agent_spec import Agent, information_tier
+    from maglev_gym.benchmark.harness import EpisodeResult
+    from maglev_gym.benchmark.metrics import EpisodeArrays, episode_metrics
+
+    env = task.scenario.make_env()
+    try:
+        agent = task.agent if isinstance(task.agent, Agent) else task.agent(env)
+        _, info = env.reset(seed=task.seed)
+        core = env.unwrapped
+        one = {k: np.asarray([info[k]]) for k in ("time_s", "gap_m", "current_a",
+                                                   "acceleration_m_s2", "disturbance_n",
+                                                   "gap_constraint_violated", "current_saturated")}
+        arrays = EpisodeArrays(**one, compute_time_s=np.zeros(0), compute_cpu_time_s=np.zeros(0),
+                               touchdown=False, levitation_lost=False, agent_failure=reason)
+        spec = core.control_spec
+        metrics = episode_metrics(arrays, reference_gap_m=spec.reference_gap_m,
+                                  settling_band_m=task.scenario.settling_band_m, period_s=spec.dt_s,
+                                  coil_resistance_ohm=core.params.coil_resistance_ohm)
+    finally:
+        env.close()
+    row = {"agent": task.label, "scenario": task.scenario.name, "seed": task.seed,
+           "information": information_tier(agent), "steps": 0,
+           "duration_s": float(arrays.time_s[-1]), **metrics}
+    return EpisodeResult(row, {})
+
+
+def run_episodes_ray(tasks: Sequence[Any], workers: int | None = None,
+                     progress: Callable[[Any], None] | None = None,
+                     address: str | None = None) -> list[Any]:
+    """Run ``tasks`` as Ray tasks (see the module docstring); results in task order.
+
+    ``address``: an existing Ray cluster; else the Ray already initialised in this process, or a
+    local one started with ``workers`` CPUs (default: all cores).
+    """
+    with ray_session(address, workers) as ray:
+        remote = _episode_task(ray).options(num_cpus=1, max_retries=MAX_RETRIES,
+                                            retry_exceptions=False)
+        refs = [remote.remote(task) for task in tasks]
+        index = {ref: i for i, ref in enumerate(refs)}
+        results: list[Any] = [None] * len(refs)
+        pending = list(refs)
+        try:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                for ref in done:
+                    i = index[ref]
+                    try:
+                        results[i] = ray.get(ref)
+                    except ray.exceptions.RayTaskError as exc:  # the episode itself raised
+                        cause = getattr(exc, "cause", None)
+                        if isinstance(cause, UserInputError):  # its one line, as locally
+                            raise cause from None
+                        raise exc.as_instanceof_cause() from None  # a bug: remote traceback
+                    except ray.exceptions.RayError as exc:
+                        if type(exc).__name__ not in _DEATHS:
+                            raise
+                        detail = (str(exc).strip().splitlines() or [""])[0][:200]
+                        results[i] = failed_result(
+                            tasks[i], f"worker died {MAX_RETRIES + 1} times ({type(exc).__name__}"
+                                      f"{': ' + detail if detail else ''})")
+                    if progress:
+                        progress(results[i])
+        except BaseException:  # interrupted or failed: cancel what has not finished
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            raise
+        return results

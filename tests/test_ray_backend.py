@@ -1,0 +1,149 @@
+"""The Ray backend of the harness: same rows as the local backend, progress as episodes finish,
+a dead worker's episode retried, one that keeps dying reported as a failed row, the missing
+extra's error, and the --backend/--address options."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from maglev_gym.benchmark import ray_backend
+from maglev_gym.benchmark.agent_spec import AgentSpec
+from maglev_gym.benchmark.harness import EpisodeTask, run_episodes
+from maglev_gym.benchmark.scenarios import load_scenario
+from maglev_gym.common.config import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _untimed(row):
+    """The row without its compute-time metrics, NaN as None (so that rows compare equal)."""
+    return {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in row.items()
+            if not k.startswith(("compute_", "deadline_misses"))}
+
+
+@pytest.fixture(scope="module")
+def ray_local():
+    """One local 2-CPU Ray for the module (tests/ on the workers' import path)."""
+    pytest.importorskip("ray")
+    with ray_backend.ray_session(num_cpus=2) as ray:
+        yield ray
+
+
+def _tasks(spec, seeds=(0, 1, 2), steps=150, name="nonlinear-step"):
+    sc = load_scenario(name).with_steps(steps)
+    return [EpisodeTask(spec.label, spec, sc, s) for s in seeds]
+
+
+def test_ray_rows_equal_local_and_progress_as_finished(ray_local):
+    tasks = _tasks(AgentSpec("toy_agents:PID"))
+    seen = []
+    ray_results = run_episodes(tasks, 2, seen.append, backend="ray")
+    local = run_episodes(tasks, 1)
+    assert [r.row["seed"] for r in ray_results] == [0, 1, 2]
+    assert sorted(r.row["seed"] for r in seen) == [0, 1, 2]   # one call per finished episode
+    assert [_untimed(r.row) for r in ray_results] == [_untimed(r.row) for r in local]
+    assert [r.diagnostics for r in ray_results] == [{"kp": 7000.0}] * 3
+    assert len({r.row["peak_gap_deviation_mm"] for r in ray_results}) == 3  # seeds differ
+
+
+def test_leaderboard_ray_equals_local(ray_local, cli, tmp_path):
+    suite = tmp_path / "suite.yaml"
+    suite.write_text("scenarios: [nonlinear-steady, nonlinear-step]\nseeds: [0, 1, 2, 3, 4]\n"
+                     "agents: [pid, lqr]\n")
+    common = ["leaderboard", "--suite", str(suite), "--steps", "200", "--seeds", "0-1"]
+    ray_run = cli(*common, "--out", str(tmp_path / "ray"), "--backend", "ray", "--workers", "2")
+    local = cli(*common, "--out", str(tmp_path / "local"), "--workers", "1")
+    assert ray_run.returncode == 0, ray_run.stderr
+    assert local.returncode == 0, local.stderr
+    a, b = (json.loads((tmp_path / d / "leaderboard.json").read_text()) for d in ("ray", "local"))
+    assert len(a["rows"]) == 8
+    assert [_untimed(r) for r in a["rows"]] == [_untimed(r) for r in b["rows"]]
+
+    def table(text):  # the printed table without the compute-time columns
+        return [line.split("|")[:-4] for line in text.splitlines() if line.startswith("|")]
+    assert table(ray_run.stdout) and table(ray_run.stdout) == table(local.stdout)
+
+
+def test_dead_worker_episode_is_retried(ray_local, tmp_path):
+    marker = tmp_path / "died"
+    tasks = _tasks(AgentSpec("ray_toy_agents:DiesOnce", {"marker": str(marker)}, label="d"),
+                   seeds=(0,))
+    [result] = run_episodes(tasks, 2, backend="ray")
+    assert marker.exists() and int(marker.read_text()) != os.getpid()   # a worker died
+    assert not result.row["failed"] and result.row["steps"] == 150
+    [reference] = run_episodes(_tasks(AgentSpec("toy_agents:PID", label="d"), seeds=(0,)), 1)
+    assert _untimed(result.row) == _untimed(reference.row)
+
+
+def test_episode_that_keeps_dying_is_a_failed_row(ray_local, tmp_path, monkeypatch):
+    monkeypatch.setattr(ray_backend, "MAX_RETRIES", 1)
+    marker = tmp_path / "deaths"
+    dies = _tasks(AgentSpec("ray_toy_agents:AlwaysDies", {"marker": str(marker)}), seeds=(3,))
+    fine = _tasks(AgentSpec("toy_agents:PID"), seeds=(3,))
+    results = run_episodes(dies + fine, 2, backend="ray")
+    assert marker.read_text() == "xx"                       # first try and one retry
+    row = results[0].row
+    assert row["failed"] and row["steps"] == 0 and row["seed"] == 3
+    assert row["failure"].startswith("worker died 2 times (WorkerCrashedError")
+    assert row["agent"] == "ray_toy_agents:AlwaysDies" and row["information"] == "none"
+    assert set(row) == set(results[1].row)                   # the same columns as a real row
+    assert not results[1].row["failed"]
+
+
+def test_episode_error_propagates_like_local(ray_local):
+    tasks = _tasks(AgentSpec("toy_agents:PID", {"no_such_gain": 1.0}), seeds=(0,))
+    with pytest.raises(ConfigError, match=r"^toy_agents:PID: bad overrides \['no_such_gain'\]"):
+        run_episodes(tasks, 2, backend="ray")
+    nan = _tasks(AgentSpec("toy_agents:NaNAt50OnSeed1"), seeds=(1,))   # not an error: a failure
+    [result] = run_episodes(nan, 2, backend="ray")
+    assert result.row["failed"] and "non-finite action" in result.row["failure"]
+
+
+def test_missing_ray_is_one_line_error(cli, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)   # `import ray` raises ImportError
+    r = cli("evaluate", "--agent", "pid", "--scenario", "nonlinear-steady", "--steps", "10",
+            "--backend", "ray")
+    assert r.returncode == 2
+    assert r.stderr.strip() == ("maglev-bench evaluate: error: --backend ray needs the "
+                                "'distributed' extra: pip install \"maglev-gym[distributed]\"")
+    r = cli("sweep", "--config", str(ROOT / "configs/sweeps/ppo-tiny.yaml"))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert "maglev-bench sweep needs the 'distributed' extra" in r.stderr
+
+
+def test_address_needs_ray_backend_and_unknown_backend(cli):
+    r = cli("leaderboard", "--address", "auto", "--seeds", "0-1")
+    assert r.returncode == 2 and "--address needs --backend ray" in r.stderr
+    r = cli("evaluate", "--agent", "pid", "--scenario", "nonlinear-steady", "--backend", "dask")
+    assert r.returncode == 2 and "invalid choice: 'dask'" in r.stderr
+    with pytest.raises(ValueError, match="unknown backend 'dask'"):
+        run_episodes([], backend="dask")
+
+
+@pytest.mark.slow
+def test_evaluate_cli_ray_subprocess_and_interrupt(tmp_path):
+    """A local Ray started for the run (subprocess); then Ctrl-C cancels and exits 130."""
+    pytest.importorskip("ray")
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "tests")}
+    cmd = [sys.executable, "-m", "maglev_gym.cli.main", "evaluate", "--agent", "pid",
+           "--scenario", "nonlinear-steady", "--seeds", "0-1", "--steps", "100",
+           "--backend", "ray", "--workers", "2", "--json", str(tmp_path / "e.json")]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert [r["seed"] for r in json.loads((tmp_path / "e.json").read_text())["rows"]] == [0, 1]
+
+    long = [*cmd[:-6], "--seeds", "0-7", "--steps", "100000", "--backend", "ray", "--workers", "2"]
+    proc = subprocess.Popen(long, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, cwd=tmp_path)
+    time.sleep(20)  # Ray up and the episodes running
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
