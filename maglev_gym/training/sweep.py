@@ -275,13 +275,20 @@ def _trial(params: dict[str, Any], *, base: dict[str, Any], fixed: dict[str, Any
     curve = [p for p in previous.get("curve", []) if checkpoint and p[0] <= checkpoint[2]]
     out.mkdir(parents=True, exist_ok=True)
 
+    last: list[dict[str, Any]] = []
+
     def on_validation(steps: int, score: float) -> None:
         curve.append([steps, score])
         atomic_write_json(out / CURVE, {"trial_id": trial_id, "params": params, "curve": curve})
-        tune.report({METRIC: score, "steps": steps})
+        if steps >= config.n_timesteps:  # the last one: reported once the policy is exported,
+            last.append({METRIC: score, "steps": steps})  # so the scheduler cannot cut that
+        else:
+            tune.report({METRIC: score, "steps": steps})
 
     train(config, out, resume=checkpoint is not None, progress=False,
           argv=["maglev-bench", "sweep", "(trial)", trial_id], on_validation=on_validation)
+    for metrics in last[-1:]:
+        tune.report(metrics)
 
 
 def tuner(sweep: SweepConfig, out: Path, resume: bool) -> Any:
