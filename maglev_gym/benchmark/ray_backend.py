@@ -14,6 +14,7 @@ Ray is the optional ``distributed`` extra and is imported only when this backend
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 from collections.abc import Callable, Iterator, Sequence
@@ -51,7 +52,7 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
         return
     if address is not None:
         try:
-            ray.init(address=address, logging_level="WARNING", log_to_driver=True)
+            ray.init(address=address, logging_level=logging.WARNING, log_to_driver=True)
         except (ConnectionError, ValueError, RuntimeError) as exc:
             detail = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
             raise UserInputError(f"--address {address!r}: cannot connect to a Ray cluster: "
@@ -60,7 +61,7 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
         previous = os.environ.get("PYTHONPATH")
         os.environ["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
         try:
-            ray.init(num_cpus=num_cpus, include_dashboard=False, logging_level="WARNING")
+            ray.init(num_cpus=num_cpus, include_dashboard=False, logging_level=logging.WARNING)
         finally:
             if previous is None:
                 os.environ.pop("PYTHONPATH", None)

@@ -39,11 +39,10 @@ def run(args: argparse.Namespace) -> int:
     config = sw.load_sweep(args.config)
     out = args.out or check_output(default_out(OUT_KIND) / config.name, folder=True)
     with ray_session(args.address) as _:
-        grid = sw.tuner(config, out, args.resume).fit()
-        statuses = sw.trial_statuses(grid)
-    unfinished = sorted(t for t, s in statuses.items() if s not in ("TERMINATED", "ERROR"))
+        grid, unfinished = sw.fit(config, out, args.resume)
     if unfinished:
-        print(f"sweep interrupted with {len(unfinished)} of {len(statuses)} trials unfinished; "
+        print(f"sweep interrupted with {len(unfinished)} of {sw.expected_trials(config)} trials "
+              "unfinished; "
               f"continue it with: maglev-bench sweep --config {args.config} --out {out} --resume",
               file=sys.stderr)
         raise KeyboardInterrupt

@@ -296,6 +296,8 @@ def tuner(sweep: SweepConfig, out: Path, resume: bool) -> Any:
     ``resume``); Ray must be initialised."""
     from ray import tune
 
+    from maglev_gym.training._tune_session import TrialLedger
+
     out = out.absolute()
     storage = out / "tune"
     trainable = tune.with_resources(
@@ -323,17 +325,33 @@ def tuner(sweep: SweepConfig, out: Path, resume: bool) -> Any:
         tune_config=tune.TuneConfig(metric=METRIC, mode="max", scheduler=scheduler,
                                     num_samples=sweep.num_samples,
                                     max_concurrent_trials=sweep.max_concurrent or None),
-        run_config=tune.RunConfig(name=EXPERIMENT, storage_path=str(storage), verbose=1))
+        run_config=tune.RunConfig(name=EXPERIMENT, storage_path=str(storage), verbose=1,
+                                  callbacks=[TrialLedger()]))
 
 
 SWEEP_FILES = ("sweep.md", "sweep.json", "validation_curves.png")
 """The summary files ``maglev-bench sweep`` writes (with run.json) into its output folder."""
 
 
-def trial_statuses(grid: Any) -> dict[str, str]:
-    """Tune's status of every trial of a finished ``fit()`` (``TERMINATED``, ``ERROR``, or
-    ``PENDING``/``RUNNING``/``PAUSED`` when the sweep was interrupted)."""
-    return {t.trial_id: t.status for t in grid._experiment_analysis.trials}
+def expected_trials(sweep: SweepConfig) -> int:
+    """How many trials the sweep makes: ``num_samples`` x the product of the grid sizes."""
+    return sweep.num_samples * math.prod(len(e["grid"]) for e in sweep.space.values() if "grid" in e)
+
+
+def fit(sweep: SweepConfig, out: Path, resume: bool) -> tuple[Any, list[str]]:
+    """Run (or resume) the sweep: (Tune's ResultGrid, the trials left unfinished). Unfinished
+    trials (or fewer trials than ``expected_trials``) mean it was interrupted (Ctrl-C: Tune
+    saves its state and returns)."""
+    from maglev_gym.training import _tune_session
+
+    _tune_session.reset()
+    grid = tuner(sweep, out, resume).fit()
+    statuses = {t.trial_id: t.status for t in grid._experiment_analysis.trials}
+    session = _tune_session.SESSION
+    unfinished = {t for t, s in statuses.items() if s not in ("TERMINATED", "ERROR")}
+    unfinished |= session["started"] - session["ended"]
+    missing = max(0, expected_trials(sweep) - len(statuses))
+    return grid, sorted(unfinished) + ["(not started)"] * missing
 
 
 def summarize(sweep: SweepConfig, out: Path, grid: Any) -> dict[str, Any]:
