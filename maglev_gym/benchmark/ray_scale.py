@@ -18,6 +18,7 @@ import argparse
 import functools
 import logging
 import math
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -67,6 +68,7 @@ def measure(steps: int, seeds: int, repeats: int, noop_tasks: int = 200) -> dict
     best: dict[str, float] = {}
     best_tiny: dict[str, float] = {}
     init_s: list[float] = []
+    warm_s: list[float] = []
     noop_s: list[float] = []
 
     def keep(store: dict[str, float], key: str, value: float) -> None:
@@ -86,6 +88,7 @@ def measure(steps: int, seeds: int, repeats: int, noop_tasks: int = 200) -> dict
                                                    include_dashboard=False,
                                                    logging_level=logging.ERROR)))
             try:
+                warm_s.append(_timed(short))  # the workers started and their imports done
                 keep(best, key, _timed(full))
                 keep(best_tiny, key, _timed(short))
                 if workers == 1:
@@ -93,11 +96,14 @@ def measure(steps: int, seeds: int, repeats: int, noop_tasks: int = 200) -> dict
             finally:
                 ray.shutdown()
     n = len(tasks)
-    return {"workload": {"scenario": SCENARIO, "steps": steps, "agents": [s.label for s in specs],
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    return {"load_average_1min": load,
+            "workload": {"scenario": SCENARIO, "steps": steps, "agents": [s.label for s in specs],
                          "seeds": seeds, "episodes": n, "repeats": repeats},
             "episodes_per_s": {k: n / t for k, t in best.items()},
             "seconds": best, "one_step_episode_s": {k: t / n for k, t in best_tiny.items()},
-            "ray_init_s": min(init_s), "ray_noop_task_s": min(noop_s)}
+            "ray_init_s": min(init_s), "ray_warmup_s": min(warm_s),
+            "ray_noop_task_s": min(noop_s)}
 
 
 def _leaderboard_steps(seeds: int) -> tuple[int, int, int, int]:
@@ -124,7 +130,10 @@ def project(m: dict[str, Any], train_wall_s: float | None) -> dict[str, Any]:
     leaderboard = {"episodes": episodes, "agents": n_agents, "scenarios": n_scenarios,
                    "seeds": LEADERBOARD_SEEDS, "env_steps": steps,
                    "one_core_s": work_s, "parallel_efficiency": efficiency,
-                   "cluster_s": m["ray_init_s"] + work_s / (CLUSTER_CORES * efficiency),
+                   "cluster_s": (m["ray_init_s"] + m["ray_warmup_s"]
+                                 + work_s / (CLUSTER_CORES * efficiency)),
+                   "cluster_ideal_s": (m["ray_init_s"] + m["ray_warmup_s"]
+                                       + work_s / CLUSTER_CORES),
                    "local_2_workers_s": work_s / (2 * efficiency)}
     sweep: dict[str, Any] = {"trials": SWEEP_TRIALS, "train_wall_s": train_wall_s}
     if train_wall_s:
@@ -151,12 +160,16 @@ def markdown(m: dict[str, Any], p: dict[str, Any], machine: str) -> str:
     """The report: the measured table, the overheads and the projection with its assumptions."""
     w = m["workload"]
     lines = ["# Harness on Ray: scale", "",
-             f"Machine: {machine}. Command: `python -m maglev_gym.benchmark.ray_scale`.", "",
+             f"Machine: {machine}; 1-minute load average {m['load_average_1min']:.1f} at the "
+             "end of the run (other work shared the cores). Command: "
+             "`python -m maglev_gym.benchmark.ray_scale`.", "",
              f"Workload: {w['episodes']} episodes ({len(w['agents'])} leaderboard agents x "
              f"{w['seeds']} seeds on `{w['scenario']}`, {w['steps']} steps each); the four runs "
-             f"interleaved {w['repeats']} times, best of each. Ray's start-up is not in these "
-             "times (see below), but a fresh Ray per run is, so its workers' imports are; the "
-             "local pool's start-up is too.", "",
+             f"interleaved {w['repeats']} times, best of each. A local Ray is started for each "
+             "Ray run and warmed up (its workers started and their imports done by one round of "
+             "1-step episodes) before the timing, as on a long-lived cluster; its start-up is "
+             "given below. The local backend's times include its worker pool's start-up, which "
+             "it pays on every run.", "",
              "| backend | workers | episodes/s | x local, 1 worker | 1-step episode (ms) |",
              "|---|---:|---:|---:|---:|"]
     base = m["episodes_per_s"]["local-1"]
@@ -166,7 +179,8 @@ def markdown(m: dict[str, Any], p: dict[str, Any], machine: str) -> str:
                      f"{m['episodes_per_s'][k] / base:.2f} | "
                      f"{m['one_step_episode_s'][k] * 1e3:.1f} |")
     lb, sw = p["leaderboard"], p["sweep"]
-    lines += ["", f"Ray overhead: start-up of a local Ray {m['ray_init_s']:.1f} s; a no-op task "
+    lines += ["", f"Ray overhead: start-up of a local Ray {m['ray_init_s']:.1f} s, then "
+              f"{m['ray_warmup_s']:.1f} s for its workers' first episodes; a no-op task "
               f"round trip {m['ray_noop_task_s'] * 1e3:.2f} ms; a 1-step episode as a Ray task "
               f"costs {p['ray_task_overhead_s'] * 1e3:.1f} ms more than in-process.", "",
               f"## Projection to a {p['cores']}-core cluster", "",
@@ -180,7 +194,8 @@ def markdown(m: dict[str, Any], p: dict[str, Any], machine: str) -> str:
               f"{lb['scenarios']} scenarios (main, robustness, rejection curve) x {lb['agents']} "
               f"agents, {lb['env_steps'] / 1e6:.1f} M env steps): {lb['one_core_s'] / 60:.1f} min on one "
               f"core, {lb['local_2_workers_s'] / 60:.1f} min here on 2, about "
-              f"{lb['cluster_s']:.0f} s on {p['cores']} cores (Ray start-up included)."]
+              f"{lb['cluster_s']:.0f} s on {p['cores']} cores at that efficiency, "
+              f"{lb['cluster_ideal_s']:.0f} s at perfect scaling (Ray start-up included)."]
     if sw.get("train_wall_s"):
         lines.append(
             f"- **{sw['trials']}-trial sweep** of the committed PPO config (one run: "
@@ -195,8 +210,6 @@ def markdown(m: dict[str, Any], p: dict[str, Any], machine: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Measure, project, write ``ray_scale.md`` and ``ray_scale.json``."""
-    import os
-
     os.environ.setdefault("MPLBACKEND", "Agg")
     from maglev_gym.benchmark.ray_backend import import_ray
     from maglev_gym.benchmark.report import run_record
