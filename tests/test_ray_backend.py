@@ -147,3 +147,27 @@ def test_evaluate_cli_ray_subprocess_and_interrupt(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "interrupted" in err
+
+
+def test_scale_projection_arithmetic():
+    from maglev_gym.benchmark import ray_scale
+
+    m = {"workload": {"scenario": "nonlinear-step", "steps": 101, "agents": ["a"], "seeds": 2,
+                      "episodes": 10, "repeats": 1},
+         "seconds": {"local-1": 2.0}, "episodes_per_s": {"ray-1": 4.0, "ray-2": 6.0},
+         "one_step_episode_s": {"local-1": 0.05, "ray-1": 0.06}, "ray_init_s": 3.0,
+         "ray_warmup_s": 1.0, "ray_noop_task_s": 0.001, "load_average_1min": 1.0}
+    p = ray_scale.project(m, train_wall_s=400.0)
+    assert p["per_step_s"] == pytest.approx((2.0 - 10 * 0.05) / (10 * 100))
+    assert p["ray_task_overhead_s"] == pytest.approx(0.01)
+    lb = p["leaderboard"]
+    episodes, agents, scenarios, steps = ray_scale._leaderboard_steps(20)
+    assert lb["episodes"] == episodes == 20 * agents * scenarios
+    work = steps * p["per_step_s"] + episodes * 0.06
+    assert lb["parallel_efficiency"] == pytest.approx(0.75)
+    assert lb["cluster_s"] == pytest.approx(4.0 + work / (64 * 0.75))
+    assert lb["cluster_ideal_s"] == pytest.approx(4.0 + work / 64)
+    assert p["sweep"]["waves"] == 2 and p["sweep"]["cluster_s"] == 800.0
+    assert "about 13 min on 64 cores" in ray_scale.markdown(m | {"episodes_per_s": {
+        "local-1": 5.0, "local-2": 9.0, "ray-1": 4.0, "ray-2": 6.0},
+        "one_step_episode_s": {k: 0.05 for k in ("local-1", "local-2", "ray-1", "ray-2")}}, p, "x")
