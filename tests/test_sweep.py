@@ -98,6 +98,9 @@ def test_bad_sweep_config_cli_one_line(cli, tmp_path):
     assert not (tmp_path / "o").exists()
     r = cli("sweep", "--config", str(TINY), "--out", str(tmp_path / "o"), "--resume")
     assert r.returncode == 2 and "--resume: no sweep to resume" in r.stderr
+    (tmp_path / "o" / "tune" / "sweep").mkdir(parents=True)
+    r = cli("sweep", "--config", str(TINY), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "holds a sweep already: continue it with --resume" in r.stderr
 
 
 @pytest.mark.slow

@@ -38,6 +38,7 @@ def run(args: argparse.Namespace) -> int:
     import_ray("maglev-bench sweep")
     config = sw.load_sweep(args.config)
     out = args.out or check_output(default_out(OUT_KIND) / config.name, folder=True)
+    sw.check_resume(out, args.resume)
     with ray_session(args.address) as _:
         grid, unfinished = sw.fit(config, out, args.resume)
     if unfinished:

@@ -291,6 +291,20 @@ def _trial(params: dict[str, Any], *, base: dict[str, Any], fixed: dict[str, Any
         tune.report(metrics)
 
 
+def check_resume(out: Path, resume: bool) -> Path:
+    """Tune's experiment folder in ``out``: it must hold a sweep to resume with ``resume`` and
+    none without (``ConfigError`` otherwise; checked before Ray starts)."""
+    from ray import tune
+
+    experiment = out.absolute() / "tune" / EXPERIMENT
+    if resume and not tune.Tuner.can_restore(str(experiment)):
+        raise ConfigError(f"--resume: no sweep to resume in {experiment}")
+    if not resume and experiment.exists():
+        raise ConfigError(f"{experiment} holds a sweep already: continue it with --resume, or "
+                          "choose another --out")
+    return experiment
+
+
 def tuner(sweep: SweepConfig, out: Path, resume: bool) -> Any:
     """The Ray Tune ``Tuner`` of ``sweep`` writing into ``out`` (``Tuner.restore`` if
     ``resume``); Ray must be initialised."""
@@ -304,15 +318,10 @@ def tuner(sweep: SweepConfig, out: Path, resume: bool) -> Any:
         tune.with_parameters(_trial, base=sweep.base, fixed=sweep.set,
                              trials_dir=str(out / "trials"), source=sweep.name),
         {"cpu": sweep.cpus_per_trial})
-    experiment = storage / EXPERIMENT
+    experiment = check_resume(out, resume)
     if resume:
-        if not tune.Tuner.can_restore(str(experiment)):
-            raise ConfigError(f"--resume: no sweep to resume in {experiment}")
         return tune.Tuner.restore(str(experiment), trainable, resume_unfinished=True,
                                   resume_errored=True)
-    if experiment.exists():
-        raise ConfigError(f"{experiment} holds a sweep already: continue it with --resume, or "
-                          "choose another --out")
     scheduler = None
     if sweep.scheduler.type == "asha":
         from ray.tune.schedulers import ASHAScheduler
