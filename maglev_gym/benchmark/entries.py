@@ -370,10 +370,11 @@ def collect_entries(specs: Sequence[AgentSpec], parts: Mapping[str, Sequence[Sce
                     suite: dict[str, Any], scenario_hashes: dict[str, str],
                     stored: Mapping[str, Mapping[str, Any]], *, rerun: bool = False,
                     workers: int | None = None, progress: ProgressFactory | None = None,
-                    ) -> Collected:
+                    backend: str = "local", address: str | None = None) -> Collected:
     """Each agent's entry: the stored one when ``stale_reason`` finds nothing changed (and not
     ``rerun``), else a new one from its episodes (all agents to re-run share one pool of
-    ``workers``). The paper scenarios' first-seed episodes keep their trace."""
+    ``workers``, on ``backend``: see ``run_episodes``). The paper scenarios' first-seed episodes
+    keep their trace."""
     out = Collected()
     todo: list[tuple[AgentSpec, str]] = []
     for spec in specs:
@@ -392,7 +393,8 @@ def collect_entries(specs: Sequence[AgentSpec], parts: Mapping[str, Sequence[Sce
                          keep_trace=part == "main" and sc.name in TRACE_SCENARIOS and seed == trace_seed)
              for spec, _ in todo for part in PARTS for sc in parts[part]
              for seed in part_seeds(suite, part)]
-    results = run_episodes(tasks, workers, progress(len(tasks)) if progress and tasks else None)
+    results = run_episodes(tasks, workers, progress(len(tasks)) if progress and tasks else None,
+                           backend, address)
     i = 0
     for spec, h in todo:
         rows: dict[str, list[Row]] = {}

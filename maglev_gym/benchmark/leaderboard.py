@@ -370,7 +370,8 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
                     steps: int | None = None, workers: int | None = None,
                     progress: ProgressFactory | None = None,
                     entries_dir: str | Path | None = None, rerun: bool = False,
-                    suite_name: str = "leaderboard") -> LeaderboardResult:
+                    suite_name: str = "leaderboard", backend: str = "local",
+                    address: str | None = None) -> LeaderboardResult:
     """Run ``suite`` and rank its agents (see ``RANKING_RULE``).
 
     ``agents`` adds SPECs to the suite's agents (``only``: ranks just these); ``seeds`` and the
@@ -383,7 +384,8 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
     The rows come from stored entries (``maglev_gym.benchmark.entries``): with ``entries_dir``,
     an agent whose entry there still matches (agent, suite, scenarios, env version) is reused,
     the others (all with ``rerun``) are run and their new entries written there; verified
-    outside entries of the same suite found there are ranked too.
+    outside entries of the same suite found there are ranked too. ``backend`` and ``address``:
+    see ``run_episodes``.
     """
     main_names = list(suite.scenarios if scenarios is None else scenarios)
     robust_names = list(suite.robustness if robustness is None else robustness)
@@ -413,7 +415,8 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
     block, hashes = entries.suite_block(suite_name, parts, run_seeds, curve_seeds)
     stored = entries.stored_entries(entries_dir) if entries_dir is not None else {}
     got = entries.collect_entries(specs, parts, block, hashes, stored, rerun=rerun,
-                                  workers=workers, progress=progress)
+                                  workers=workers, progress=progress,
+                                  backend=backend, address=address)
     if entries_dir is not None:
         for label in got.fresh:
             entries.write_entry(entries_dir, got.entries[label])

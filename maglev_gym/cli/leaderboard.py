@@ -17,7 +17,9 @@ from maglev_gym.benchmark.entries import ENTRIES_DIR
 from maglev_gym.benchmark.leaderboard import MIN_SEEDS, load_suite, run_leaderboard
 from maglev_gym.cli._common import (
     ProgressBar,
+    add_backend_options,
     add_run_options,
+    backend_options,
     check_marked_section,
     output_file,
     parse_seeds,
@@ -37,6 +39,7 @@ def _names(text: str) -> list[str]:
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the command's options to ``parser``."""
     add_run_options(parser, "leaderboard")
+    add_backend_options(parser)
     parser.add_argument("--suite", metavar="FILE", default=None,
                         help="suite YAML (default: configs/leaderboard.yaml)")
     parser.add_argument("--agent", dest="agents", action="append", default=[], metavar="SPEC",
@@ -64,6 +67,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the suite, write the outputs, print the table."""
+    backend = backend_options(args)
     if args.update_readme:
         check_marked_section(args.update_readme, README_MARK)
     with ProgressBar("leaderboard") as bar:
@@ -72,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
             scenarios=args.scenarios, robustness=args.robustness, curve=args.curve,
             recovery=args.recovery, steps=args.steps, workers=args.workers, progress=bar.start,
             entries_dir=Path(args.out) / ENTRIES_DIR, rerun=args.rerun,
-            suite_name=Path(args.suite).stem if args.suite else "leaderboard")
+            suite_name=Path(args.suite).stem if args.suite else "leaderboard", **backend)
     files = report.leaderboard_files(result, report.run_record(result.config))
     if args.screenshot:
         files["screenshot.png"] = webpage.screenshot(files["index.html"])

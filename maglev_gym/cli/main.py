@@ -1,4 +1,4 @@
-"""``maglev-bench``: evaluate, reproduce, leaderboard, bench, train, verify.
+"""``maglev-bench``: evaluate, reproduce, leaderboard, bench, train, verify, sweep.
 
 Bad input (unknown agent, scenario, seed syntax, malformed config: a ``UserInputError``) prints
 one line ``maglev-bench <command>: error: ...`` to stderr and exits with code 2, without a
@@ -26,6 +26,7 @@ SUBCOMMANDS = {
     "bench": "maglev_gym.cli.bench",
     "train": "maglev_gym.cli.train",
     "verify": "maglev_gym.cli.verify",
+    "sweep": "maglev_gym.cli.sweep",
 }
 
 
