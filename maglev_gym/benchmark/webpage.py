@@ -2,7 +2,7 @@
 
 The page needs nothing from outside (no CDN, no fetch; inline CSS, JS and SVG; the data embedded
 as JSON in ``<script id="leaderboard-data" type="application/json">``), so it works from
-``file://``. It shows the main, per-scenario and robustness tables (every column sortable by a
+``file://``. It shows the main, per-scenario, robustness and recovery tables (every column sortable by a
 click on its head, tier and verified badges, CI bars), the rejection curve and the gap traces on
 the paper scenarios as inline SVG, and the provenance of every entry. The table columns come
 from the ranking entries themselves (``table_columns``): a key added to ``summarize_agent``'s
@@ -46,9 +46,23 @@ def _is_ci(value: Any) -> bool:
     return isinstance(value, Mapping) and "mean" in value
 
 
+def _is_interval(value: Any) -> bool:
+    return isinstance(value, Mapping) and {"value", "low", "high"} <= set(value)
+
+
+def _comparison(v: Mapping[str, Any]) -> str:
+    """A paired comparison with the agent ranked above, as the table's text."""
+    d = v.get("difference") or {}
+    diff = f"{d.get('mean', float('nan')):+.3g} \u00b1 {d.get('ci95', float('nan')):.3g}"
+    return (f"tied with #{v.get('rank')} {v.get('agent')} ({diff})" if v.get("tied")
+            else f"behind #{v.get('rank')} ({diff})")
+
+
 def flatten(summary: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     """A ranking entry as ``{column key: value}``: a ``{mean, ci95, ...}`` dict is one CI value,
-    other dicts are flattened with dotted keys, lists and ``SKIPPED`` keys are left out."""
+    a ``{value, low, high, ...}`` dict (a bootstrap interval) one interval value, a paired
+    comparison (``{agent, rank, difference, tied}``) one text, other dicts are flattened with
+    dotted keys, lists and ``SKIPPED`` keys are left out."""
     out: dict[str, Any] = {}
     for k, v in summary.items():
         key = prefix + str(k)
@@ -56,6 +70,10 @@ def flatten(summary: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
             continue
         if _is_ci(v):
             out[key] = {"mean": v.get("mean"), "ci95": v.get("ci95")}
+        elif _is_interval(v):
+            out[key] = {"mean": v["value"], "low": v["low"], "high": v["high"]}
+        elif isinstance(v, Mapping) and "tied" in v:
+            out[key] = _comparison(v)
         elif isinstance(v, Mapping):
             out.update(flatten(v, key + "."))
         elif not isinstance(v, (list, tuple)):
@@ -136,6 +154,7 @@ def page_data(result: LeaderboardResult) -> dict[str, Any]:
                                    _per_scenario(result.entries, names, metric)),
             "robustness": _table(result.robustness_entries, result,
                                  _per_scenario(result.robustness_entries, robust_names, metric)),
+            "recovery": _table(result.recovery_entries, result),
         },
         "curve": result.curve,
         "provenance": provenance,
@@ -269,18 +288,22 @@ function sortValue(col,v){if(v===null||v===undefined)return null;
 function el(tag,cls,text){var e=document.createElement(tag);if(cls)e.className=cls;
  if(text!==undefined)e.textContent=text;return e;}
 var SVGNS='http://www.w3.org/2000/svg';
-function bar(mean,ci,max){var s=document.createElementNS(SVGNS,'svg');s.setAttribute('class','bar');
+function bar(mean,ci,max,dot){var s=document.createElementNS(SVGNS,'svg');s.setAttribute('class','bar');
  s.setAttribute('width','60');s.setAttribute('height','10');
  if(typeof mean!=='number'||!(max>0))return s;var w=60/max,c=(typeof ci==='number')?ci:0;
  var r=document.createElementNS(SVGNS,'rect');r.setAttribute('x',Math.max(0,(mean-c)*w));
  r.setAttribute('width',Math.max(1,2*c*w));r.setAttribute('y','3');r.setAttribute('height','4');
  r.setAttribute('fill','#90caf9');s.appendChild(r);var d=document.createElementNS(SVGNS,'circle');
- d.setAttribute('cx',Math.min(60,mean*w));d.setAttribute('cy','5');d.setAttribute('r','2.5');
+ d.setAttribute('cx',Math.min(60,(typeof dot==='number'?dot:mean)*w));
+ d.setAttribute('cy','5');d.setAttribute('r','2.5');
  d.setAttribute('fill','#0d47a1');s.appendChild(d);return s;}
 function cell(col,row,verified,max){var v=row[col.key],td=el('td',col.kind==='text'?'text':'');
  var sv=sortValue(col,v);td.setAttribute('data-key',col.key);
  td.setAttribute('data-sort',sv===null?'':String(sv));
  if(col.key==='information'){td.appendChild(el('span','badge tier-'+v,String(v)));return td;}
+ if(col.kind==='ci'&&v&&typeof v.low==='number'){
+  td.appendChild(document.createTextNode(fmt(v.mean)+' ['+fmt(v.low)+', '+fmt(v.high)+']'));
+  td.appendChild(bar((v.low+v.high)/2,(v.high-v.low)/2,max,v.mean));return td;}
  if(col.kind==='ci'){td.appendChild(document.createTextNode(fmt(v&&v.mean)+
   ((v&&typeof v.ci95==='number')?' \\u00b1 '+fmt(v.ci95):'')));
   td.appendChild(bar(v&&v.mean,v&&v.ci95,max));return td;}
@@ -293,7 +316,8 @@ function render(id,table){var root=document.getElementById(id);if(!root)return;
  var order=table.rows.map(function(_,i){return i;}),state={key:null,dir:1};
  var maxes={};table.columns.forEach(function(c){if(c.kind!=='ci')return;var m=0;
   table.rows.forEach(function(r){var v=r[c.key];if(v&&typeof v.mean==='number'){
-   m=Math.max(m,v.mean+(typeof v.ci95==='number'?v.ci95:0));}});maxes[c.key]=m;});
+   m=Math.max(m,v.mean+(typeof v.ci95==='number'?v.ci95:0),
+    typeof v.high==='number'?v.high:0);}});maxes[c.key]=m;});
  function body(){tbody.textContent='';order.forEach(function(i){var r=el('tr');
   r.setAttribute('data-index',String(i));table.columns.forEach(function(c){
    r.appendChild(cell(c,table.rows[i],table.verified[i],maxes[c.key]));});tbody.appendChild(r);});}
@@ -311,7 +335,7 @@ function render(id,table){var root=document.getElementById(id);if(!root)return;
  thead.appendChild(tr);tbl.appendChild(thead);tbl.appendChild(tbody);body();
  var wrap=el('div','wrap');wrap.appendChild(tbl);root.appendChild(wrap);}
 render('main',data.tables.main);render('per_scenario',data.tables.per_scenario);
-render('robustness',data.tables.robustness);
+render('robustness',data.tables.robustness);render('recovery',data.tables.recovery);
 var prov=document.getElementById('provenance');
 if(prov){var t=el('table','prov'),h=el('tr');
  ['agent','status','tier','spec','agent hash','created','commit','env version','hardware','seeds']
@@ -364,6 +388,10 @@ def page_html(result: LeaderboardResult) -> str:
         parts.append("<h2>Robustness (beyond the paper)</h2>"
                      f"<p class=\"note\">Scenarios: {esc(', '.join(s['robustness']))}; ranked by "
                      "the same rule, separately.</p><div id=\"robustness\"></div>")
+    if data["tables"]["recovery"]["rows"]:
+        parts.append("<h2>Recovery from a start offset (not ranked)</h2>"
+                     f"<p class=\"note\">Scenarios: {esc(', '.join(s.name for s in result.recovery))}"
+                     "; no load change, the start gap drawn per seed.</p><div id=\"recovery\"></div>")
     if result.curve is not None:
         parts.append("<h2>Disturbance-rejection curve</h2>" + curve_svg(result.curve))
     traces = trace_svgs(result)
