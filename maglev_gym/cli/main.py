@@ -1,4 +1,4 @@
-"""``maglev-bench``: evaluate, reproduce, leaderboard, bench, train.
+"""``maglev-bench``: evaluate, reproduce, leaderboard, bench, train, stress.
 
 Bad input (unknown agent, scenario, seed syntax, malformed config: a ``UserInputError``) prints
 one line ``maglev-bench <command>: error: ...`` to stderr and exits with code 2, without a
@@ -25,6 +25,7 @@ SUBCOMMANDS = {
     "leaderboard": "maglev_gym.cli.leaderboard",
     "bench": "maglev_gym.cli.bench",
     "train": "maglev_gym.cli.train",
+    "stress": "maglev_gym.cli.stress",
 }
 
 
