@@ -502,7 +502,7 @@ def run_stress(config: StressConfig, *, agents: Sequence[str] = (), only: bool =
         for p, s, origin in pending:
             p.rows[s] = [next(results).row for _ in run_seeds]
             p.origin[s] = origin
-        pending = [(p, s, "bisection") for p in pairs if (s := p.next_severity()) is not None]
+        pending = [(p, nxt, "bisection") for p in pairs if (nxt := p.next_severity()) is not None]
 
     curves: dict[str, dict[str, dict[str, Any]]] = {s.label: {} for s in specs}
     episodes = []
