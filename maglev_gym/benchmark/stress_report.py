@@ -16,7 +16,8 @@ MARGIN_NOTE = "margin = breaking point / suite setting"
 
 
 def _num(value: float) -> str:
-    return f"{value:.3g}"
+    """Three significant digits, without an exponent below 10^6 (``2000``, ``37.5``, ``0.25``)."""
+    return f"{value:.0f}" if 1000 <= abs(value) < 1e6 else f"{value:.3g}"
 
 
 _SIGNS = {"found": "", "beyond_max": "> ", "at_min": "<= "}
@@ -98,24 +99,27 @@ def stress_markdown(result: StressResult) -> str:
 
 def axis_png(result: StressResult, name: str) -> bytes:
     """Every agent's curve on one axis: mean with its CI band, failures marked x at the 10 mm
-    clearance, the breaking point as a dashed line."""
+    clearance, the breaking point as a dashed line. The y axis is logarithmic and starts at a
+    third of the smallest mean, so a band reaching below it is cut at the bottom."""
     plt = _pyplot()
     setting = next(a for a in result.axes if a.name == name)
     axis = setting.axis
     styles = {"none": "-", "estimated": "--", "measured": ":"}
     fig, ax = plt.subplots(figsize=(7.5, 4.6), dpi=110)
+    lowest = 10.0
     for label, per_axis in result.curves.items():
         c = per_axis[name]
         x = c["display_severity"]
         peak = c["peak_gap_deviation_mm"]
         mean = [math.nan if m is None else m for m in peak["mean"]]
         ci = [0.0 if v is None or math.isnan(v) else v for v in peak["ci95"]]
+        lowest = min([lowest, *(m for m in mean if m > 0)])
         tier = result.information[label]
         line, = ax.plot(x, mean, styles.get(tier, "-"), marker="o", ms=3,
                         label=f"{label} ({tier})")
         color = line.get_color()
         ax.fill_between(x, [m - e for m, e in zip(mean, ci)], [m + e for m, e in zip(mean, ci)],
-                        color=color, alpha=0.15, lw=0)
+                        color=color, alpha=0.08, lw=0)
         bad = [xi for xi, f in zip(x, c["failures"]) if f]
         if bad:
             ax.plot(bad, [10.0] * len(bad), "x", color=color, ms=7)
@@ -130,6 +134,7 @@ def axis_png(result: StressResult, name: str) -> bytes:
     if axis.display_decreasing:
         ax.invert_xaxis()  # lower bandwidth (harder) to the right
     ax.set_yscale("log")
+    ax.set_ylim(lowest / 3.0, 15.0)
     ax.set_xlabel(f"{name} ({axis.shown_unit})")
     ax.set_ylabel("peak gap deviation (mm)")
     ax.set_title(f"Stress: {name} on {setting.base.name} (x: a seed failed; dashed: breaking point)",
