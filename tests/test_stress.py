@@ -219,9 +219,9 @@ def test_stress_smoke_subprocess(tmp_path):
 def test_stress_cli_bad_config_is_one_line(tmp_path, cli):
     config = write(tmp_path, "axes:\n  gap_noise: {range: [0, 100], resolution: 0}\n")
     r = cli("stress", "--config", str(config), "--out", str(tmp_path / "out"))
-    assert r.returncode == 2 and r.err.count("\n") == 1 and "'resolution' must be > 0" in r.err
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "'resolution' must be > 0" in r.stderr
     assert not (tmp_path / "out").exists()
     config.write_text("axes:\n  gap_noise: {range: [0, 100], resolution: 5}\n")
     r = cli("stress", "--config", str(config), "--axes", "mass", "--out", str(tmp_path / "o"))
-    assert r.returncode == 2 and "axis ['mass'] is not in the config" in r.err
+    assert r.returncode == 2 and "axis ['mass'] is not in the config" in r.stderr
     assert not (tmp_path / "o").exists()
