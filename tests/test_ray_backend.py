@@ -171,3 +171,19 @@ def test_scale_projection_arithmetic():
     assert "about 13 min on 64 cores" in ray_scale.markdown(m | {"episodes_per_s": {
         "local-1": 5.0, "local-2": 9.0, "ray-1": 4.0, "ray-2": 6.0},
         "one_step_episode_s": {k: 0.05 for k in ("local-1", "local-2", "ray-1", "ray-2")}}, p, "x")
+
+
+def test_stress_on_ray_equals_local(ray_local):
+    """``maglev-bench stress``'s rounds (grid, then bisection) on Ray: the same curves and
+    breaking point as the local backend."""
+    from maglev_gym.benchmark.stress import AxisConfig, StressConfig, run_stress
+
+    cfg = StressConfig(axes={"load_amplitude": AxisConfig(
+        [0.0, 21.0], 4.0, grid_points=2, options={"load_kwargs": {"time_s": 0.1}})},
+        seeds=[0], steps=300)
+    local = run_stress(cfg, agents=["pid"], only=True, workers=1)
+    on_ray = run_stress(cfg, agents=["pid"], only=True, workers=2, backend="ray")
+    a, b = (r.curves["pid"]["load_amplitude"] for r in (local, on_ray))
+    assert a["breaking_point"] == b["breaking_point"] and a["breaking_point"]["status"] == "found"
+    assert a["severity"] == b["severity"]
+    assert a["peak_gap_deviation_mm"] == b["peak_gap_deviation_mm"]

@@ -1,4 +1,4 @@
-"""``maglev-bench``: evaluate, reproduce, leaderboard, bench, train, verify, sweep.
+"""``maglev-bench``: evaluate, reproduce, leaderboard, verify, stress, bench, train, sweep.
 
 Bad input (unknown agent, scenario, seed syntax, malformed config: a ``UserInputError``) prints
 one line ``maglev-bench <command>: error: ...`` to stderr and exits with code 2, without a
@@ -27,6 +27,7 @@ SUBCOMMANDS = {
     "train": "maglev_gym.cli.train",
     "verify": "maglev_gym.cli.verify",
     "sweep": "maglev_gym.cli.sweep",
+    "stress": "maglev_gym.cli.stress",
 }
 
 
