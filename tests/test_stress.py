@@ -207,8 +207,11 @@ def test_stress_smoke_subprocess(tmp_path):
     bp = c["breaking_point"]
     assert bp["status"] in ("found", "beyond_max", "at_min") and "margin" in bp
     assert len(report["episodes"]) == 2 * n and report["run"]["command"]
-    mean = c["peak_gap_deviation_mm"]["mean"][0]
-    assert mean is None or (math.isfinite(mean) and mean > 0)
+    means = c["peak_gap_deviation_mm"]["mean"]
+    # no noise, no load within 0.4 s, started at the equilibrium: the gap does not move; with
+    # 100 um of noise the controller reacts to it (or the episode fails: no mean)
+    assert means[0] == 0.0
+    assert means[-1] is None or (math.isfinite(means[-1]) and means[-1] > 0)
     md = (out / "stress.md").read_text()
     assert "Breaking points" in md and "`pid`" in md and "suite setting" in md
     assert "`pid`" in readme.read_text() and "old" not in readme.read_text()
