@@ -54,6 +54,6 @@ def run(args: argparse.Namespace) -> int:
     record = train(config, out, resume=args.resume, progress=not args.no_progress,
                    argv=["maglev-bench", *sys.argv[1:]])
     print(json.dumps({k: record[k] for k in ("algo", "timesteps", "wall_time_s", "env_steps_per_s",
-                                             "exported_model", "best_validation_mean_reward")}))
+                                             "exported_model", "best_validation_score")}))
     print(f"policy written to {out / 'policy.zip'}")
     return 0

@@ -30,21 +30,25 @@ except ImportError as exc:  # pragma: no cover - depends on the installed extras
     raise ImportError("maglev_gym.envs.sb3_vec needs stable-baselines3: pip install 'maglev-gym[rl]'"
                       ) from exc
 
+from maglev_gym.envs.mixture import MaglevEMSMixtureVecEnv
 from maglev_gym.envs.vector import MaglevEMSVectorEnv
 
 
 class MaglevSB3VecEnv(VecEnv):
-    """SB3 ``VecEnv`` view of a ``MaglevEMSVectorEnv`` (all sub-envs stepped as one batch).
+    """SB3 ``VecEnv`` view of a ``MaglevEMSVectorEnv`` or a ``MaglevEMSMixtureVecEnv`` (all
+    sub-envs stepped as one batch).
 
     ``info_keys``: which of the env's info arrays to copy into every per-env info dict (none by
     default: building N dicts of floats per step costs more than the step itself at large N).
     Done sub-envs always carry ``terminal_observation`` and ``TimeLimit.truncated``.
     """
 
-    def __init__(self, venv: MaglevEMSVectorEnv, info_keys: Iterable[str] = ()) -> None:
+    def __init__(self, venv: MaglevEMSVectorEnv | MaglevEMSMixtureVecEnv,
+                 info_keys: Iterable[str] = ()) -> None:
         venv = getattr(venv, "unwrapped", venv)
-        if not isinstance(venv, MaglevEMSVectorEnv):
-            raise ValueError(f"venv must be a MaglevEMSVectorEnv, got {type(venv).__name__}")
+        if not isinstance(venv, (MaglevEMSVectorEnv, MaglevEMSMixtureVecEnv)):
+            raise ValueError(f"venv must be a MaglevEMSVectorEnv or MaglevEMSMixtureVecEnv, "
+                             f"got {type(venv).__name__}")
         self.venv = venv
         self.info_keys = tuple(info_keys)
         unknown = sorted(set(self.info_keys) - set(self._info_key_names()))
@@ -137,12 +141,16 @@ class MaglevSB3VecEnv(VecEnv):
 
 
 def make_sb3_vec_env(num_envs: int, seed: int | None = None, info_keys: Iterable[str] = (),
-                     monitor: bool = True, **env_kwargs: Any) -> VecEnv:
-    """``MaglevSB3VecEnv`` over ``MaglevEMSVectorEnv(num_envs, **env_kwargs)``, in SB3's
-    ``VecMonitor`` (episode returns and lengths in ``infos[j]["episode"]``) unless ``monitor``
-    is False; with ``seed`` the first reset seeds sub-env j with ``seed + j``."""
-    venv: VecEnv = MaglevSB3VecEnv(MaglevEMSVectorEnv(num_envs=num_envs, **env_kwargs),
-                                   info_keys)
+                     monitor: bool = True, variants: list[dict[str, Any]] | None = None,
+                     weights: list[float] | None = None, **env_kwargs: Any) -> VecEnv:
+    """``MaglevSB3VecEnv`` over ``MaglevEMSVectorEnv(num_envs, **env_kwargs)`` (or, with
+    ``variants``, over ``MaglevEMSMixtureVecEnv(variants, num_envs, weights, **env_kwargs)``), in
+    SB3's ``VecMonitor`` (episode returns and lengths in ``infos[j]["episode"]``) unless
+    ``monitor`` is False; with ``seed`` the first reset seeds sub-env j with ``seed + j``."""
+    env: MaglevEMSVectorEnv | MaglevEMSMixtureVecEnv = (
+        MaglevEMSMixtureVecEnv(variants, num_envs, weights, **env_kwargs) if variants
+        else MaglevEMSVectorEnv(num_envs=num_envs, **env_kwargs))
+    venv: VecEnv = MaglevSB3VecEnv(env, info_keys)
     if monitor:
         venv = VecMonitor(venv)
     if seed is not None:

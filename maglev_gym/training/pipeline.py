@@ -4,11 +4,19 @@ The config follows rl-baselines3-zoo's shape (n_envs, n_timesteps, policy, hyper
 env_kwargs, normalize) and is validated on load. A run folder holds: ``run.json`` (command,
 resolved config, versions, hardware), ``config.yaml`` (the resolved config), ``tb/``
 (TensorBoard), ``checkpoints/`` (model + VecNormalize every ``checkpoint_freq`` steps, from
-which ``--resume`` continues), ``best/`` (the best model on the validation env), and the
-exported policy: ``policy.zip``, ``obs_normalization.json``, ``policy.json`` (observation names,
+which ``--resume`` continues), ``best/`` (the best model on the validation envs,
+``training.validation``), ``eval/validation.json`` (the validation score at every evaluation),
+and the exported policy: ``policy.zip``, ``obs_normalization.json``, ``policy.json`` (observation names,
 actor layout and activation: what ``agents.sb3_policy`` needs to run the weights without
 unpickling anything) and ``training.json`` (config, seed, steps, wall time, env steps/s). SB3 and
 torch are imported lazily (the ``rl`` extra).
+
+``vec_env: batched`` trains on one batched env through the SB3 adapter (``envs.sb3_vec``):
+``MaglevEMSMixtureVecEnv`` with ``n_envs`` sub-envs grouped by ``env_variants`` (weighted by
+``variant_weights``), every ranged option drawn per sub-env and per episode; ``vec_env: dummy``
+(the default) is SB3's DummyVecEnv of ``n_envs`` single envs, env j on variant j mod len.
+``action_rate_weight`` w subtracts ``w (a_t - a_{t-1})^2`` from the training reward (a
+smoothness term; the validation score and the leaderboard never see it).
 
 Every SB3 check of the config (policy, hyperparameters) runs before the run folder is written.
 Checkpoints and the exported files are written atomically (temporary name, then rename), and
@@ -51,6 +59,8 @@ POLICY = "MlpPolicy"
 EXPORT = ("policy.zip", "obs_normalization.json", "training.json")
 """The exported policy's files written before ``policy.json`` (see ``_export``)."""
 POLICY_DESCRIPTION = "policy.json"
+VEC_ENVS = ("dummy", "batched")
+"""``vec_env``: SB3's DummyVecEnv of single envs, or the batched env through the SB3 adapter."""
 DEFAULT_ACTORS = {"ppo": ([64, 64], "tanh"), "sac": ([256, 256], "relu"), "td3": ([400, 300], "relu")}
 """SB3's default actor layout (net_arch, activation) of each algorithm's MlpPolicy."""
 
@@ -70,7 +80,9 @@ class TrainConfig:
 
     ``env_variants`` (optional): overrides of ``env_kwargs`` cycled over the training envs
     (env j gets variant j mod len), e.g. both plants or several actuators, for a policy that
-    holds up across them (domain randomization by env).
+    holds up across them (domain randomization by env); with ``vec_env: batched`` the sub-envs
+    are grouped by variant in proportion to ``variant_weights`` (default equal).
+    ``validation`` (optional): the validation envs' options (``training.validation``).
     """
 
     algo: str
@@ -91,6 +103,11 @@ class TrainConfig:
     checkpoint_freq: int = 100_000
     seed: int = 0
     torch_threads: int = 1
+    vec_env: str = "dummy"
+    variant_weights: list[float] | None = None
+    validation: list[dict[str, Any]] = field(default_factory=list)
+    action_rate_weight: float = 0.0
+    max_wall_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
@@ -105,6 +122,22 @@ class TrainConfig:
         if any(k.startswith("observe_") for v in self.env_variants for k in v):
             raise ValueError("field 'env_variants': the observation options (observe_*) must be "
                              "the same for all envs; set them in env_kwargs")
+        if self.vec_env not in VEC_ENVS:
+            raise ValueError(f"field 'vec_env': {quote(self.vec_env)} not in {list(VEC_ENVS)}")
+        if self.variant_weights is not None and (
+                len(self.variant_weights) != len(self.env_variants)
+                or not all(w > 0 for w in self.variant_weights)):
+            raise ValueError(f"field 'variant_weights': one positive number per env_variant "
+                             f"({len(self.env_variants)}), got {self.variant_weights}")
+        if self.max_wall_s is not None and not self.max_wall_s > 0:
+            raise ValueError(f"field 'max_wall_s' must be > 0 seconds, got {self.max_wall_s}")
+        if not 0.0 <= self.action_rate_weight <= 10.0:
+            raise ValueError(f"field 'action_rate_weight' must be in [0, 10], "
+                             f"got {self.action_rate_weight}")
+        if any(k.startswith("observe_") or k == "max_episode_steps"
+               for v in self.validation for k in v):
+            raise ValueError("field 'validation': set the observation options in env_kwargs and "
+                             "the horizon in eval_max_episode_steps")
         if self.env_variants and len(self.env_variants) > self.n_envs:
             raise ValueError(f"field 'env_variants': {len(self.env_variants)} variants need "
                              f"n_envs >= {len(self.env_variants)}, got {self.n_envs}")
@@ -158,9 +191,12 @@ def load_train_config(path: str | Path, algo: str | None = None,
         _check_env_kwargs({**config.env_kwargs, **variant}, f"{path}: field 'env_variants[{j}]'")
     if config.eval_env_kwargs is not None:
         _check_env_kwargs(config.eval_env_kwargs, f"{path}: field 'eval_env_kwargs'")
+    obs = {k: v for k, v in config.env_kwargs.items() if k.startswith("observe_")}
+    for j, env in enumerate(config.validation):
+        _check_env_kwargs({**env, **obs}, f"{path}: field 'validation[{j}]'")
     if _algo_class(config.algo, import_sb3=False) is not None:
         venv = _make_vec_env(config.env_kwargs, config.n_envs, config.seed,
-                             config.max_episode_steps, config.env_variants)
+                             config.max_episode_steps, config.env_variants, config)
         _build_model(config, venv, None, str(path)).env.close()
     return config
 
@@ -199,7 +235,26 @@ def _policy_kwargs(config: TrainConfig) -> dict[str, Any]:
 
 
 def _make_vec_env(env_kwargs: dict[str, Any], n_envs: int, seed: int, max_steps: int,
-                  variants: list[dict[str, Any]] | None = None):
+                  variants: list[dict[str, Any]] | None = None, config: TrainConfig | None = None):
+    """The training VecEnv of ``config`` (``vec_env``, ``variant_weights``,
+    ``action_rate_weight``; None: a plain DummyVecEnv), sub-env j seeded seed + j."""
+    if config is not None and config.vec_env == "batched":
+        from maglev_gym.envs.sb3_vec import make_sb3_vec_env
+
+        venv = make_sb3_vec_env(n_envs, seed, variants=variants or None,
+                                weights=config.variant_weights, max_episode_steps=max_steps,
+                                **env_kwargs)
+    else:
+        venv = _make_dummy_vec_env(env_kwargs, n_envs, seed, max_steps, variants)
+    if config is not None and config.action_rate_weight > 0:
+        from maglev_gym.training.shaping import ActionRatePenalty
+
+        venv = ActionRatePenalty(venv, config.action_rate_weight)
+    return venv
+
+
+def _make_dummy_vec_env(env_kwargs: dict[str, Any], n_envs: int, seed: int, max_steps: int,
+                        variants: list[dict[str, Any]] | None = None):
     """SB3 DummyVecEnv of Monitor-wrapped envs seeded seed + j (as SB3's make_vec_env does);
     env j gets ``variants[j % len(variants)]`` on top of ``env_kwargs``."""
     import gymnasium as gym
@@ -360,12 +415,33 @@ def _export(out: Path, source: str, record: dict[str, Any]) -> None:
     write_policy_description(out)
 
 
-def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
-          progress: bool = True, argv: list[str] | None = None) -> dict[str, Any]:
-    """Train, export the best (else final) policy into ``out_dir`` and return the record."""
-    import torch
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
+def _normalization(venv: Any) -> dict[str, Any] | None:
+    """The observation statistics of ``venv`` as ``_save_normalization`` writes them."""
     from stable_baselines3.common.vec_env import VecNormalize
+
+    if isinstance(venv, VecNormalize) and venv.norm_obs:
+        return {"norm_obs": True, "mean": venv.obs_rms.mean.copy(),
+                "var": venv.obs_rms.var.copy(), "clip_obs": float(venv.clip_obs),
+                "epsilon": float(venv.epsilon)}
+    return None
+
+
+def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
+          progress: bool = True, argv: list[str] | None = None,
+          on_validation: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Train, export the best (else final) policy into ``out_dir`` and return the record.
+
+    ``on_validation`` (e.g. a Ray Tune report) is called with every validation result
+    (``validation.validation_score``'s dict plus ``timesteps``), the one place it is computed."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from maglev_gym.training.validation import (
+        make_validation_env,
+        normalized_policy,
+        validation_score,
+    )
 
     out = Path(out_dir)
     torch.set_num_threads(config.torch_threads)
@@ -375,17 +451,14 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
         raise ConfigError(f"--resume: no intact checkpoint in {out / 'checkpoints'}")
 
     venv = _make_vec_env(config.env_kwargs, config.n_envs, config.seed, config.max_episode_steps,
-                         config.env_variants)
-    eval_kwargs = config.eval_env_kwargs if config.eval_env_kwargs is not None else config.env_kwargs
-    eval_env = _make_vec_env(eval_kwargs, 1, config.eval_seed, config.eval_max_episode_steps)
+                         config.env_variants, config)
+    eval_env = make_validation_env(config)
     norm = config.normalize
     if checkpoint is not None:
         venv = VecNormalize.load(str(checkpoint[1]), venv)
         venv.training = True
     else:
         venv = VecNormalize(venv, norm_obs=norm.norm_obs, norm_reward=norm.norm_reward,
-                            clip_obs=norm.clip_obs)
-    eval_env = VecNormalize(eval_env, training=False, norm_obs=norm.norm_obs, norm_reward=False,
                             clip_obs=norm.clip_obs)
     if checkpoint is not None:
         model = algo_cls.load(str(checkpoint[0]), env=venv, device="cpu",
@@ -398,10 +471,45 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
     atomic_write_text(out / "config.yaml", yaml.safe_dump(resolved, sort_keys=False))
     done_before = int(model.num_timesteps)
 
-    class SaveBestNormalization(BaseCallback):
+    log_path = out / "eval" / "validation.json"
+    history: list[dict[str, Any]] = []
+    if checkpoint is not None and log_path.is_file():
+        history = [h for h in json.loads(log_path.read_text())["evaluations"]
+                   if h["timesteps"] <= done_before]
+    prior = [h for h in history if "score" in h]
+    best_score = [min((h["score"] for h in prior), default=float("inf"))]
+
+    class Validate(BaseCallback):
+        """Every ``eval_freq`` steps: the validation score; the best model saved to best/."""
+
+        def __init__(self, every: int) -> None:
+            super().__init__()
+            self.every = every
+
         def _on_step(self) -> bool:
-            _save_normalization(venv, out / "best" / "obs_normalization.json")
-            return True
+            if self.n_calls % self.every == 0:
+                self.evaluate()
+            return config.max_wall_s is None or time.perf_counter() - start < config.max_wall_s
+
+        def _on_training_end(self) -> None:
+            if not history or history[-1]["timesteps"] != self.model.num_timesteps:
+                self.evaluate()
+
+        def evaluate(self) -> None:
+            stats = _normalization(venv)
+            result = validation_score(normalized_policy(self.model, stats), config, eval_env)
+            result = {"timesteps": int(self.model.num_timesteps),
+                      "wall_s": round(time.perf_counter() - start, 2), **result}
+            history.append(result)
+            if result["score"] < best_score[0]:
+                best_score[0] = result["score"]
+                (out / "best").mkdir(parents=True, exist_ok=True)
+                _save_atomic(self.model.save, out / "best" / "best_model.zip")
+                _save_normalization(venv, out / "best" / "obs_normalization.json")
+            atomic_write_json(log_path, {"algo": config.algo, "seed": config.seed,
+                                         "evaluations": history})
+            if on_validation is not None:
+                on_validation(result)
 
     class Progress(BaseCallback):
         def _on_training_start(self) -> None:
@@ -418,11 +526,7 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
             self.bar.close()
 
     per_env = max(1, config.n_envs)
-    evaluator = EvalCallback(
-        eval_env, n_eval_episodes=config.n_eval_episodes,
-        eval_freq=max(1, config.eval_freq // per_env), best_model_save_path=str(out / "best"),
-        log_path=str(out / "eval"), deterministic=True, verbose=0,
-        callback_on_new_best=SaveBestNormalization())
+    evaluator = Validate(max(1, config.eval_freq // per_env))
     checkpoints = _atomic_checkpoints(max(1, config.checkpoint_freq // per_env), out / "checkpoints")
     remaining = max(0, config.n_timesteps - done_before)
     start = time.perf_counter()
@@ -442,8 +546,9 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
         "wall_time_s": round(wall_s, 2),
         "env_steps_per_s": round(trained / wall_s, 1) if wall_s > 0 else None,
         "exported_model": chosen,
-        "best_validation_mean_reward": (float(evaluator.best_mean_reward)
-                                        if evaluator.best_mean_reward > -float("inf") else None),
+        "best_validation_score": best_score[0] if best_score[0] < float("inf") else None,
+        "best_validation": min((h for h in history if "score" in h), key=lambda h: h["score"],
+                               default=None),
         "observation_names": list(config.observation_names), "env_id": ENV_ID,
         "config": resolved, "versions": versions(),
     }
