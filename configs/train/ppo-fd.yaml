@@ -7,11 +7,11 @@
 algo: ppo
 vec_env: batched
 n_timesteps: 6000000
-n_envs: 1024
+n_envs: 256
 policy: MlpPolicy
 hyperparams:
-  n_steps: 32               # 1024 x 32 = 32768 steps per rollout
-  batch_size: 4096
+  n_steps: 128              # 256 x 128 = 32768 steps per rollout
+  batch_size: 2048
   learning_rate: 3.0e-4
   gamma: 0.99
   gae_lambda: 0.95
@@ -46,24 +46,22 @@ env_variants:
   - {plant: nonlinear, track: {spectrum: german-low, speed_m_s: 83.33, amplitude_scale: 0.35, n_components: 50}}
 # Validation (model and config selection): never a leaderboard scenario (their loads, ranges,
 # bandwidths, noise, delays, mismatch and track differ); episodes start at the equilibrium gap
-# except the last, which checks start offsets.
+# except the plain step's, which checks start offsets.
 validation:
-  - {plant: nonlinear, load: steady, load_kwargs: {magnitude_n: [5000.0, 9500.0], ramp_time_s: [1.0, 4.0]}, initial_gap_offset_m: 0.0}
+  - {plant: nonlinear, load: steady, load_kwargs: {magnitude_n: [5000.0, 9500.0], ramp_time_s: [0.5, 2.0]}, initial_gap_offset_m: 0.0}
   - {plant: nonlinear, load: harmonic, load_kwargs: {amplitude_n: [500.0, 2500.0], frequency_hz: [0.3, 8.0], phase_rad: [0.0, 6.283]}, initial_gap_offset_m: 0.0}
-  - {plant: nonlinear, load: step, load_kwargs: {magnitude_n: [1500.0, 6500.0], time_s: [0.5, 2.5]}, initial_gap_offset_m: 0.0}
-  - {plant: linear, load: steady, load_kwargs: {magnitude_n: [6000.0, 9000.0], ramp_time_s: [2.0, 4.0]}, initial_gap_offset_m: 0.0}
-  - {plant: nonlinear, load: step, load_kwargs: {magnitude_n: [1500.0, 6500.0], time_s: [0.5, 2.5]}, initial_gap_offset_m: 0.0, actuator: voltage_loop, current_loop_bandwidth_hz: 150.0}
-  - {plant: nonlinear, load: step, load_kwargs: {magnitude_n: [1500.0, 6500.0], time_s: [0.5, 2.5]}, initial_gap_offset_m: 0.0, sensor: {gap_noise_std_m: 1.5e-5, gap_quantization_m: 5.0e-6, delay_steps: 2}}
-  - {plant: nonlinear, load: step, load_kwargs: {magnitude_n: [1500.0, 6500.0], time_s: [0.5, 2.5]}, initial_gap_offset_m: 0.0, mismatch: {mass_factor: [0.87, 1.13], pole_area_factor: [0.92, 1.08], turns_factor: [0.96, 1.04], load_share: [0.85, 1.15]}}
-  - {plant: nonlinear, load: step, load_kwargs: {magnitude_n: [1500.0, 6500.0], time_s: [0.5, 2.5]}, initial_gap_offset_m: 0.0, track: {spectrum: german-low, speed_m_s: 69.44, amplitude_scale: 0.3, n_components: 80}}
-  - {plant: nonlinear, load: step, load_kwargs: {magnitude_n: [1500.0, 6500.0], time_s: [0.5, 2.5]}, initial_gap_offset_m: [-0.0004, 0.0004]}
+  - {plant: nonlinear, load: step, load_kwargs: {magnitude_n: [1500.0, 6500.0], time_s: [0.5, 2.0]}, initial_gap_offset_m: [-0.0004, 0.0004]}
+  - {plant: nonlinear, load: step, load_kwargs: {magnitude_n: [1500.0, 6500.0], time_s: [0.5, 2.0]}, initial_gap_offset_m: 0.0, actuator: voltage_loop, current_loop_bandwidth_hz: 150.0}
+  - {plant: nonlinear, load: step, load_kwargs: {magnitude_n: [1500.0, 6500.0], time_s: [0.5, 2.0]}, initial_gap_offset_m: 0.0, sensor: {gap_noise_std_m: 1.5e-5, gap_quantization_m: 5.0e-6, delay_steps: 2}}
+  - {plant: nonlinear, load: step, load_kwargs: {magnitude_n: [1500.0, 6500.0], time_s: [0.5, 2.0]}, initial_gap_offset_m: 0.0, mismatch: {mass_factor: [0.87, 1.13], pole_area_factor: [0.92, 1.08], turns_factor: [0.96, 1.04], load_share: [0.85, 1.15]}}
+  - {plant: nonlinear, load: step, load_kwargs: {magnitude_n: [1500.0, 6500.0], time_s: [0.5, 2.0]}, initial_gap_offset_m: 0.0, track: {spectrum: german-low, speed_m_s: 69.44, amplitude_scale: 0.3, n_components: 80}}
 max_episode_steps: 10000     # the full 10 s horizon
 normalize: {norm_obs: true, norm_reward: false, clip_obs: 10.0}
-eval_max_episode_steps: 6000  # 6 s: every validation load has acted and settled
-eval_freq: 500000
+eval_max_episode_steps: 3000  # 3 s: every validation load has acted and settled
+eval_freq: 700000
 n_eval_episodes: 2
 eval_seed: 700000
 checkpoint_freq: 1000000
 seed: 0
 torch_threads: 1
-max_wall_s: 290          # the 5-minute training budget (stops early if the machine is slow)
+max_cpu_s: 180           # training budget: 3 CPU-minutes of the process, evaluations included (about its wall on an idle core)

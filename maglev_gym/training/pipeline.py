@@ -16,7 +16,9 @@ torch are imported lazily (the ``rl`` extra).
 ``variant_weights``), every ranged option drawn per sub-env and per episode; ``vec_env: dummy``
 (the default) is SB3's DummyVecEnv of ``n_envs`` single envs, env j on variant j mod len.
 ``action_rate_weight`` w subtracts ``w (a_t - a_{t-1})^2`` from the training reward (a
-smoothness term; the validation score and the leaderboard never see it).
+smoothness term; the validation score and the leaderboard never see it). ``max_cpu_s`` stops
+training after that much CPU time of the process (its wall time on an otherwise idle core: a
+budget that holds on a shared machine; the steps reached are in ``training.json``).
 
 Every SB3 check of the config (policy, hyperparameters) runs before the run folder is written.
 Checkpoints and the exported files are written atomically (temporary name, then rename), and
@@ -107,7 +109,7 @@ class TrainConfig:
     variant_weights: list[float] | None = None
     validation: list[dict[str, Any]] = field(default_factory=list)
     action_rate_weight: float = 0.0
-    max_wall_s: float | None = None
+    max_cpu_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
@@ -129,8 +131,8 @@ class TrainConfig:
                 or not all(w > 0 for w in self.variant_weights)):
             raise ValueError(f"field 'variant_weights': one positive number per env_variant "
                              f"({len(self.env_variants)}), got {self.variant_weights}")
-        if self.max_wall_s is not None and not self.max_wall_s > 0:
-            raise ValueError(f"field 'max_wall_s' must be > 0 seconds, got {self.max_wall_s}")
+        if self.max_cpu_s is not None and not self.max_cpu_s > 0:
+            raise ValueError(f"field 'max_cpu_s' must be > 0 seconds, got {self.max_cpu_s}")
         if not 0.0 <= self.action_rate_weight <= 10.0:
             raise ValueError(f"field 'action_rate_weight' must be in [0, 10], "
                              f"got {self.action_rate_weight}")
@@ -489,7 +491,7 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
         def _on_step(self) -> bool:
             if self.n_calls % self.every == 0:
                 self.evaluate()
-            return config.max_wall_s is None or time.perf_counter() - start < config.max_wall_s
+            return config.max_cpu_s is None or time.process_time() - cpu0 < config.max_cpu_s
 
         def _on_training_end(self) -> None:
             if not history or history[-1]["timesteps"] != self.model.num_timesteps:
@@ -529,7 +531,7 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
     evaluator = Validate(max(1, config.eval_freq // per_env))
     checkpoints = _atomic_checkpoints(max(1, config.checkpoint_freq // per_env), out / "checkpoints")
     remaining = max(0, config.n_timesteps - done_before)
-    start = time.perf_counter()
+    start, cpu0 = time.perf_counter(), time.process_time()
     model.learn(remaining, callback=CallbackList([checkpoints, evaluator, Progress()]),
                 reset_num_timesteps=checkpoint is None, tb_log_name=config.algo)
     wall_s = time.perf_counter() - start
@@ -543,7 +545,7 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
     record = {
         "algo": config.algo, "seed": config.seed, "timesteps": int(model.num_timesteps),
         "timesteps_this_run": trained, "resumed_from": done_before if checkpoint else None,
-        "wall_time_s": round(wall_s, 2),
+        "wall_time_s": round(wall_s, 2), "cpu_time_s": round(time.process_time() - cpu0, 2),
         "env_steps_per_s": round(trained / wall_s, 1) if wall_s > 0 else None,
         "exported_model": chosen,
         "best_validation_score": best_score[0] if best_score[0] < float("inf") else None,

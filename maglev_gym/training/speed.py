@@ -26,7 +26,7 @@ from maglev_gym.common.paths import config_dir
 DEFAULT_CASES = ("tried/ppo-dummy.yaml", "ppo.yaml")
 """The anchor (today's pipeline: DummyVecEnv of ten variant envs) and the committed config."""
 
-UPDATE_GRID = ((10, 256), (4, 1280), (4, 2048), (2, 4096), (1, 4096))
+UPDATE_GRID = ((10, 256), (10, 1024), (4, 1280), (1, 4096))
 """(n_epochs, batch_size) variants of the batched config timed beside it (the update's cost)."""
 
 

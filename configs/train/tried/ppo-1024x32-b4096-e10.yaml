@@ -1,3 +1,4 @@
+# tried: as ppo-1024x32-b4096-e4 with 10 epochs (stopped before its first evaluation)
 # PPO on MaglevEMS-v0 without disturbance information (compare with PID, LQR and MPC).
 # Trained on ONE batched env (vec_env: batched): n_envs sub-envs grouped by env_variants, every
 # ranged option drawn per sub-env and per episode (maglev_gym.envs.mixture). The update's
@@ -10,7 +11,7 @@ n_timesteps: 6000000
 n_envs: 1024
 policy: MlpPolicy
 hyperparams:
-  n_steps: 32               # 1024 x 32 = 32768 steps per rollout
+  n_steps: 32              # 1024 x 32 = 32768 steps per rollout
   batch_size: 4096
   learning_rate: 3.0e-4
   gamma: 0.99

@@ -1,0 +1,184 @@
+"""Learning curves and training-seed spread of training runs (``python -m maglev_gym.training.curves``).
+
+``curves``: the validation score against env steps of each ``--run NAME=DIR`` (a ``maglev-bench
+train`` folder's ``eval/validation.json``), drawn into ``learning_curves.png`` with
+``learning_curves.json`` and ``learning_curves.md`` (best and last score of each run, its
+steps and wall time). ``spread``: from a ``maglev-bench leaderboard`` folder whose agents include
+the policies of several training seeds, the mean and 95 % Student-t interval over training
+seeds of each group's main and robustness scores (``--group NAME=AGENT,AGENT,...``), written as
+``seeds.md`` / ``seeds.json``. Both write ``run.json`` beside.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from maglev_gym.common.errors import UserInputError
+from maglev_gym.common.files import write_outputs
+
+
+def _pairs(items: list[str], what: str) -> list[tuple[str, str]]:
+    out = []
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name or not value:
+            raise UserInputError(f"{what} must be NAME=VALUE, got {item!r}")
+        out.append((name, value))
+    return out
+
+
+def read_curve(folder: Path) -> dict[str, Any]:
+    """A run folder's validation log (``eval/validation.json``)."""
+    path = Path(folder) / "eval" / "validation.json"
+    try:
+        data = json.loads(path.read_text())
+        evaluations = data["evaluations"]
+        return {"evaluations": [{"timesteps": int(e["timesteps"]), "score": float(e["score"]),
+                                 "failures": int(e["failures"]), "wall_s": float(e["wall_s"])}
+                                for e in evaluations]}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise UserInputError(f"{path}: not a validation log of maglev-bench train ({exc})") from None
+
+
+def curves(runs: list[tuple[str, Path]], out: Path, argv: list[str]) -> dict[str, Any]:
+    """Write the learning-curve figure and tables of ``runs``; returns the JSON written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = {name: read_curve(folder)["evaluations"] for name, folder in runs}
+    fig, ax = plt.subplots(figsize=(7, 4))
+    rows = []
+    for name, evals in data.items():
+        if not evals:
+            raise UserInputError(f"run {name!r} has no evaluations yet")
+        ax.plot([e["timesteps"] for e in evals], [e["score"] for e in evals], marker="o",
+                label=name)
+        best = min(evals, key=lambda e: e["score"])
+        rows.append({"run": name, "best_score_mm": best["score"],
+                     "best_failures": best["failures"], "best_at_steps": best["timesteps"],
+                     "last_score_mm": evals[-1]["score"], "steps": evals[-1]["timesteps"],
+                     "wall_s": evals[-1]["wall_s"]})
+    ax.set_xscale("log")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("validation score (mm, lower is better)")
+    ax.set_title("Validation score (peak gap deviation, failure = 10 mm) during training")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    buf = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buf, format="png", dpi=120)
+    plt.close(fig)
+    md = ["Validation score against env steps (validation envs of each config; lower is "
+          "better); from each run's eval/validation.json.", "",
+          "| run | best score (mm) | failures at best | best at steps | last score (mm) | "
+          "steps | wall (s) |", "|---|---|---|---|---|---|---|"]
+    md += [f"| {r['run']} | {r['best_score_mm']:.3f} | {r['best_failures']} | "
+           f"{r['best_at_steps']} | {r['last_score_mm']:.3f} | {r['steps']} | {r['wall_s']:.0f} |"
+           for r in rows]
+    result = {"runs": {n: str(f) for n, f in runs}, "summary": rows, "curves": data}
+    write_outputs(out, {"learning_curves.png": buf.getvalue(), "learning_curves.json": result,
+                        "learning_curves.md": "\n".join(md) + "\n"},
+                  {"runs": result["runs"]},
+                  owned=("learning_curves.png", "learning_curves.json", "learning_curves.md"),
+                  argv=argv)
+    return result
+
+
+def _t95(n: int) -> float:
+    from scipy import stats
+
+    return float(stats.t.ppf(0.975, n - 1)) if n > 1 else math.nan
+
+
+def _mean_ci(values: list[float]) -> dict[str, Any]:
+    n = len(values)
+    mean = sum(values) / n
+    if n < 2:
+        return {"mean": mean, "ci95": None, "n": n, "values": values}
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+    return {"mean": mean, "ci95": _t95(n) * sd / math.sqrt(n), "n": n, "values": values}
+
+
+def spread(leaderboard: Path, groups: list[tuple[str, str]], out: Path,
+           argv: list[str]) -> dict[str, Any]:
+    """Per group: main and robustness score and failures over training seeds."""
+    path = Path(leaderboard) / "leaderboard.json"
+    try:
+        board = json.loads(path.read_text())
+        main = {e["agent"]: e for e in board["entries"]}
+        robust = {e["agent"]: e for e in board.get("robustness_entries", [])}
+        rows_all = board["rows"] + board.get("robustness_rows", [])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise UserInputError(f"{path}: not a maglev-bench leaderboard output ({exc})") from None
+    result: dict[str, Any] = {"leaderboard": str(leaderboard), "groups": {}}
+    md = ["Spread over training seeds (each seed's policy scored by `maglev-bench leaderboard`; "
+          "mean ± 95 % Student-t half-width over seeds; the seeds' own scores in brackets).", "",
+          "| config | seeds | main score (mm) | robustness score (mm) | failures (main / robust) |",
+          "|---|---|---|---|---|"]
+    for name, agents_csv in groups:
+        agents = agents_csv.split(",")
+        missing = [a for a in agents if a not in main]
+        if missing:
+            raise UserInputError(f"--group {name}: agent(s) {missing} not in {path}; "
+                                 f"there: {sorted(main)}")
+        m = _mean_ci([main[a]["score"]["mean"] for a in agents])
+        r = _mean_ci([robust[a]["score"]["mean"] for a in agents]) if all(
+            a in robust for a in agents) else None
+        fails = {a: [sum(1 for row in rows_all if row["agent"] == a and row["failed"]
+                         and row["scenario"].startswith(p)) for p in ("", "robust-")]
+                 for a in agents}
+        f_main = sum(f[0] - f[1] for f in fails.values())
+        f_rob = sum(f[1] for f in fails.values())
+        result["groups"][name] = {"agents": agents, "main": m, "robustness": r,
+                                  "failures": fails}
+
+        def fmt(s: dict[str, Any] | None) -> str:
+            if s is None:
+                return "-"
+            ci = "" if s["ci95"] is None else f" ± {s['ci95']:.3f}"
+            return f"{s['mean']:.3f}{ci} [{', '.join(f'{v:.3f}' for v in s['values'])}]"
+        md.append(f"| {name} | {len(agents)} | {fmt(m)} | {fmt(r)} | {f_main} / {f_rob} |")
+    write_outputs(out, {"seeds.json": result, "seeds.md": "\n".join(md) + "\n"},
+                  {"leaderboard": str(leaderboard), "groups": dict(groups)},
+                  owned=("seeds.json", "seeds.md"), argv=argv)
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line (see the module docstring)."""
+    parser = argparse.ArgumentParser(prog="python -m maglev_gym.training.curves",
+                                     description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    c = sub.add_parser("curves", help="learning_curves.png from training runs")
+    c.add_argument("--run", action="append", required=True, metavar="NAME=DIR")
+    c.add_argument("--out", type=Path, default=Path("results/training"))
+    s = sub.add_parser("spread", help="seed spread of leaderboard scores")
+    s.add_argument("--leaderboard", type=Path, required=True, metavar="DIR")
+    s.add_argument("--group", action="append", required=True, metavar="NAME=AGENT,AGENT")
+    s.add_argument("--out", type=Path, default=Path("results/training/seeds"))
+    args = parser.parse_args(argv)
+    command = [sys.executable, "-m", "maglev_gym.training.curves", *(argv or sys.argv[1:])]
+    try:
+        if args.command == "curves":
+            runs = [(n, Path(d)) for n, d in _pairs(args.run, "--run")]
+            print(json.dumps(curves(runs, args.out, command)["summary"], indent=1))
+        else:
+            res = spread(args.leaderboard, _pairs(args.group, "--group"), args.out, command)
+            print((args.out / "seeds.md").read_text())
+            del res
+    except UserInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,148 @@
+"""Training on the batched env: a tiny run through the CLI (validation log, best model,
+policy), the action-rate term against its closed form, the speed and curves commands."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("stable_baselines3")
+
+from maglev_gym.common.config import ConfigError  # noqa: E402
+from maglev_gym.training.pipeline import load_train_config  # noqa: E402
+
+TINY = {
+    "algo": "ppo", "vec_env": "batched", "n_timesteps": 2048, "n_envs": 8,
+    "hyperparams": {"n_steps": 64, "batch_size": 256, "n_epochs": 1},
+    "policy_kwargs": {"net_arch": [8, 8], "activation_fn": "tanh"},
+    "env_kwargs": {"load": "mixed", "observe_integral": True},
+    "env_variants": [{"plant": "linear"}, {"plant": "nonlinear", "actuator": "voltage_loop"}],
+    "variant_weights": [3.0, 1.0],
+    "validation": [{"plant": "nonlinear", "load": "step", "initial_gap_offset_m": 0.0},
+                   {"plant": "linear", "load": "steady"}],
+    "max_episode_steps": 200, "eval_max_episode_steps": 100, "eval_freq": 1024,
+    "n_eval_episodes": 2, "checkpoint_freq": 1024, "action_rate_weight": 0.1, "seed": 1,
+}
+
+
+def _run(*args: str, timeout: int = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def batched_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("batched")
+    cfg = tmp / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump(TINY))
+    out = tmp / "run"
+    res = _run("-m", "maglev_gym.cli.main", "train", "--algo", "ppo", "--config", str(cfg),
+               "--out", str(out), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    return out, cfg
+
+
+def test_batched_training_logs_validation_and_exports(batched_run):
+    out, _ = batched_run
+    log = json.loads((out / "eval" / "validation.json").read_text())["evaluations"]
+    assert [e["timesteps"] for e in log] == [1024, 2048]
+    for e in log:
+        assert len(e["per_env"]) == 2 and 0.0 <= e["score"] <= 10.0
+        assert e["score"] == pytest.approx(np.mean(e["per_env"]))  # 2 episodes per env
+    record = json.loads((out / "training.json").read_text())
+    assert record["best_validation_score"] == min(e["score"] for e in log)
+    assert record["config"]["vec_env"] == "batched" and record["timesteps"] == 2048
+    assert (out / "best" / "best_model.zip").is_file() and (out / "policy.json").is_file()
+
+
+def test_validation_score_of_the_best_model_is_reproduced(batched_run):
+    """Re-scoring best/ (model + its normalization) gives the best logged score: the score is
+    deterministic and belongs to the saved model."""
+    from stable_baselines3 import PPO
+
+    from maglev_gym.training.validation import normalized_policy, validation_score
+
+    out, cfg = batched_run
+    config = load_train_config(cfg)
+    model = PPO.load(str(out / "best" / "best_model.zip"), device="cpu")
+    norm = json.loads((out / "best" / "obs_normalization.json").read_text())
+    log = json.loads((out / "eval" / "validation.json").read_text())["evaluations"]
+    best = min(log, key=lambda e: e["score"])
+    result = validation_score(normalized_policy(model, norm), config)
+    assert result["score"] == pytest.approx(best["score"], abs=1e-9)
+    assert result["failures"] == best["failures"]
+
+
+def test_action_rate_penalty_closed_form():
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    import maglev_gym
+    from maglev_gym.training.shaping import ActionRatePenalty
+
+    make = lambda: gym.make(maglev_gym.ENV_ID, plant="linear")  # noqa: E731
+    plain, shaped = DummyVecEnv([make, make]), ActionRatePenalty(DummyVecEnv([make, make]), 0.5)
+    plain.seed(0)
+    shaped.seed(0)
+    plain.reset()
+    shaped.reset()
+    prev = np.zeros((2, 1))
+    for a in ([[0.2], [-0.1]], [[0.5], [-0.1]], [[2.0], [0.3]]):
+        a = np.array(a, dtype=np.float32)
+        _, r0, *_ = plain.step(a)
+        _, r1, *_ = shaped.step(a)
+        clipped = np.clip(a, -1, 1)
+        np.testing.assert_allclose(r0 - r1, 0.5 * ((clipped - prev) ** 2).sum(1), rtol=1e-6)
+        prev = clipped
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"vec_env": "subproc"}, "field 'vec_env'"),
+    ({"variant_weights": [1.0]}, "field 'variant_weights'"),
+    ({"action_rate_weight": -1.0}, "field 'action_rate_weight'"),
+    ({"max_cpu_s": 0}, "field 'max_cpu_s'"),
+    ({"validation": [{"observe_disturbance": True}]}, "field 'validation'"),
+    ({"validation": [{"plant": "warp"}]}, r"validation\[0\]"),
+])
+def test_bad_batched_config_is_one_clear_error(tmp_path, change, match):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(yaml.safe_dump({**TINY, **change}))
+    with pytest.raises(ConfigError, match=match) as err:
+        load_train_config(cfg, "ppo")
+    assert "\n" not in str(err.value)
+
+
+def test_tried_configs_validate():
+    from maglev_gym.common.paths import config_dir
+
+    tried = sorted((config_dir() / "train" / "tried").glob("*.yaml"))
+    assert tried
+    for path in tried:
+        assert load_train_config(path).n_timesteps >= 1
+
+
+def test_speed_and_curves_commands(batched_run, tmp_path):
+    out, cfg = batched_run
+    dummy = tmp_path / "dummy.yaml"
+    dummy.write_text(yaml.safe_dump({**TINY, "vec_env": "dummy", "n_envs": 2}))
+    res = _run("-m", "maglev_gym.training.speed", "--config", str(dummy), "--config", str(cfg),
+               "--repeats", "1", "--rollouts", "1", "--env-steps", "20", "--no-grid",
+               "--out", str(tmp_path / "speed"))
+    assert res.returncode == 0, res.stderr
+    speed = json.loads((tmp_path / "speed" / "speed.json").read_text())
+    assert [r["ratio"] for r in speed["rows"]][0] == 1.0
+    assert all(r["ppo_steps_per_s"] > 0 for r in speed["rows"])
+    assert (tmp_path / "speed" / "run.json").is_file()
+    res = _run("-m", "maglev_gym.training.curves", "curves", "--run", f"ppo={out}",
+               "--out", str(tmp_path / "curves"))
+    assert res.returncode == 0, res.stderr
+    png = (tmp_path / "curves" / "learning_curves.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    res = _run("-m", "maglev_gym.training.curves", "curves", "--run", "bad", "--out",
+               str(tmp_path / "c2"))
+    assert res.returncode == 2 and "NAME=VALUE" in res.stderr and "Traceback" not in res.stderr
