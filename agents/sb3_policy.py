@@ -212,6 +212,18 @@ class SB3Policy:
             h = h @ layer[0] + layer[1] if isinstance(layer, tuple) else layer(h)
         return self._guard.hold(np.clip(h, -1.0, 1.0).astype(np.float32).reshape(1))
 
+    def act_batch(self, features: np.ndarray) -> np.ndarray:
+        """Deterministic actions (N, 1) for a batch of the policy's own observation vectors
+        (N, len(names)), e.g. a batched env's observations with the same ``observe_*`` options:
+        the saved normalization and the actor, without the per-episode state of ``act``."""
+        x = np.asarray(features, dtype=np.float64)
+        if self._norm is not None:
+            c = self._norm["clip_obs"]
+            x = np.clip((x - self._mean) / self._std, -c, c).astype(np.float32).astype(np.float64)
+        for layer in self._layers:
+            x = x @ layer[0] + layer[1] if isinstance(layer, tuple) else layer(x)
+        return np.clip(x, -1.0, 1.0).astype(np.float32).reshape(len(x), 1)
+
     def diagnostics(self) -> dict[str, float | int]:
         """Steps and rejected readings since the reset."""
         return {"steps": self._steps, "bad_observations": self._guard.bad_observations}

@@ -146,3 +146,27 @@ def test_speed_and_curves_commands(batched_run, tmp_path):
     res = _run("-m", "maglev_gym.training.curves", "curves", "--run", "bad", "--out",
                str(tmp_path / "c2"))
     assert res.returncode == 2 and "NAME=VALUE" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_act_batch_equals_act_at_a_reset():
+    """The batched actor of an exported policy gives the per-step agent's action (the agent's
+    own integral is 0 at a reset, as the env's)."""
+    import gymnasium as gym
+
+    import maglev_gym
+    from agents.sb3_policy import SB3Policy, SB3PolicySettings
+    from maglev_gym.common.paths import policy_dir
+
+    folder = policy_dir() / "ppo-fd"
+    env = gym.make(maglev_gym.ENV_ID, observe_disturbance=True, observe_integral=True,
+                   load="step", load_kwargs={"magnitude_n": 3000.0, "time_s": 0.0})
+    obs, infos = [], []
+    for seed in range(4):
+        o, info = env.reset(seed=seed, options={"gap_m": 0.0098 + 0.0001 * seed})
+        obs.append(o)
+        infos.append(info)
+    policy = SB3Policy(env, SB3PolicySettings(path=str(folder)))
+    batch = policy.act_batch(np.stack(obs))
+    for j, o in enumerate(obs):
+        policy.reset()
+        np.testing.assert_allclose(batch[j], policy.act(o, infos[j]), rtol=1e-6, atol=1e-7)

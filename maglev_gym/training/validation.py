@@ -13,7 +13,11 @@ a failed episode (touch-down or loss of levitation) ``FAILURE_VALUE_MM``; the me
 
 from __future__ import annotations
 
+import argparse
+import json
+import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -98,3 +102,41 @@ def normalized_policy(model: Any, norm: dict[str, Any] | None) -> Callable[[np.n
         x = np.clip((obs - mean) * scale, -clip, clip).astype(np.float32)
         return model.predict(x, deterministic=True)[0]
     return act_normalized
+
+
+def policy_folder_act(folder: str | Path, config: Any) -> Callable[[np.ndarray], np.ndarray]:
+    """``act`` of an exported policy folder, loaded weights-only (``agents.sb3_policy``)."""
+    import gymnasium as gym
+
+    from agents.sb3_policy import SB3Policy, SB3PolicySettings
+    from maglev_gym import ENV_ID
+
+    env = gym.make(ENV_ID, **validation_envs(config)[0])
+    policy = SB3Policy(env, SB3PolicySettings(path=str(folder)))
+    env.close()
+    return policy.act_batch
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m maglev_gym.training.validation --config CFG --policy DIR ...``: the
+    validation score of exported policies on a config's validation envs, as JSON."""
+    from maglev_gym.common.errors import UserInputError
+    from maglev_gym.training.pipeline import load_train_config
+
+    parser = argparse.ArgumentParser(prog="python -m maglev_gym.training.validation",
+                                     description="validation score of exported policies")
+    parser.add_argument("--config", type=Path, required=True, help="training YAML")
+    parser.add_argument("--policy", action="append", required=True, metavar="DIR")
+    args = parser.parse_args(argv)
+    try:
+        config = load_train_config(args.config)
+        out = {p: validation_score(policy_folder_act(p, config), config) for p in args.policy}
+    except UserInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

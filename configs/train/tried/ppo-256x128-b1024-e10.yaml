@@ -67,4 +67,4 @@ eval_seed: 700000
 checkpoint_freq: 1000000
 seed: 0
 torch_threads: 1
-max_wall_s: 290          # the 5-minute training budget (stops early if the machine is slow)
+max_cpu_s: 290          # (ran with a 290 s WALL cap, max_wall_s, before the budget became CPU time)
