@@ -58,10 +58,10 @@ validation:
 max_episode_steps: 10000     # the full 10 s horizon
 normalize: {norm_obs: true, norm_reward: false, clip_obs: 10.0}
 eval_max_episode_steps: 3000  # 3 s: every validation load has acted and settled
-eval_freq: 600000
+eval_freq: 300000
 n_eval_episodes: 2
 eval_seed: 700000
 checkpoint_freq: 1000000
 seed: 0
 torch_threads: 1
-max_cpu_s: 150           # training budget: 2.5 CPU-minutes of the process, evaluations included (about its wall on an idle core)
+max_cpu_s: 60            # training budget: 1 CPU-minute of the process, evaluations included (about its wall on an idle core)

@@ -61,4 +61,4 @@ eval_seed: 700000
 checkpoint_freq: 500000
 seed: 0
 torch_threads: 1
-max_cpu_s: 150
+max_cpu_s: 60            # training budget: 1 CPU-minute of the process, evaluations included

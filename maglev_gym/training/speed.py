@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from pathlib import Path
@@ -86,6 +87,7 @@ def measure(paths: list[Path], repeats: int, rollouts: int, grid: bool,
     import torch
 
     torch.set_num_threads(1)
+    load_before = os.getloadavg()[0]
     cases = [_case(p) for p in paths]
     if grid:
         cases += [_case(paths[-1], eb) for eb in UPDATE_GRID]
@@ -110,7 +112,8 @@ def measure(paths: list[Path], repeats: int, rollouts: int, grid: bool,
                      "ratio": round(best[name] / anchor, 2),
                      "env_only_steps_per_s": (round(env_best[name], 1) if name in env_best
                                               else None)})
-    return {"anchor": cases[0][0], "repeats": repeats, "rollouts": rollouts, "rows": rows}
+    return {"anchor": cases[0][0], "repeats": repeats, "rollouts": rollouts, "rows": rows,
+            "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)]}
 
 
 def markdown(result: dict[str, Any]) -> str:

@@ -1,6 +1,7 @@
 # PPO on MaglevEMS-v0 without disturbance information (compare with PID and MPC).
 # Shape follows rl-baselines3-zoo: n_envs, n_timesteps, policy, hyperparams, env_kwargs, normalize.
-# Reproduce the committed policy: maglev-bench train --algo ppo --out results/policies/ppo
+# The recipe of the committed policy results/policies/ppo (DummyVecEnv of ten variant envs; the speed anchor):
+# maglev-bench train --algo ppo --config configs/train/tried/ppo-dummy.yaml --out results/policies/ppo
 algo: ppo
 n_timesteps: 2000000
 n_envs: 10

@@ -1,6 +1,7 @@
 # PPO on MaglevEMS-v0 WITH the measured disturbance force (privileged; compare with MPC-fd).
 # Shape follows rl-baselines3-zoo: n_envs, n_timesteps, policy, hyperparams, env_kwargs, normalize.
-# Reproduce the committed policy: maglev-bench train --algo ppo --config configs/train/ppo-fd.yaml --out results/policies/ppo-fd
+# The recipe of the committed policy results/policies/ppo-fd (DummyVecEnv of ten variant envs):
+# maglev-bench train --algo ppo --config configs/train/tried/ppo-fd-dummy.yaml --out results/policies/ppo-fd
 algo: ppo
 n_timesteps: 2000000
 n_envs: 10

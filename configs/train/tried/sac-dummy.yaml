@@ -1,4 +1,4 @@
-# SAC on MaglevEMS-v0 without disturbance information. SAC updates every step, so it runs far
+# (the previous sac.yaml, on a DummyVecEnv of 4 linear-plant envs) SAC on MaglevEMS-v0 without disturbance information. SAC updates every step, so it runs far
 # fewer env steps/s than PPO on a CPU; the committed policies are PPO's.
 algo: sac
 n_timesteps: 200000

@@ -1,4 +1,4 @@
-# TD3 on MaglevEMS-v0 without disturbance information. TD3 updates every step, so it runs far
+# (the previous td3.yaml, on a DummyVecEnv of 4 linear-plant envs) TD3 on MaglevEMS-v0 without disturbance information. TD3 updates every step, so it runs far
 # fewer env steps/s than PPO on a CPU; the committed policies are PPO's.
 algo: td3
 n_timesteps: 200000
