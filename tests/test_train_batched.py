@@ -170,3 +170,23 @@ def test_act_batch_equals_act_at_a_reset():
     for j, o in enumerate(obs):
         policy.reset()
         np.testing.assert_allclose(batch[j], policy.act(o, infos[j]), rtol=1e-6, atol=1e-7)
+
+
+def test_validation_command_scores_a_committed_policy(tmp_path):
+    from maglev_gym.common.paths import policy_dir
+
+    cfg = tmp_path / "val.yaml"
+    cfg.write_text(yaml.safe_dump({
+        **TINY, "env_kwargs": {"load": "mixed", "observe_disturbance": True,
+                               "observe_integral": True},
+        "validation": [{"plant": "nonlinear", "load": "steady", "initial_gap_offset_m": 0.0}],
+        "eval_max_episode_steps": 300}))
+    res = _run("-m", "maglev_gym.training.validation", "--config", str(cfg), "--policy",
+               str(policy_dir() / "ppo-fd"))
+    assert res.returncode == 0, res.stderr
+    (score,) = json.loads(res.stdout).values()
+    assert score["failures"] == 0 and 0.0 < score["score"] < 1.0  # it levitates: < 1 mm
+    res = _run("-m", "maglev_gym.training.validation", "--config", str(cfg), "--policy",
+               str(tmp_path / "nothing"))
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1

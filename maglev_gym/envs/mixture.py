@@ -100,7 +100,8 @@ class MaglevEMSMixtureVecEnv(VectorEnv):
         bounds = np.cumsum([0, *sizes])
         self._slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
         self._variant = np.repeat(np.arange(len(sizes)), sizes)
-        self._obs = np.zeros(self.observation_space.shape, dtype=np.float32)
+        self._obs = np.zeros((n, *tuple(first.single_observation_space.shape or ())),
+                             dtype=np.float32)
         self._info: dict[str, np.ndarray] = {}
 
     def variant_of(self, j: int) -> int:
@@ -133,7 +134,7 @@ class MaglevEMSMixtureVecEnv(VectorEnv):
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [int(seed) + j for j in range(n)]
         else:
-            seeds = list(seed)
+            seeds = list(seed)  # type: ignore[arg-type]
             if len(seeds) != n:
                 raise ValueError(f"seed must be None, an int or a list of {n} seeds, "
                                  f"got {len(seeds)}")

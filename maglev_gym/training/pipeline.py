@@ -421,7 +421,10 @@ def _normalization(venv: Any) -> dict[str, Any] | None:
     """The observation statistics of ``venv`` as ``_save_normalization`` writes them."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    if isinstance(venv, VecNormalize) and venv.norm_obs:
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+    if isinstance(venv, VecNormalize) and venv.norm_obs and isinstance(venv.obs_rms,
+                                                                       RunningMeanStd):
         return {"norm_obs": True, "mean": venv.obs_rms.mean.copy(),
                 "var": venv.obs_rms.var.copy(), "clip_obs": float(venv.clip_obs),
                 "epsilon": float(venv.epsilon)}

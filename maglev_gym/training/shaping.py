@@ -16,7 +16,8 @@ class ActionRatePenalty(VecEnvWrapper):
     def __init__(self, venv: VecEnv, weight: float) -> None:
         super().__init__(venv)
         self.weight = float(weight)
-        self._prev = np.zeros((venv.num_envs, *venv.action_space.shape), dtype=np.float64)
+        shape = tuple(venv.action_space.shape or ())
+        self._prev = np.zeros((venv.num_envs, *shape), dtype=np.float64)
         self._last = self._prev
 
     def reset(self) -> Any:
