@@ -419,9 +419,8 @@ def _export(out: Path, source: str, record: dict[str, Any]) -> None:
 
 def _normalization(venv: Any) -> dict[str, Any] | None:
     """The observation statistics of ``venv`` as ``_save_normalization`` writes them."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
     from stable_baselines3.common.running_mean_std import RunningMeanStd
+    from stable_baselines3.common.vec_env import VecNormalize
 
     if isinstance(venv, VecNormalize) and venv.norm_obs and isinstance(venv.obs_rms,
                                                                        RunningMeanStd):
