@@ -190,3 +190,18 @@ def test_validation_command_scores_a_committed_policy(tmp_path):
                str(tmp_path / "nothing"))
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_batched_run_resumes_from_its_checkpoint(batched_run, tmp_path):
+    import shutil
+
+    out, cfg = batched_run
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    res = _run("-m", "maglev_gym.cli.main", "train", "--algo", "ppo", "--config", str(cfg),
+               "--out", str(copy), "--resume", "--timesteps", "3072", "--no-progress")
+    assert res.returncode == 0, res.stderr
+    record = json.loads((copy / "training.json").read_text())
+    assert record["resumed_from"] == 2048 and record["timesteps"] >= 3072
+    log = json.loads((copy / "eval" / "validation.json").read_text())["evaluations"]
+    assert [e["timesteps"] for e in log][:2] == [1024, 2048] and log[-1]["timesteps"] >= 3072
