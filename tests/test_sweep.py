@@ -135,7 +135,7 @@ def test_sweep_interrupted_then_resumed(tmp_path):
     assert interrupted <= {t["trial_id"] for t in trials}     # the same trials, continued
     for t in trials:
         assert t["status"] in ("completed", "stopped early (ASHA)"), t["status"]
-        assert t["curve"] and t["best_validation_score"] == max(c[1] for c in t["curve"])
+        assert t["curve"] and t["best_validation_score"] == min(c[1] for c in t["curve"])
         steps = [c[0] for c in t["curve"]]
         assert steps == sorted(set(steps))                   # one point per validation
         if t["status"] == "completed":

@@ -8,7 +8,8 @@ training-config keys, dotted for nested ones (``seed``, ``n_timesteps``,
 ``{uniform: [lo, hi]}``, ``{loguniform: [lo, hi]}`` or ``{randint: [lo, hi]}`` (inclusive),
 sampled ``num_samples`` times (each grid point as often). Each trial is one ``train()`` run in
 ``<out>/trials/<trial id>/`` (a complete run folder with its exported policy) whose validation
-score (the mean episode reward on the validation env, ``train``'s ``on_validation``) is reported
+score (``training.validation``: the mean peak gap deviation in mm over the validation envs, a
+failure counting 10 mm, lower is better; ``train``'s ``on_validation``) is reported
 to Tune at every validation; an optional ASHA scheduler stops the weak trials early on it.
 Tune's experiment state lives in ``<out>/tune/``: an interrupted sweep is continued by
 ``run_sweep(..., resume=True)`` (``Tuner.restore``), and a trial cut off mid-run resumes from
@@ -33,7 +34,9 @@ from maglev_gym.common.paths import config_dir
 from maglev_gym.common.validate import check_keys, is_number
 
 METRIC = "validation_score"
-"""The metric each trial reports (mean validation reward; higher is better) and ASHA ranks on."""
+MODE = "min"
+"""Lower validation scores are better (Tune's ``mode``)."""
+"""The metric each trial reports (the validation score in mm; lower is better) and ASHA ranks on."""
 KINDS = ("grid", "choice", "uniform", "loguniform", "randint")
 SCHEDULERS = ("fifo", "asha")
 NESTED = ("hyperparams", "policy_kwargs", "env_kwargs", "normalize")
@@ -277,7 +280,8 @@ def _trial(params: dict[str, Any], *, base: dict[str, Any], fixed: dict[str, Any
 
     last: list[dict[str, Any]] = []
 
-    def on_validation(steps: int, score: float) -> None:
+    def on_validation(result: dict[str, Any]) -> None:
+        steps, score = int(result["timesteps"]), float(result["score"])
         curve.append([steps, score])
         atomic_write_json(out / CURVE, {"trial_id": trial_id, "params": params, "curve": curve})
         if steps >= config.n_timesteps:  # the last one: reported once the policy is exported,
@@ -331,7 +335,7 @@ def tuner(sweep: SweepConfig, out: Path, resume: bool) -> Any:
                                   reduction_factor=sweep.scheduler.reduction_factor)
     return tune.Tuner(
         trainable, param_space=_tune_space(sweep.space),
-        tune_config=tune.TuneConfig(metric=METRIC, mode="max", scheduler=scheduler,
+        tune_config=tune.TuneConfig(metric=METRIC, mode=MODE, scheduler=scheduler,
                                     num_samples=sweep.num_samples,
                                     max_concurrent_trials=sweep.max_concurrent or None),
         run_config=tune.RunConfig(name=EXPERIMENT, storage_path=str(storage), verbose=1,
@@ -385,7 +389,7 @@ def summarize(sweep: SweepConfig, out: Path, grid: Any) -> dict[str, Any]:
         scores = [c[1] for c in curve]
         rows.append({"trial_id": trial_id, "params": params, "status": status,
                      "steps": curve[-1][0] if curve else 0, "n_timesteps": target,
-                     "best_validation_score": max(scores) if scores else None,
+                     "best_validation_score": min(scores) if scores else None,
                      "final_validation_score": scores[-1] if scores else None,
                      "run_folder": str(folder), "curve": curve})
     rows.sort(key=lambda r: r["trial_id"])
@@ -394,10 +398,10 @@ def summarize(sweep: SweepConfig, out: Path, grid: Any) -> dict[str, Any]:
     spread = {"trials": len(rows), "scored": len(best), "mean": ci.mean, "ci95": ci.ci95,
               "std": float(_std(best)), "min": min(best) if best else None,
               "max": max(best) if best else None}
-    leader = max((r for r in rows if r["best_validation_score"] is not None),
+    leader = min((r for r in rows if r["best_validation_score"] is not None),
                  key=lambda r: r["best_validation_score"], default=None)
     return {"sweep": sweep.name, "description": sweep.description, "metric": METRIC,
-            "mode": "max", "scheduler": sweep.scheduler.type, "trials": rows,
+            "mode": MODE, "scheduler": sweep.scheduler.type, "trials": rows,
             "best_score_spread": spread, "best_trial": leader["trial_id"] if leader else None}
 
 
@@ -421,7 +425,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     lines = [f"# Sweep `{summary['sweep']}`", ""]
     if summary["description"]:
         lines += [summary["description"], ""]
-    lines += [f"Metric: `{summary['metric']}` (mean validation episode reward, higher is better); "
+    lines += [f"Metric: `{summary['metric']}` (validation score: mean peak gap deviation in mm, "
+              "a failure counting 10 mm; lower is better); "
               f"scheduler: {summary['scheduler']}; best trial: `{summary['best_trial']}`.", "",
               f"Best validation score over {s['scored']} of {s['trials']} trials: mean "
               f"{_fmt(s['mean'])} ± {_fmt(s['ci95'])} (95 % CI), std {_fmt(s['std'])}, min "
@@ -448,7 +453,7 @@ def curves_png(summary: dict[str, Any]) -> bytes:
             label = ", ".join(f"{k}={_fmt(v)}" for k, v in r["params"].items())
             ax.plot(steps, scores, marker="o", ms=3, label=label)
     ax.set_xlabel("env steps")
-    ax.set_ylabel("validation score (mean episode reward)")
+    ax.set_ylabel("validation score (mm, lower is better)")
     ax.set_title(f"sweep {summary['sweep']}")
     ax.grid(alpha=0.3)
     if any(r["curve"] for r in summary["trials"]):
