@@ -27,8 +27,16 @@ def embedded(page: str) -> dict:
 def board(tmp_path_factory):
     from maglev_gym.cli.main import main
 
+    stress = tmp_path_factory.mktemp("stress")
+    config = stress / "stress.yaml"
+    config.write_text("seeds: [0]\nsteps: 300\naxes:\n"
+                      "  sensor_delay: {range: [0, 4], grid_points: 3, resolution: 1}\n"
+                      "  gap_noise: {range: [0, 100], grid_points: 2, resolution: 50}\n")
+    assert main(["stress", "--config", str(config), "--only", "--agent", "toy_agents:PID",
+                 "--agent", "toy_agents:Measured", "--workers", "1", "--out", str(stress)]) == 0
     out = tmp_path_factory.mktemp("board")
-    assert main(["leaderboard", "--out", str(out), *QUICK]) == 0
+    assert main(["leaderboard", "--out", str(out), "--stress", str(stress / "stress.json"),
+                 *QUICK]) == 0
     return out
 
 
@@ -53,6 +61,17 @@ def test_the_page_is_self_contained_and_holds_the_ranking(board):
     assert {p["agent"] for p in data["provenance"]} == {"toy_agents:PID", "toy_agents:Measured",
                                                         "toy_agents:Falls"}
     assert all(p["agent_hash"].startswith("sha256:") for p in data["provenance"])
+
+
+def test_a_bad_stress_report_is_one_line(tmp_path, capsys):
+    from maglev_gym.cli.main import main
+
+    bad = tmp_path / "stress.json"
+    bad.write_text('{"axes": []}')
+    assert main(["leaderboard", "--out", str(tmp_path / "out"), "--stress", str(bad), *QUICK]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not a maglev-bench stress report" in err
+    assert not (tmp_path / "out").exists()
 
 
 def test_extra_ranking_columns_appear_without_code_changes(tmp_path):
@@ -136,6 +155,18 @@ def test_the_page_renders_in_headless_chromium(board, tmp_path):
         assert _column(driver, "main", "agent") == [e["agent"] for e in ranking]
         assert len(driver.find_elements(By.CSS_SELECTOR, 'table[data-table="robustness"] tbody tr')) == 3
         assert driver.find_elements(By.CSS_SELECTOR, "svg.chart polyline")
+
+        # the stress report's breaking points, sortable by their margin
+        stress = data["tables"]["stress"]
+        assert _column(driver, "stress", "agent") == [r["agent"] for r in stress["rows"]] \
+            == ["toy_agents:PID", "toy_agents:Measured"]
+        cells = driver.find_elements(
+            By.CSS_SELECTOR, 'table[data-table="stress"] tbody td[data-key="gap_noise"]')
+        assert [c.text for c in cells] == [r["gap_noise"]["text"] for r in stress["rows"]]
+        assert all(" um" in c.text for c in cells)
+        _click(driver, "stress", "sensor_delay")
+        margins = [float(v) for v in _column(driver, "stress", "sensor_delay")]
+        assert margins == sorted(r["sensor_delay"]["sort"] for r in stress["rows"])
 
         driver.save_screenshot(str(board / "screenshot.png"))
         errors = [e for e in driver.get_log("browser") if e["level"] in ("SEVERE", "ERROR")]

@@ -270,9 +270,11 @@ def entries_markdown(result: LeaderboardResult) -> str:
     return "\n".join(lines) + "\n"
 
 
-def leaderboard_files(result: LeaderboardResult, run: dict[str, Any]) -> dict[str, Any]:
+def leaderboard_files(result: LeaderboardResult, run: dict[str, Any],
+                      stress: dict[str, Any] | None = None) -> dict[str, Any]:
     """File name -> content (JSON object, text or PNG bytes) of a leaderboard run; ``run`` is
-    the run record stored in ``leaderboard.json``."""
+    the run record stored in ``leaderboard.json``; ``stress`` (a ``stress.json`` report) adds
+    the breaking points to the page."""
     report = {"entries": result.entries, "rows": result.rows,
               "robustness_entries": result.robustness_entries,
               "robustness_rows": result.robustness_rows,
@@ -281,7 +283,7 @@ def leaderboard_files(result: LeaderboardResult, run: dict[str, Any]) -> dict[st
               "env": env_info(), "versions": result.versions, "hardware": result.hardware,
               "entry_status": result.entry_status, "run": run}
     files: dict[str, Any] = {"leaderboard.md": leaderboard_markdown(result) + entries_markdown(result),
-                             "leaderboard.json": report, "index.html": webpage.page_html(result)}
+                             "leaderboard.json": report, "index.html": webpage.page_html(result, stress)}
     if result.curve is not None:
         files["rejection_curve.json"] = {**result.curve, "seeds": result.curve_seeds,
                                          "env": env_info()}

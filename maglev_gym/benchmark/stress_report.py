@@ -149,7 +149,9 @@ def stress_files(result: StressResult, run: dict[str, Any]) -> dict[str, Any]:
     """File name -> content of a stress run; ``run`` is the run record kept in ``stress.json``."""
     report = {
         "axes": {a.name: a.describe() for a in result.axes},
-        "agents": {label: {"information": result.information[label], "axes": per_axis}
+        "agents": {label: {"information": result.information[label], "axes": per_axis,
+                           "table": {a.name: breaking_cell(per_axis[a.name], a.axis)
+                                     for a in result.axes}}
                    for label, per_axis in result.curves.items()},
         "seeds": result.seeds, "failure_rule": FAILURE_RULE, "curve_rule": CURVE_RULE,
         "margin": MARGIN_NOTE, "rounds": result.rounds, "wall_time_s": result.wall_time_s,

@@ -122,8 +122,30 @@ def _per_scenario(summaries: Sequence[Mapping[str, Any]], names: Sequence[str],
     return {f"{n}": [e["per_scenario"].get(n, {}).get(metric) for e in summaries] for n in names}
 
 
-def page_data(result: LeaderboardResult) -> dict[str, Any]:
-    """Everything the page shows, as one JSON-ready dict (embedded in the page)."""
+def stress_table(stress: Mapping[str, Any]) -> dict[str, Any]:
+    """The breaking-point table of a ``maglev-bench stress`` report (``stress.json``): per agent
+    and axis the table's text (``3 ms (x3)``), sorted by the margin (the bound where none)."""
+    axes = list(stress["axes"])
+    columns = [{"key": "agent", "head": "agent", "kind": "text"},
+               {"key": "information", "head": "information", "kind": "text"}]
+    columns += [{"key": a, "head": f"{a} ({stress['axes'][a].get('display_unit', '')})",
+                 "kind": "keyed"} for a in axes]
+    rows = []
+    for label, agent in stress["agents"].items():
+        row: dict[str, Any] = {"agent": label, "information": agent["information"]}
+        for a in axes:
+            bp = agent["axes"][a]["breaking_point"]
+            key = bp["margin"] if bp.get("margin") is not None else bp.get("display_bound")
+            row[a] = {"text": agent.get("table", {}).get(a, str(bp.get("display_bound"))),
+                      "sort": key}
+        rows.append(row)
+    return {"columns": columns, "rows": rows, "verified": [False] * len(rows),
+            "seeds": stress.get("seeds"), "created": (stress.get("run") or {}).get("created")}
+
+
+def page_data(result: LeaderboardResult, stress: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Everything the page shows, as one JSON-ready dict (embedded in the page); ``stress``: a
+    ``maglev-bench stress`` report to show beside the tables."""
     metric = result.suite.score.metric
     names = [s.name for s in result.scenarios]
     robust_names = [s.name for s in result.robustness]
@@ -155,6 +177,7 @@ def page_data(result: LeaderboardResult) -> dict[str, Any]:
             "robustness": _table(result.robustness_entries, result,
                                  _per_scenario(result.robustness_entries, robust_names, metric)),
             "recovery": _table(result.recovery_entries, result),
+            "stress": stress_table(stress) if stress else {"columns": [], "rows": []},
         },
         "curve": result.curve,
         "provenance": provenance,
@@ -284,6 +307,7 @@ function fmt(v){if(v===null||v===undefined)return 'n/a';if(typeof v==='number'){
  return String(v);}
 function sortValue(col,v){if(v===null||v===undefined)return null;
  if(col.kind==='ci')return (typeof v.mean==='number')?v.mean:null;
+ if(col.kind==='keyed')return (typeof v.sort==='number')?v.sort:null;
  if(col.kind==='bool')return v?1:0;return v;}
 function el(tag,cls,text){var e=document.createElement(tag);if(cls)e.className=cls;
  if(text!==undefined)e.textContent=text;return e;}
@@ -307,6 +331,7 @@ function cell(col,row,verified,max){var v=row[col.key],td=el('td',col.kind==='te
  if(col.kind==='ci'){td.appendChild(document.createTextNode(fmt(v&&v.mean)+
   ((v&&typeof v.ci95==='number')?' \\u00b1 '+fmt(v.ci95):'')));
   td.appendChild(bar(v&&v.mean,v&&v.ci95,max));return td;}
+ if(col.kind==='keyed'){td.textContent=v?String(v.text):'n/a';return td;}
  td.textContent=col.kind==='bool'?(v?'yes':'no'):fmt(v);
  if(col.key==='agent'&&verified){td.appendChild(el('span','badge verified','verified'));}
  return td;}
@@ -336,6 +361,7 @@ function render(id,table){var root=document.getElementById(id);if(!root)return;
  var wrap=el('div','wrap');wrap.appendChild(tbl);root.appendChild(wrap);}
 render('main',data.tables.main);render('per_scenario',data.tables.per_scenario);
 render('robustness',data.tables.robustness);render('recovery',data.tables.recovery);
+render('stress',data.tables.stress);
 var prov=document.getElementById('provenance');
 if(prov){var t=el('table','prov'),h=el('tr');
  ['agent','status','tier','spec','agent hash','created','commit','env version','hardware','seeds']
@@ -356,9 +382,10 @@ document.body.setAttribute('data-ready','1');
 """
 
 
-def page_html(result: LeaderboardResult) -> str:
-    """``index.html``: the self-contained leaderboard page of ``result``."""
-    data = page_data(result)
+def page_html(result: LeaderboardResult, stress: Mapping[str, Any] | None = None) -> str:
+    """``index.html``: the self-contained leaderboard page of ``result`` (and the breaking points
+    of a ``stress`` report)."""
+    data = page_data(result, stress)
     blob = json.dumps(data, ensure_ascii=False, allow_nan=False).replace("</", "<\\/")
     s = data["suite"]
     esc = html.escape
@@ -392,6 +419,14 @@ def page_html(result: LeaderboardResult) -> str:
         parts.append("<h2>Recovery from a start offset (not ranked)</h2>"
                      f"<p class=\"note\">Scenarios: {esc(', '.join(s.name for s in result.recovery))}"
                      "; no load change, the start gap drawn per seed.</p><div id=\"recovery\"></div>")
+    if data["tables"]["stress"]["rows"]:
+        st = data["tables"]["stress"]
+        parts.append("<h2>Stress curves: breaking points</h2><p class=\"note\">From "
+                     f"<code>maglev-bench stress</code> (seeds {esc(str(st['seeds']))}): per axis "
+                     "the smallest severity at which any seed fails, and in brackets the margin "
+                     "(breaking point / the robustness suite's setting); <code>&gt;</code>: held "
+                     "over the whole range. Curves: <code>results/stress/stress_&lt;axis&gt;.png"
+                     "</code>.</p><div id=\"stress\"></div>")
     if result.curve is not None:
         parts.append("<h2>Disturbance-rejection curve</h2>" + curve_svg(result.curve))
     traces = trace_svgs(result)

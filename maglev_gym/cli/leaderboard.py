@@ -9,14 +9,17 @@ re-run when its agent, suite, scenarios or env version changed (``--rerun``: all
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from maglev_gym.benchmark import report, webpage
 from maglev_gym.benchmark.entries import ENTRIES_DIR
 from maglev_gym.benchmark.leaderboard import MIN_SEEDS, load_suite, run_leaderboard
 from maglev_gym.cli._common import (
     ProgressBar,
+    UsageError,
     add_backend_options,
     add_run_options,
     backend_options,
@@ -42,6 +45,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_backend_options(parser)
     parser.add_argument("--suite", metavar="FILE", default=None,
                         help="suite YAML (default: configs/leaderboard.yaml)")
+    parser.add_argument("--stress", metavar="FILE", default=None,
+                        help="a maglev-bench stress report whose breaking points the page shows "
+                             "(default: stress/stress.json beside the output folder, if there)")
     parser.add_argument("--agent", dest="agents", action="append", default=[], metavar="SPEC",
                         help="also rank this agent (name, module:Class or SB3 .zip); repeatable")
     parser.add_argument("--only", action="store_true",
@@ -65,9 +71,29 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"rewrite the '{README_MARK}' marked section of FILE with the table")
 
 
+def load_stress(path: str | None, out: Path) -> dict[str, Any] | None:
+    """The stress report for the page: ``path`` (it must exist and be a ``stress.json``), else
+    ``stress/stress.json`` beside ``out`` if it exists (else none)."""
+    if path is None:
+        candidate = out.parent / "stress" / "stress.json"
+        if not candidate.is_file():
+            return None
+        path = str(candidate)
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise UsageError(f"--stress {path}: not a readable JSON file ({exc})") from None
+    if not (isinstance(data, dict) and isinstance(data.get("axes"), dict)
+            and isinstance(data.get("agents"), dict)):
+        raise UsageError(f"--stress {path}: not a maglev-bench stress report (stress.json with "
+                         "'axes' and 'agents')")
+    return data
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the suite, write the outputs, print the table."""
     backend = backend_options(args)
+    stress = load_stress(args.stress, Path(args.out))
     if args.update_readme:
         check_marked_section(args.update_readme, README_MARK)
     with ProgressBar("leaderboard") as bar:
@@ -77,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
             recovery=args.recovery, steps=args.steps, workers=args.workers, progress=bar.start,
             entries_dir=Path(args.out) / ENTRIES_DIR, rerun=args.rerun,
             suite_name=Path(args.suite).stem if args.suite else "leaderboard", **backend)
-    files = report.leaderboard_files(result, report.run_record(result.config))
+    files = report.leaderboard_files(result, report.run_record(result.config), stress)
     if args.screenshot:
         files["screenshot.png"] = webpage.screenshot(files["index.html"])
     write_outputs(args.out, files, result.config, owned=report.LEADERBOARD_FILES)
