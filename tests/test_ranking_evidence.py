@@ -19,8 +19,9 @@ from maglev_gym.benchmark.leaderboard import (
 )
 from maglev_gym.benchmark.metrics import iqm, iqm_ci95, metric_names, paired_difference_ci95
 from maglev_gym.benchmark.scenarios import load_scenario
-from maglev_gym.common.config import load_yaml
 from maglev_gym.envs.options import EnvOptions
+from maglev_gym.training.pipeline import load_train_config
+from maglev_gym.training.validation import validation_envs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -146,21 +147,29 @@ def _dynamics(options: EnvOptions) -> EnvOptions:
     return EnvOptions(**{**values, **neutral})
 
 
+def _scalars(kwargs: dict) -> dict:
+    """A validation env's options for ``EnvOptions``: ranges (drawn per episode by the batched
+    validation env) kept as given; ``EnvOptions`` compares them as values."""
+    return {k: (tuple(v) if isinstance(v, list) else v) for k, v in kwargs.items()}
+
+
 def test_no_validation_env_is_a_leaderboard_scenario():
     suite = load_suite()
     names = [*suite.scenarios, *suite.robustness, *suite.recovery,
              *(suite.rejection_curve.scenarios if suite.rejection_curve else [])]
     assert "nonlinear-recovery" in names and len(names) >= 15
     board = {n: _dynamics(load_scenario(n).options) for n in names}
-    configs = sorted((ROOT / "configs" / "train").glob("*.yaml"))
-    assert configs
+    configs = sorted((ROOT / "configs" / "train").rglob("*.yaml"))  # tried/ included
+    assert len(configs) >= 8
+    checked = 0
     for path in configs:
-        data = load_yaml(path)
-        kwargs = data.get("eval_env_kwargs")
-        kwargs = data.get("env_kwargs") or {} if kwargs is None else kwargs
-        val = _dynamics(EnvOptions.from_kwargs(kwargs))
-        same = [n for n, opts in board.items() if opts == val]
-        assert not same, f"{path.name}: validation env coincides with {same}"
+        config = load_train_config(path)
+        for kwargs in validation_envs(config):  # what the pipeline validates on
+            val = _dynamics(EnvOptions.from_kwargs(_scalars(kwargs)))
+            same = [n for n, opts in board.items() if opts == val]
+            assert not same, f"{path.name}: validation env coincides with {same}"
+            checked += 1
+    assert checked >= 2 * len(configs)  # the batched configs list several validation envs
     # the comparison can see a coincidence: a scenario's own kwargs, observed differently
     sc = load_scenario("nonlinear-step")
     clone = _dynamics(EnvOptions.from_kwargs({**sc.env_kwargs(), "observe_integral": True}))
