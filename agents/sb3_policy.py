@@ -203,14 +203,8 @@ class SB3Policy:
         x = self.features(obs, info)
         if x is None:
             return self._guard.held()
-        if self._norm is not None:
-            c = self._norm["clip_obs"]
-            x = np.clip((x - self._mean) / self._std, -c, c).astype(np.float32)
         self._steps += 1
-        h = x.astype(np.float64)
-        for layer in self._layers:
-            h = h @ layer[0] + layer[1] if isinstance(layer, tuple) else layer(h)
-        return self._guard.hold(np.clip(h, -1.0, 1.0).astype(np.float32).reshape(1))
+        return self._guard.hold(self.act_batch(x[None])[0])
 
     def act_batch(self, features: np.ndarray) -> np.ndarray:
         """Deterministic actions (N, 1) for a batch of the policy's own observation vectors

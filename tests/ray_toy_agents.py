@@ -9,9 +9,9 @@ from pathlib import Path
 from toy_agents import PID
 
 
-class DiesOnce(PID):
-    """The toy PID, except that the first episode ever run (no ``marker`` file yet) kills its
-    worker process at step 10, leaving the marker so that the retry runs normally."""
+class _DiesAtStep10(PID):
+    """The toy PID, except that at step 10 of an episode it kills its worker process when
+    ``dies()`` says so (``marker``: a file that records it)."""
 
     def __init__(self, env, marker: str, **kwargs) -> None:
         super().__init__(env, **kwargs)
@@ -21,29 +21,31 @@ class DiesOnce(PID):
         super().reset(seed)
         self.steps = 0
 
+    def dies(self) -> bool:
+        raise NotImplementedError
+
     def act(self, obs, info):
         self.steps += 1
-        if self.steps == 10 and not self.marker.exists():
-            self.marker.write_text(str(os.getpid()))
+        if self.steps == 10 and self.dies():
             os._exit(1)
         return super().act(obs, info)
 
 
-class AlwaysDies(PID):
+class DiesOnce(_DiesAtStep10):
+    """The first episode ever run (no ``marker`` file yet) kills its worker at step 10, leaving
+    the marker so that the retry runs normally."""
+
+    def dies(self) -> bool:
+        if self.marker.exists():
+            return False
+        self.marker.write_text(str(os.getpid()))
+        return True
+
+
+class AlwaysDies(_DiesAtStep10):
     """Kills its worker process at step 10 of every episode, counting the deaths in ``marker``."""
 
-    def __init__(self, env, marker: str, **kwargs) -> None:
-        super().__init__(env, **kwargs)
-        self.marker, self.steps = Path(marker), 0
-
-    def reset(self, seed=None) -> None:
-        super().reset(seed)
-        self.steps = 0
-
-    def act(self, obs, info):
-        self.steps += 1
-        if self.steps == 10:
-            with self.marker.open("a") as fh:
-                fh.write("x")
-            os._exit(1)
-        return super().act(obs, info)
+    def dies(self) -> bool:
+        with self.marker.open("a") as fh:
+            fh.write("x")
+        return True
