@@ -139,7 +139,8 @@ def test_evaluate_cli_ray_subprocess_and_interrupt(tmp_path):
     assert done.returncode == 0, done.stderr
     assert [r["seed"] for r in json.loads((tmp_path / "e.json").read_text())["rows"]] == [0, 1]
 
-    long = [*cmd[:-6], "--seeds", "0-7", "--steps", "100000", "--backend", "ray", "--workers", "2"]
+    # 64 episodes of 100 s: minutes of work even on an idle machine, so the signal finds it running
+    long = [*cmd[:-6], "--seeds", "0-63", "--steps", "100000", "--backend", "ray", "--workers", "2"]
     proc = subprocess.Popen(long, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env, cwd=tmp_path)
     time.sleep(20)  # Ray up and the episodes running
