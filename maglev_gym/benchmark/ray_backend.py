@@ -6,8 +6,12 @@ metric (compute times aside). Results come back in task order; ``progress`` is c
 episodes finish (``ray.wait``). A task whose worker dies (a crash, ``os._exit``, the OOM killer,
 a lost node) is retried ``MAX_RETRIES`` times by Ray; one that still dies becomes a failed
 episode row whose ``failure`` gives the reason, so no episode is lost. An error raised by the
-episode itself (a bug) propagates as it does locally. An interrupt (Ctrl-C, SIGTERM) cancels
-the outstanding tasks, and a Ray started for the run is shut down when the run ends.
+episode itself (a bug) propagates as it does locally. On an interrupt (Ctrl-C, SIGTERM) or an
+error, a Ray started or connected for the run is shut down, which ends its job and with it the
+outstanding tasks; in a Ray the caller initialised (and keeps), those tasks are cancelled. The
+run does not cancel tasks in its own session: ``ray.cancel`` races with a task finishing at the
+same moment and can abort the driver inside Ray (a failed ``RAY_CHECK`` in ``task_manager.cc``,
+seen with Ray 2.61; ray-project/ray#54798 fixed one path of it).
 
 Ray is the optional ``distributed`` extra and is imported only when this backend runs.
 """
@@ -128,6 +132,8 @@ def run_episodes_ray(tasks: Sequence[Any], workers: int | None = None,
     ``address``: an existing Ray cluster; else the Ray already initialised in this process, or a
     local one started with ``workers`` CPUs (default: all cores).
     """
+    ray = import_ray()
+    callers = ray.is_initialized()  # the caller's session outlives the run: cancel our tasks in it
     with ray_session(address, workers) as ray:
         remote = _episode_task(ray).options(num_cpus=1, max_retries=MAX_RETRIES,
                                             retry_exceptions=False)
@@ -156,8 +162,9 @@ def run_episodes_ray(tasks: Sequence[Any], workers: int | None = None,
                                       f"{': ' + detail if detail else ''})")
                     if progress:
                         progress(results[i])
-        except BaseException:  # interrupted or failed: cancel what has not finished
-            for ref in pending:
-                ray.cancel(ref, force=True)
+        except BaseException:  # interrupted or failed: stop what has not finished
+            if callers:  # else ray_session's shutdown ends the job and its tasks
+                for ref in pending:
+                    ray.cancel(ref, force=True)
             raise
         return results
