@@ -192,6 +192,31 @@ def test_validation_command_scores_a_committed_policy(tmp_path):
     assert len(res.stderr.strip().splitlines()) == 1
 
 
+def test_validation_command_overrides_episodes_and_seed(tmp_path):
+    """--episodes/--eval-seed score what a config with those values scores."""
+    from maglev_gym.common.paths import policy_dir
+
+    base = {**TINY, "env_kwargs": {"load": "mixed", "observe_disturbance": True,
+                                   "observe_integral": True},
+            "validation": [{"plant": "nonlinear", "load": "step", "initial_gap_offset_m": 0.0,
+                            "load_kwargs": {"magnitude_n": [1000.0, 6000.0], "time_s": 0.05}}],
+            "eval_max_episode_steps": 200, "n_eval_episodes": 1, "eval_seed": 11}
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text(yaml.safe_dump(base))
+    b.write_text(yaml.safe_dump({**base, "n_eval_episodes": 3, "eval_seed": 77}))
+    policy = str(policy_dir() / "ppo-fd")
+    scores = []
+    for args in ([str(a), "--episodes", "3", "--eval-seed", "77"], [str(b)], [str(a)]):
+        res = _run("-m", "maglev_gym.training.validation", "--config", *args, "--policy", policy)
+        assert res.returncode == 0, res.stderr
+        (score,) = json.loads(res.stdout).values()
+        scores.append(score["score"])
+    assert scores[0] == scores[1] != scores[2]  # other episodes (3 step sizes, not 1)
+    res = _run("-m", "maglev_gym.training.validation", "--config", str(a), "--policy", policy,
+               "--episodes", "0")
+    assert res.returncode == 2 and "--episodes must be in 1..1000, got 0" in res.stderr
+
+
 def test_batched_run_resumes_from_its_checkpoint(batched_run, tmp_path):
     import shutil
 

@@ -3,7 +3,7 @@
 # ranged option drawn per sub-env and per episode (maglev_gym.envs.mixture). The update's
 # hyperparameters were chosen on the validation envs below (results/training/README section
 # "Learned controllers" and configs/train/tried/ hold what was tried).
-# Train it: maglev-bench train --config configs/train/ppo-fd.yaml --out DIR. The committed
+# Train it: maglev-bench train --algo ppo --config configs/train/ppo-fd.yaml --out DIR. The committed
 # results/policies/ppo-fd is NOT from this recipe but from configs/train/tried/ppo-fd-dummy.yaml,
 # which scored better on the validation envs.
 algo: ppo

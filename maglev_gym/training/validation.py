@@ -14,6 +14,7 @@ a failed episode (touch-down or loss of levitation) ``FAILURE_VALUE_MM``; the me
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Callable
@@ -127,9 +128,21 @@ def main(argv: list[str] | None = None) -> int:
                                      description="validation score of exported policies")
     parser.add_argument("--config", type=Path, required=True, help="training YAML")
     parser.add_argument("--policy", action="append", required=True, metavar="DIR")
+    parser.add_argument("--episodes", type=int, default=None, metavar="N",
+                        help="episodes per validation env (default: the config's "
+                             "n_eval_episodes); more for a final choice among candidates")
+    parser.add_argument("--eval-seed", type=int, default=None, metavar="S",
+                        help="first episode seed (default: the config's eval_seed)")
     args = parser.parse_args(argv)
+    if args.episodes is not None and not 1 <= args.episodes <= 1000:
+        parser.error(f"--episodes must be in 1..1000, got {args.episodes}")
+    if args.eval_seed is not None and not 0 <= args.eval_seed < 2**31:
+        parser.error(f"--eval-seed must be in 0..2**31-1, got {args.eval_seed}")
     try:
         config = load_train_config(args.config)
+        overrides = {k: v for k, v in (("n_eval_episodes", args.episodes),
+                                       ("eval_seed", args.eval_seed)) if v is not None}
+        config = dataclasses.replace(config, **overrides)
         out = {p: validation_score(policy_folder_act(p, config), config) for p in args.policy}
     except UserInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
