@@ -58,7 +58,7 @@ obs, info = env.reset(seed=0)
 names = registered_baselines()
 assert len(names) >= 5, names
 policies = sorted(p for p in policy_dir().iterdir() if (p / "policy.zip").is_file())
-assert [p.name for p in policies] == ["ppo", "ppo-fd", "td3"], policies
+assert [p.name for p in policies] == ["ppo", "ppo-fd", "sac", "td3"], policies
 built = [agents.make(n, env) for n in names]
 built += [agents.make("sb3", env, path=str(p)) for p in policies]
 for agent in built:

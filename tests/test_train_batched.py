@@ -126,6 +126,20 @@ def test_tried_configs_validate():
         assert load_train_config(path).n_timesteps >= 1
 
 
+@pytest.mark.parametrize("name", ["ppo", "ppo-fd", "td3", "sac"])
+def test_committed_policy_comes_from_its_committed_recipe(name):
+    """results/policies/NAME/training.json holds the resolved config of configs/train/NAME.yaml
+    (seed 0), so the recipe in the repo is the one the committed policy was trained with."""
+    import dataclasses
+
+    from maglev_gym.common.paths import config_dir, policy_dir
+
+    record = json.loads((policy_dir() / name / "training.json").read_text())
+    recipe = dataclasses.asdict(load_train_config(config_dir() / "train" / f"{name}.yaml"))
+    assert record["seed"] == 0 and record["config"]["seed"] == 0
+    assert json.loads(json.dumps(recipe)) == record["config"]
+
+
 def test_speed_and_curves_commands(batched_run, tmp_path):
     out, cfg = batched_run
     dummy = tmp_path / "dummy.yaml"

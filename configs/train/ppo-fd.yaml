@@ -1,19 +1,18 @@
 # PPO on MaglevEMS-v0 WITH the measured disturbance force (privileged; compare with LQR-fd, MPC-fd).
+# The recipe of the committed results/policies/ppo-fd (seed 0; seeds 1 and 2 give the spread in
+# results/training/seeds/): maglev-bench train --algo ppo --config configs/train/ppo-fd.yaml --out DIR
 # Trained on ONE batched env (vec_env: batched): n_envs sub-envs grouped by env_variants, every
-# ranged option drawn per sub-env and per episode (maglev_gym.envs.mixture). The update's
-# hyperparameters were chosen on the validation envs below (results/training/README section
-# "Learned controllers" and configs/train/tried/ hold what was tried).
-# Train it: maglev-bench train --algo ppo --config configs/train/ppo-fd.yaml --out DIR. The committed
-# results/policies/ppo-fd is NOT from this recipe but from configs/train/tried/ppo-fd-dummy.yaml,
-# which scored better on the validation envs.
+# ranged option drawn per sub-env and per episode (maglev_gym.envs.mixture). Chosen on the
+# validation envs below only (issue 13; configs/train/tried/ holds every config tried, the README
+# section "Learned controllers" their scores): tried/ppo-fd-r2-wide.yaml, this file's content.
 algo: ppo
 vec_env: batched
-n_timesteps: 6000000
-n_envs: 256
+n_timesteps: 40000000   # the CPU budget (max_cpu_s) ends the run first
+n_envs: 1024
 policy: MlpPolicy
 hyperparams:
-  n_steps: 128              # 256 x 128 = 32768 steps per rollout
-  batch_size: 2048
+  n_steps: 64               # 1024 x 64 = 65536 steps per rollout
+  batch_size: 8192
   learning_rate: 3.0e-4
   gamma: 0.99
   gae_lambda: 0.95
@@ -46,6 +45,11 @@ env_variants:
   - {plant: nonlinear, sensor: {gap_noise_std_m: 1.0e-5, gap_quantization_m: 5.0e-6, delay_steps: 1}}
   - {plant: nonlinear, mismatch: {mass_factor: [0.85, 1.15], pole_area_factor: [0.9, 1.1], turns_factor: [0.95, 1.05], load_share: [0.8, 1.2]}}
   - {plant: nonlinear, track: {spectrum: german-low, speed_m_s: 83.33, amplitude_scale: 0.35, n_components: 50}}
+  # wider than the validation envs and harder: a slower current loop, a longer sensor delay,
+  # large steps through the voltage drive (structural options drawn per sub-env, not per episode)
+  - {plant: nonlinear, actuator: voltage_loop, current_loop_bandwidth_hz: 120.0}
+  - {plant: nonlinear, sensor: {gap_noise_std_m: 2.0e-5, gap_quantization_m: 5.0e-6, delay_steps: 3}}
+  - {plant: nonlinear, actuator: voltage_loop, current_loop_bandwidth_hz: 200.0, load: step, load_kwargs: {magnitude_n: [500.0, 9000.0], time_s: [0.2, 4.0]}}
 # Validation (model and config selection): never a leaderboard scenario (their loads, ranges,
 # bandwidths, noise, delays, mismatch and track differ); episodes start at the equilibrium gap
 # except the plain step's, which checks start offsets.
@@ -60,10 +64,10 @@ validation:
 max_episode_steps: 10000     # the full 10 s horizon
 normalize: {norm_obs: true, norm_reward: false, clip_obs: 10.0}
 eval_max_episode_steps: 3000  # 3 s: every validation load has acted and settled
-eval_freq: 300000
+eval_freq: 2000000
 n_eval_episodes: 2
 eval_seed: 700000
-checkpoint_freq: 1000000
+checkpoint_freq: 5000000
 seed: 0
 torch_threads: 1
-max_cpu_s: 60            # training budget: 1 CPU-minute of the process, evaluations included (about its wall on an idle core)
+max_cpu_s: 270           # the issue's 5-minute training budget: 270 CPU-s of the one process, evaluations included, ends within 5 min of wall

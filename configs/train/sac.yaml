@@ -1,10 +1,12 @@
 # SAC on MaglevEMS-v0 without disturbance information, on the batched env (vec_env: batched)
-# with the env variants and validation envs of configs/train/ppo.yaml. SAC updates every env step
+# with the env variants and validation envs of configs/train/tried/ppo-b256-cpu60.yaml. SAC updates every env step
 # (gradient_steps per step of all n_envs sub-envs), so its env steps/s is bound by the update.
-# Trained once for the learning curves beside PPO: maglev-bench train --algo sac --out runs/sac
+# The recipe of the committed results/policies/sac (seed 0; seeds 1 and 2 give the spread in
+# results/training/seeds/), chosen on the validation envs (issue 13; tried/sac-b270.yaml, this
+# file's content): maglev-bench train --algo sac --out DIR
 algo: sac
 vec_env: batched
-n_timesteps: 2000000
+n_timesteps: 5000000   # the CPU budget ends the run first
 n_envs: 64
 policy: MlpPolicy
 hyperparams:
@@ -60,4 +62,4 @@ eval_seed: 700000
 checkpoint_freq: 500000
 seed: 0
 torch_threads: 1
-max_cpu_s: 60            # training budget: 1 CPU-minute of the process, evaluations included
+max_cpu_s: 270           # the 5-minute budget of the PPO runs (CPU-s of the one process, evaluations included)

@@ -1,5 +1,5 @@
 # TD3 on MaglevEMS-v0 without disturbance information, on the batched env (vec_env: batched)
-# with the env variants and validation envs of configs/train/ppo.yaml. TD3 updates every env step
+# with the env variants and validation envs of configs/train/tried/ppo-b256-cpu60.yaml. TD3 updates every env step
 # (gradient_steps per step of all n_envs sub-envs), so its env steps/s is bound by the update.
 # Trained once for the learning curves beside PPO: maglev-bench train --algo td3 --out runs/td3
 algo: td3

@@ -54,23 +54,28 @@ def curves(runs: list[tuple[str, Path]], out: Path, argv: list[str]) -> dict[str
     import matplotlib.pyplot as plt
 
     data = {name: read_curve(folder)["evaluations"] for name, folder in runs}
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, (ax, ax_wall) = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     rows = []
     for name, evals in data.items():
         if not evals:
             raise UserInputError(f"run {name!r} has no evaluations yet")
-        ax.plot([e["timesteps"] for e in evals], [e["score"] for e in evals], marker="o",
-                label=name)
+        scores = [e["score"] for e in evals]
+        line, = ax.plot([e["timesteps"] for e in evals], scores, marker="o", label=name)
+        ax_wall.plot([e["wall_s"] for e in evals], scores, marker="o", color=line.get_color(),
+                     label=name)
         best = min(evals, key=lambda e: e["score"])
         rows.append({"run": name, "best_score_mm": best["score"],
                      "best_failures": best["failures"], "best_at_steps": best["timesteps"],
                      "last_score_mm": evals[-1]["score"], "steps": evals[-1]["timesteps"],
                      "wall_s": evals[-1]["wall_s"]})
     ax.set_xscale("log")
+    ax.set_yscale("log")
     ax.set_xlabel("env steps")
-    ax.set_ylabel("validation score (mm, lower is better)")
-    ax.set_title("Validation score (peak gap deviation, failure = 10 mm) during training")
-    ax.grid(True, which="both", alpha=0.3)
+    ax.set_ylabel("validation score (mm, lower is better; failure = 10 mm)")
+    ax_wall.set_xlabel("training wall time (s)")
+    fig.suptitle("Validation score (mean peak gap deviation) during training")
+    for a in (ax, ax_wall):
+        a.grid(True, which="both", alpha=0.3)
     ax.legend()
     buf = io.BytesIO()
     fig.tight_layout()

@@ -27,7 +27,7 @@ from maglev_gym.common.paths import config_dir
 DEFAULT_CASES = ("tried/ppo-dummy.yaml", "ppo.yaml")
 """The anchor (today's pipeline: DummyVecEnv of ten variant envs) and the committed config."""
 
-UPDATE_GRID = ((10, 256), (10, 1024), (4, 1280), (1, 4096))
+UPDATE_GRID = ((10, 2048), (10, 8192), (2, 8192), (1, 8192))
 """(n_epochs, batch_size) variants of the batched config timed beside it (the update's cost)."""
 
 

@@ -1,14 +1,14 @@
 algo: ppo
-n_timesteps: 2000000
-n_envs: 10
+n_timesteps: 40000000
+n_envs: 1024
 policy: MlpPolicy
 hyperparams:
-  n_steps: 512
-  batch_size: 256
+  n_steps: 64
+  batch_size: 8192
   learning_rate: 0.0003
   gamma: 0.99
   gae_lambda: 0.95
-  n_epochs: 10
+  n_epochs: 4
   ent_coef: 0.0
   clip_range: 0.2
 policy_kwargs:
@@ -26,6 +26,9 @@ env_kwargs:
     amplitude_n:
     - 0.0
     - 2900.0
+  initial_gap_offset_m:
+  - -0.0006
+  - 0.0006
   observe_disturbance: false
   observe_integral: true
 env_variants:
@@ -74,6 +77,15 @@ env_variants:
     - 0.0
     - 6.283
 - plant: nonlinear
+  load: step
+  load_kwargs:
+    magnitude_n:
+    - 500.0
+    - 8000.0
+    time_s:
+    - 0.2
+    - 4.0
+- plant: nonlinear
   actuator: voltage_loop
   current_loop_bandwidth_hz: 200.0
 - plant: nonlinear
@@ -101,23 +113,145 @@ env_variants:
     load_share:
     - 0.8
     - 1.2
-max_episode_steps: 5000
+- plant: nonlinear
+  track:
+    spectrum: german-low
+    speed_m_s: 83.33
+    amplitude_scale: 0.35
+    n_components: 50
+- plant: nonlinear
+  actuator: voltage_loop
+  current_loop_bandwidth_hz: 120.0
+- plant: nonlinear
+  sensor:
+    gap_noise_std_m: 2.0e-05
+    gap_quantization_m: 5.0e-06
+    delay_steps: 3
+- plant: nonlinear
+  actuator: voltage_loop
+  current_loop_bandwidth_hz: 200.0
+  load: step
+  load_kwargs:
+    magnitude_n:
+    - 500.0
+    - 9000.0
+    time_s:
+    - 0.2
+    - 4.0
+max_episode_steps: 10000
 normalize:
   norm_obs: true
   norm_reward: false
   clip_obs: 10.0
-eval_env_kwargs:
-  plant: nonlinear
-  load: mixed
-  observe_disturbance: false
-  observe_integral: true
-  sensor:
-    gap_noise_std_m: 1.0e-05
-    delay_steps: 1
-eval_max_episode_steps: 10000
-eval_freq: 150000
-n_eval_episodes: 3
-eval_seed: 100000
-checkpoint_freq: 100000
+eval_env_kwargs: null
+eval_max_episode_steps: 3000
+eval_freq: 2000000
+n_eval_episodes: 2
+eval_seed: 700000
+checkpoint_freq: 5000000
 seed: 0
 torch_threads: 1
+vec_env: batched
+variant_weights: null
+validation:
+- plant: nonlinear
+  load: steady
+  load_kwargs:
+    magnitude_n:
+    - 5000.0
+    - 9500.0
+    ramp_time_s:
+    - 0.5
+    - 2.0
+  initial_gap_offset_m: 0.0
+- plant: nonlinear
+  load: harmonic
+  load_kwargs:
+    amplitude_n:
+    - 500.0
+    - 2500.0
+    frequency_hz:
+    - 0.3
+    - 8.0
+    phase_rad:
+    - 0.0
+    - 6.283
+  initial_gap_offset_m: 0.0
+- plant: nonlinear
+  load: step
+  load_kwargs:
+    magnitude_n:
+    - 1500.0
+    - 6500.0
+    time_s:
+    - 0.5
+    - 2.0
+  initial_gap_offset_m:
+  - -0.0004
+  - 0.0004
+- plant: nonlinear
+  load: step
+  load_kwargs:
+    magnitude_n:
+    - 1500.0
+    - 6500.0
+    time_s:
+    - 0.5
+    - 2.0
+  initial_gap_offset_m: 0.0
+  actuator: voltage_loop
+  current_loop_bandwidth_hz: 150.0
+- plant: nonlinear
+  load: step
+  load_kwargs:
+    magnitude_n:
+    - 1500.0
+    - 6500.0
+    time_s:
+    - 0.5
+    - 2.0
+  initial_gap_offset_m: 0.0
+  sensor:
+    gap_noise_std_m: 1.5e-05
+    gap_quantization_m: 5.0e-06
+    delay_steps: 2
+- plant: nonlinear
+  load: step
+  load_kwargs:
+    magnitude_n:
+    - 1500.0
+    - 6500.0
+    time_s:
+    - 0.5
+    - 2.0
+  initial_gap_offset_m: 0.0
+  mismatch:
+    mass_factor:
+    - 0.87
+    - 1.13
+    pole_area_factor:
+    - 0.92
+    - 1.08
+    turns_factor:
+    - 0.96
+    - 1.04
+    load_share:
+    - 0.85
+    - 1.15
+- plant: nonlinear
+  load: step
+  load_kwargs:
+    magnitude_n:
+    - 1500.0
+    - 6500.0
+    time_s:
+    - 0.5
+    - 2.0
+  initial_gap_offset_m: 0.0
+  track:
+    spectrum: german-low
+    speed_m_s: 69.44
+    amplitude_scale: 0.3
+    n_components: 80
+action_rate_weight: 0.0
+max_cpu_s: 270.0
