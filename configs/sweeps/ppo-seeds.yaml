@@ -1,7 +1,7 @@
 # The batched PPO recipe (configs/train/ppo.yaml) trained with seeds 0-4: the spread of the
 # validation score across training seeds that a paper reports (maglev-bench sweep --config
 # configs/sweeps/ppo-seeds.yaml). No early stopping: every seed trains to the end, so the
-# spread is not cut by the scheduler. About 7 min per run on one core of the 2-core dev machine.
+# spread is not cut by the scheduler. Each run stops at the recipe's 270 CPU-s budget (max_cpu_s).
 description: batched PPO (configs/train/ppo.yaml) over training seeds 0-4, every seed to the end
 train: ppo                  # configs/train/ppo.yaml
 set: {}                     # fixed overrides of training-config keys (dotted for nested ones)
