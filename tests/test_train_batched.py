@@ -244,3 +244,39 @@ def test_batched_run_resumes_from_its_checkpoint(batched_run, tmp_path):
     assert record["resumed_from"] == 2048 and record["timesteps"] >= 3072
     log = json.loads((copy / "eval" / "validation.json").read_text())["evaluations"]
     assert [e["timesteps"] for e in log][:2] == [1024, 2048] and log[-1]["timesteps"] >= 3072
+
+
+def test_seed_spread_against_closed_form(tmp_path):
+    """``curves spread``: mean and Student-t 95 % half-width over seeds, failures counted per
+    part, each group read from the leaderboard folder that holds all its agents."""
+    from scipy import stats
+
+    from maglev_gym.common.errors import UserInputError
+    from maglev_gym.training.curves import spread
+
+    def board(folder, scores):
+        folder.mkdir()
+        entries = [{"agent": a, "score": {"mean": m}} for a, (m, _) in scores.items()]
+        robust = [{"agent": a, "score": {"mean": r}} for a, (_, r) in scores.items()]
+        rows = [{"agent": a, "scenario": "nonlinear-step", "failed": a.endswith("s1")}
+                for a in scores]
+        rows += [{"agent": a, "scenario": "robust-voltage", "failed": a.endswith("s2")}
+                 for a in scores for _ in range(2)]
+        (folder / "leaderboard.json").write_text(json.dumps(
+            {"entries": entries, "robustness_entries": robust, "rows": rows[:len(scores)],
+             "robustness_rows": rows[len(scores):]}))
+        return folder
+
+    a = board(tmp_path / "a", {"x": (0.1, 0.2), "x-s1": (0.3, 0.5), "x-s2": (0.2, 0.8)})
+    b = board(tmp_path / "b", {"y": (1.0, 2.0), "y-s1": (3.0, 4.0)})
+    res = spread([a, b], [("x", "x,x-s1,x-s2"), ("y", "y,y-s1")], tmp_path / "out", ["t"])
+    x = res["groups"]["x"]
+    assert x["leaderboard"] == str(a) and res["groups"]["y"]["leaderboard"] == str(b)
+    for part, values in (("main", [0.1, 0.3, 0.2]), ("robustness", [0.2, 0.5, 0.8])):
+        half = stats.t.ppf(0.975, 2) * stats.sem(values)
+        assert x[part]["mean"] == pytest.approx(np.mean(values))
+        assert x[part]["ci95"] == pytest.approx(half)
+    assert x["failures"] == {"x": [0, 0], "x-s1": [1, 0], "x-s2": [2, 2]}
+    assert "| x | 3 | 0.200 ± " in (tmp_path / "out" / "seeds.md").read_text()
+    with pytest.raises(UserInputError, match=r"--group z: no --leaderboard holds all of"):
+        spread([a, b], [("z", "x,y")], tmp_path / "out2", ["t"])

@@ -1,12 +1,13 @@
 """Learning curves and training-seed spread of training runs (``python -m maglev_gym.training.curves``).
 
-``curves``: the validation score against env steps of each ``--run NAME=DIR`` (a ``maglev-bench
-train`` folder's ``eval/validation.json``), drawn into ``learning_curves.png`` with
-``learning_curves.json`` and ``learning_curves.md`` (best and last score of each run, its
-steps and wall time). ``spread``: from a ``maglev-bench leaderboard`` folder whose agents include
-the policies of several training seeds, the mean and 95 % Student-t interval over training
-seeds of each group's main and robustness scores (``--group NAME=AGENT,AGENT,...``), written as
-``seeds.md`` / ``seeds.json``. Both write ``run.json`` beside.
+``curves``: the validation score against env steps and wall time of each ``--run NAME=DIR`` (a
+``maglev-bench train`` folder's ``eval/validation.json``), drawn into ``learning_curves.png``
+with ``learning_curves.json`` and ``learning_curves.md`` (best and last score of each run, its
+steps and wall time). ``spread``: from ``maglev-bench leaderboard`` folders (``--leaderboard``,
+repeatable) whose agents include the policies of several training seeds, the mean and 95 %
+Student-t interval over training seeds of each group's main and robustness scores (``--group
+NAME=AGENT,AGENT,...``; a group's agents from one folder), written as ``seeds.md`` /
+``seeds.json``. Both write ``run.json`` beside.
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ def curves(runs: list[tuple[str, Path]], out: Path, argv: list[str]) -> dict[str
     import matplotlib.pyplot as plt
 
     data = {name: read_curve(folder)["evaluations"] for name, folder in runs}
-    fig, (ax, ax_wall) = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    fig, (ax, ax_wall) = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
     rows = []
     for name, evals in data.items():
         if not evals:
@@ -76,9 +77,9 @@ def curves(runs: list[tuple[str, Path]], out: Path, argv: list[str]) -> dict[str
     fig.suptitle("Validation score (mean peak gap deviation) during training")
     for a in (ax, ax_wall):
         a.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    fig.legend(*ax.get_legend_handles_labels(), loc="center right", fontsize=8)
     buf = io.BytesIO()
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 0.86, 1.0))
     fig.savefig(buf, format="png", dpi=120)
     plt.close(fig)
     md = ["Validation score against env steps (validation envs of each config; lower is "
@@ -112,9 +113,8 @@ def _mean_ci(values: list[float]) -> dict[str, Any]:
     return {"mean": mean, "ci95": _t95(n) * sd / math.sqrt(n), "n": n, "values": values}
 
 
-def spread(leaderboard: Path, groups: list[tuple[str, str]], out: Path,
-           argv: list[str]) -> dict[str, Any]:
-    """Per group: main and robustness score and failures over training seeds."""
+def _board(leaderboard: Path) -> tuple[Path, dict[str, Any], dict[str, Any], list[Any]]:
+    """(path, main entries by agent, robustness entries by agent, all rows) of a leaderboard."""
     path = Path(leaderboard) / "leaderboard.json"
     try:
         board = json.loads(path.read_text())
@@ -123,17 +123,27 @@ def spread(leaderboard: Path, groups: list[tuple[str, str]], out: Path,
         rows_all = board["rows"] + board.get("robustness_rows", [])
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise UserInputError(f"{path}: not a maglev-bench leaderboard output ({exc})") from None
-    result: dict[str, Any] = {"leaderboard": str(leaderboard), "groups": {}}
+    return path, main, robust, rows_all
+
+
+def spread(leaderboards: list[Path], groups: list[tuple[str, str]], out: Path,
+           argv: list[str]) -> dict[str, Any]:
+    """Per group: main and robustness score and failures over training seeds; a group's agents
+    are read from the first of ``leaderboards`` that holds all of them (one run, one suite)."""
+    boards = [_board(b) for b in leaderboards]
+    result: dict[str, Any] = {"leaderboards": [str(b) for b in leaderboards], "groups": {}}
     md = ["Spread over training seeds (each seed's policy scored by `maglev-bench leaderboard`; "
           "mean ± 95 % Student-t half-width over seeds; the seeds' own scores in brackets).", "",
           "| config | seeds | main score (mm) | robustness score (mm) | failures (main / robust) |",
           "|---|---|---|---|---|"]
     for name, agents_csv in groups:
         agents = agents_csv.split(",")
-        missing = [a for a in agents if a not in main]
-        if missing:
-            raise UserInputError(f"--group {name}: agent(s) {missing} not in {path}; "
-                                 f"there: {sorted(main)}")
+        held = [b for b in boards if all(a in b[1] for a in agents)]
+        if not held:
+            there = "; ".join(f"{b[0]}: {sorted(b[1])}" for b in boards)
+            raise UserInputError(f"--group {name}: no --leaderboard holds all of {agents} "
+                                 f"(there: {there})")
+        path, main, robust, rows_all = held[0]
         m = _mean_ci([main[a]["score"]["mean"] for a in agents])
         r = _mean_ci([robust[a]["score"]["mean"] for a in agents]) if all(
             a in robust for a in agents) else None
@@ -142,8 +152,8 @@ def spread(leaderboard: Path, groups: list[tuple[str, str]], out: Path,
                  for a in agents}
         f_main = sum(f[0] - f[1] for f in fails.values())
         f_rob = sum(f[1] for f in fails.values())
-        result["groups"][name] = {"agents": agents, "main": m, "robustness": r,
-                                  "failures": fails}
+        result["groups"][name] = {"agents": agents, "leaderboard": str(path.parent), "main": m,
+                                  "robustness": r, "failures": fails}
 
         def fmt(s: dict[str, Any] | None) -> str:
             if s is None:
@@ -152,7 +162,7 @@ def spread(leaderboard: Path, groups: list[tuple[str, str]], out: Path,
             return f"{s['mean']:.3f}{ci} [{', '.join(f'{v:.3f}' for v in s['values'])}]"
         md.append(f"| {name} | {len(agents)} | {fmt(m)} | {fmt(r)} | {f_main} / {f_rob} |")
     write_outputs(out, {"seeds.json": result, "seeds.md": "\n".join(md) + "\n"},
-                  {"leaderboard": str(leaderboard), "groups": dict(groups)},
+                  {"leaderboards": [str(b) for b in leaderboards], "groups": dict(groups)},
                   owned=("seeds.json", "seeds.md"), argv=argv)
     return result
 
@@ -166,7 +176,8 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--run", action="append", required=True, metavar="NAME=DIR")
     c.add_argument("--out", type=Path, default=Path("results/training"))
     s = sub.add_parser("spread", help="seed spread of leaderboard scores")
-    s.add_argument("--leaderboard", type=Path, required=True, metavar="DIR")
+    s.add_argument("--leaderboard", type=Path, action="append", required=True, metavar="DIR",
+                   help="a maglev-bench leaderboard output folder (repeatable)")
     s.add_argument("--group", action="append", required=True, metavar="NAME=AGENT,AGENT")
     s.add_argument("--out", type=Path, default=Path("results/training/seeds"))
     args = parser.parse_args(argv)
