@@ -172,6 +172,21 @@ def test_train_default_out_checked_before_training(tmp_path, cli, monkeypatch):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
+def test_train_takes_the_algorithm_from_the_config(tmp_path, cli, monkeypatch):
+    """Without --algo the config file's 'algo' names the default run folder; with neither
+    --algo nor --config the command says what to give."""
+    from maglev_gym.common.paths import config_dir
+
+    (tmp_path / "results" / "train").mkdir(parents=True)
+    (tmp_path / "results" / "train" / "sac").write_text("x")
+    monkeypatch.chdir(tmp_path)
+    r = cli("train", "--config", str(config_dir() / "train" / "sac.yaml"))
+    assert r.returncode == 2 and "results/train/sac is not a folder" in r.stderr, r.stderr
+    r = cli("train")
+    assert r.returncode == 2 and r.stderr.strip().splitlines() == [
+        "maglev-bench train: error: give --algo (ppo, sac, td3) or --config FILE"]
+
+
 def test_malformed_yaml_files(tmp_path, cli):
     bad = tmp_path / "bad.yaml"
     bad.write_text("plant: [linear\n")

@@ -26,7 +26,8 @@ OUT_KIND = "train"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the command's options to ``parser``."""
-    parser.add_argument("--algo", required=True, help="ppo, sac or td3")
+    parser.add_argument("--algo", default=None,
+                        help="ppo, sac or td3 (default: the --config file's 'algo')")
     parser.add_argument("--config", type=Path, default=None,
                         help="training YAML (default: configs/train/<algo>.yaml)")
     parser.add_argument("--out", type=output_dir, default=None, metavar="DIR",
@@ -46,11 +47,13 @@ def run(args: argparse.Namespace) -> int:
     """Train, export the policy into the run folder, print the training record's summary."""
     from maglev_gym.training.pipeline import ALGOS, load_train_config, train
 
-    if args.algo not in ALGOS:
+    if args.algo is None and args.config is None:
+        raise UsageError(f"give --algo ({', '.join(sorted(ALGOS))}) or --config FILE")
+    if args.algo is not None and args.algo not in ALGOS:
         raise UsageError(f"unknown algorithm {args.algo!r}; allowed: {sorted(ALGOS)}")
-    out = args.out or check_output(default_out(OUT_KIND) / args.algo, folder=True)
     path = args.config or config_dir() / "train" / f"{args.algo}.yaml"
     config = load_train_config(path, args.algo, {"seed": args.seed, "n_timesteps": args.timesteps})
+    out = args.out or check_output(default_out(OUT_KIND) / config.algo, folder=True)
     record = train(config, out, resume=args.resume, progress=not args.no_progress,
                    argv=["maglev-bench", *sys.argv[1:]])
     print(json.dumps({k: record[k] for k in ("algo", "timesteps", "wall_time_s", "env_steps_per_s",
