@@ -106,6 +106,25 @@ def test_episode_error_propagates_like_local(ray_local):
     assert result.row["failed"] and "non-finite action" in result.row["failure"]
 
 
+def test_a_swallowed_ctrl_c_is_still_recorded():
+    """A SIGINT raises KeyboardInterrupt as Python's handler does and stays recorded, so the
+    driver's wait loop stops even where code in between swallowed the exception; the previous
+    handler is back afterwards."""
+    before = signal.getsignal(signal.SIGINT)
+    with ray_backend._sigint_recorded() as interrupted:
+        assert interrupted == []
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)  # the handler runs at the next bytecode: well before this ends
+        try:  # as in code that catches everything
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)
+        except KeyboardInterrupt:
+            pass
+        assert interrupted == [signal.SIGINT, signal.SIGINT]
+    assert signal.getsignal(signal.SIGINT) is before
+
+
 def test_missing_ray_is_one_line_error(cli, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)   # `import ray` raises ImportError
     r = cli("evaluate", "--agent", "pid", "--scenario", "nonlinear-steady", "--steps", "10",

@@ -11,7 +11,10 @@ error, a Ray started or connected for the run is shut down, which ends its job a
 outstanding tasks; in a Ray the caller initialised (and keeps), those tasks are cancelled. The
 run does not cancel tasks in its own session: ``ray.cancel`` races with a task finishing at the
 same moment and can abort the driver inside Ray (a failed ``RAY_CHECK`` in ``task_manager.cc``,
-seen with Ray 2.61; ray-project/ray#54798 fixed one path of it).
+seen with Ray 2.61; ray-project/ray#54798 fixed one path of it). A Ctrl-C that lands while
+the driver runs Ray's own code can be consumed there (once in CI the run went on to its end and
+exited 0), so while the tasks run SIGINT is also recorded by a handler of this module and the
+wait loop, which returns to Python every ``WAIT_S``, raises it.
 
 Ray is the optional ``distributed`` extra and is imported only when this backend runs.
 """
@@ -20,7 +23,9 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
@@ -33,6 +38,8 @@ MISSING_RAY = "{what} needs the 'distributed' extra: pip install \"maglev-gym[di
 """The one-line error when Ray is not installed."""
 MAX_RETRIES = 2
 """Retries of an episode whose worker died (Ray's task ``max_retries``)."""
+WAIT_S = 0.5
+"""The longest ``ray.wait`` of the driver's loop, so a recorded Ctrl-C is raised within it."""
 
 
 def import_ray(what: str = "--backend ray") -> Any:
@@ -124,6 +131,26 @@ def failed_result(task: Any, reason: str) -> Any:
     return EpisodeResult(row, {})
 
 
+@contextmanager
+def _sigint_recorded() -> Iterator[list[int]]:
+    """A list that a SIGINT appends to (as well as raising ``KeyboardInterrupt`` as Python's own
+    handler does), on the main thread; elsewhere a list nothing appends to."""
+    seen: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield seen
+        return
+
+    def record(signum: int, frame: object) -> None:
+        seen.append(signum)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, record)
+    try:
+        yield seen
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def run_episodes_ray(tasks: Sequence[Any], workers: int | None = None,
                      progress: Callable[[Any], None] | None = None,
                      address: str | None = None) -> list[Any]:
@@ -134,7 +161,7 @@ def run_episodes_ray(tasks: Sequence[Any], workers: int | None = None,
     """
     ray = import_ray()
     callers = ray.is_initialized()  # the caller's session outlives the run: cancel our tasks in it
-    with ray_session(address, workers) as ray:
+    with _sigint_recorded() as interrupted, ray_session(address, workers) as ray:
         remote = _episode_task(ray).options(num_cpus=1, max_retries=MAX_RETRIES,
                                             retry_exceptions=False)
         refs = [remote.remote(task) for task in tasks]
@@ -143,7 +170,9 @@ def run_episodes_ray(tasks: Sequence[Any], workers: int | None = None,
         pending = list(refs)
         try:
             while pending:
-                done, pending = ray.wait(pending, num_returns=1)
+                if interrupted:
+                    raise KeyboardInterrupt
+                done, pending = ray.wait(pending, num_returns=1, timeout=WAIT_S)
                 for ref in done:
                     i = index[ref]
                     try:
