@@ -160,6 +160,10 @@ def add_run_options(parser: argparse.ArgumentParser, kind: str | None) -> None:
                              "(quick runs)")
 
 
+RAY_ADDRESSES = "'auto', host:6379 or ray://host:10001"
+"""The forms of a Ray cluster address, for the help of every ``--address``."""
+
+
 def add_backend_options(parser: argparse.ArgumentParser) -> None:
     """``--backend local|ray`` and ``--address`` (a Ray cluster); read them back with
     ``backend_options(args)``."""
@@ -168,8 +172,8 @@ def add_backend_options(parser: argparse.ArgumentParser) -> None:
                              "(the 'distributed' extra; a local Ray with --workers CPUs unless "
                              "--address is given)")
     parser.add_argument("--address", metavar="ADDR", default=None,
-                        help="with --backend ray: the Ray cluster to use ('auto', host:6379 or "
-                             "ray://host:10001, e.g. after `ray start --head`)")
+                        help=f"with --backend ray: the Ray cluster to use ({RAY_ADDRESSES}, e.g. "
+                             "after `ray start --head`)")
 
 
 def backend_options(args: argparse.Namespace) -> dict[str, Any]:

@@ -8,7 +8,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from maglev_gym.cli._common import check_output, default_out, output_dir, shown
+from maglev_gym.cli._common import RAY_ADDRESSES, check_output, default_out, output_dir, shown
 from maglev_gym.common.files import write_outputs
 
 HELP = "sweep training seeds and hyperparameters with Ray Tune (the 'distributed' extra)"
@@ -26,8 +26,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "cut off mid-run resume from their checkpoints, which are "
                              "unpickled: use it only on sweeps this tool wrote")
     parser.add_argument("--address", metavar="ADDR", default=None,
-                        help="a Ray cluster ('auto', host:6379 or ray://host:10001); default: a "
-                             "local Ray on all cores")
+                        help=f"a Ray cluster ({RAY_ADDRESSES}); default: a local Ray on all "
+                             "cores")
 
 
 def run(args: argparse.Namespace) -> int:
