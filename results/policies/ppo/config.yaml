@@ -31,6 +31,8 @@ env_kwargs:
   - 0.0006
   observe_disturbance: false
   observe_integral: true
+  reward_gap_scale_m: 0.01
+  reward_effort_weight: 0.02
 env_variants:
 - plant: linear
 - plant: linear
@@ -144,7 +146,7 @@ normalize:
   norm_reward: false
   clip_obs: 10.0
 eval_env_kwargs: null
-eval_max_episode_steps: 3000
+eval_max_episode_steps: 8000
 eval_freq: 2000000
 n_eval_episodes: 2
 eval_seed: 700000
@@ -253,5 +255,28 @@ validation:
     speed_m_s: 69.44
     amplitude_scale: 0.3
     n_components: 80
+- plant: linear
+  load: steady
+  load_kwargs:
+    magnitude_n:
+    - 5500.0
+    - 9500.0
+    ramp_time_s:
+    - 1.0
+    - 4.0
+  initial_gap_offset_m: 0.0
+- plant: linear
+  load: harmonic
+  load_kwargs:
+    amplitude_n:
+    - 500.0
+    - 2500.0
+    frequency_hz:
+    - 0.3
+    - 8.0
+    phase_rad:
+    - 0.0
+    - 6.283
+  initial_gap_offset_m: 0.0
 action_rate_weight: 0.0
 max_cpu_s: 270.0
