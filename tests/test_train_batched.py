@@ -228,7 +228,8 @@ def test_validation_command_overrides_episodes_and_seed(tmp_path):
     assert scores[0] == scores[1] != scores[2]  # other episodes (3 step sizes, not 1)
     res = _run("-m", "maglev_gym.training.validation", "--config", str(a), "--policy", policy,
                "--episodes", "0")
-    assert res.returncode == 2 and "--episodes must be in 1..1000, got 0" in res.stderr
+    assert res.returncode == 2
+    assert "argument --episodes: expected an integer from 1 to 1000, got '0'" in res.stderr
 
 
 def test_batched_run_resumes_from_its_checkpoint(batched_run, tmp_path):

@@ -121,6 +121,7 @@ def policy_folder_act(folder: str | Path, config: Any) -> Callable[[np.ndarray],
 def main(argv: list[str] | None = None) -> int:
     """``python -m maglev_gym.training.validation --config CFG --policy DIR ...``: the
     validation score of exported policies on a config's validation envs, as JSON."""
+    from maglev_gym.cli._common import bounded_int
     from maglev_gym.common.errors import UserInputError
     from maglev_gym.training.pipeline import load_train_config
 
@@ -128,16 +129,12 @@ def main(argv: list[str] | None = None) -> int:
                                      description="validation score of exported policies")
     parser.add_argument("--config", type=Path, required=True, help="training YAML")
     parser.add_argument("--policy", action="append", required=True, metavar="DIR")
-    parser.add_argument("--episodes", type=int, default=None, metavar="N",
-                        help="episodes per validation env (default: the config's "
+    parser.add_argument("--episodes", type=bounded_int(1, 1000), default=None, metavar="N",
+                        help="episodes per validation env, 1 to 1000 (default: the config's "
                              "n_eval_episodes); more for a final choice among candidates")
-    parser.add_argument("--eval-seed", type=int, default=None, metavar="S",
+    parser.add_argument("--eval-seed", type=bounded_int(0, 2**31 - 1), default=None, metavar="S",
                         help="first episode seed (default: the config's eval_seed)")
     args = parser.parse_args(argv)
-    if args.episodes is not None and not 1 <= args.episodes <= 1000:
-        parser.error(f"--episodes must be in 1..1000, got {args.episodes}")
-    if args.eval_seed is not None and not 0 <= args.eval_seed < 2**31:
-        parser.error(f"--eval-seed must be in 0..2**31-1, got {args.eval_seed}")
     try:
         config = load_train_config(args.config)
         overrides = {k: v for k, v in (("n_eval_episodes", args.episodes),
