@@ -15,11 +15,11 @@ from __future__ import annotations
 import argparse
 import io
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
+from maglev_gym.benchmark.metrics import mean_ci95
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.files import write_outputs
 
@@ -98,19 +98,10 @@ def curves(runs: list[tuple[str, Path]], out: Path, argv: list[str]) -> dict[str
     return result
 
 
-def _t95(n: int) -> float:
-    from scipy import stats
-
-    return float(stats.t.ppf(0.975, n - 1)) if n > 1 else math.nan
-
-
 def _mean_ci(values: list[float]) -> dict[str, Any]:
-    n = len(values)
-    mean = sum(values) / n
-    if n < 2:
-        return {"mean": mean, "ci95": None, "n": n, "values": values}
-    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
-    return {"mean": mean, "ci95": _t95(n) * sd / math.sqrt(n), "n": n, "values": values}
+    """``metrics.mean_ci95`` of ``values`` as JSON (the half-width None for one value)."""
+    ci = mean_ci95(values)
+    return {"mean": ci.mean, "ci95": ci.ci95 if ci.n > 1 else None, "n": ci.n, "values": values}
 
 
 def _board(leaderboard: Path) -> tuple[Path, dict[str, Any], dict[str, Any], list[Any]]:
@@ -131,7 +122,8 @@ def spread(leaderboards: list[Path], groups: list[tuple[str, str]], out: Path,
     """Per group: main and robustness score and failures over training seeds; a group's agents
     are read from the first of ``leaderboards`` that holds all of them (one run, one suite)."""
     boards = [_board(b) for b in leaderboards]
-    result: dict[str, Any] = {"leaderboards": [str(b) for b in leaderboards], "groups": {}}
+    sources = [str(b) for b in leaderboards]
+    result: dict[str, Any] = {"leaderboards": sources, "groups": {}}
     md = ["Spread over training seeds (each seed's policy scored by `maglev-bench leaderboard`; "
           "mean ± 95 % Student-t half-width over seeds; the seeds' own scores in brackets).", "",
           "| config | seeds | main score (mm) | robustness score (mm) | failures (main / robust) |",
@@ -162,7 +154,7 @@ def spread(leaderboards: list[Path], groups: list[tuple[str, str]], out: Path,
             return f"{s['mean']:.3f}{ci} [{', '.join(f'{v:.3f}' for v in s['values'])}]"
         md.append(f"| {name} | {len(agents)} | {fmt(m)} | {fmt(r)} | {f_main} / {f_rob} |")
     write_outputs(out, {"seeds.json": result, "seeds.md": "\n".join(md) + "\n"},
-                  {"leaderboards": [str(b) for b in leaderboards], "groups": dict(groups)},
+                  {"leaderboards": sources, "groups": dict(groups)},
                   owned=("seeds.json", "seeds.md"), argv=argv)
     return result
 
