@@ -42,7 +42,7 @@ log "gym.make on both plants, agents.make of every baseline and shipped policy"
 python - <<'PY'
 import gymnasium as gym
 
-import agents
+from maglev_gym import agents
 import maglev_gym  # noqa: F401
 from maglev_gym.benchmark.agent_spec import registered_baselines
 from maglev_gym.common.paths import config_dir, policy_dir

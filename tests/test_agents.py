@@ -6,10 +6,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import agents
 import maglev_gym  # noqa: F401
-from agents.base import Agent, StateReader
-from agents.registry import agent_config_dir
+from maglev_gym import agents
+from maglev_gym.agents.base import Agent, StateReader
+from maglev_gym.agents.registry import agent_config_dir
 from maglev_gym.common.config import ConfigError
 from maglev_gym.common.paths import policy_dir
 
@@ -49,7 +49,7 @@ def test_names_and_information():
 
 def test_entry_point_yaml_path_and_overrides():
     env = make_env()
-    pid = agents.make("agents.pid:PID", env, kp_a_m=5000.0)
+    pid = agents.make("maglev_gym.agents.pid:PID", env, kp_a_m=5000.0)
     assert pid.settings.kp_a_m == 5000.0 and pid.settings.kd_a_s_m == 800.0
     mpc = agents.make(str(agent_config_dir() / "mpc.yaml"), env, horizon=10)
     assert mpc.settings.horizon == 10 and mpc.settings.correction == 0.8
@@ -76,15 +76,15 @@ def test_unknown_agent_lists_names():
     with pytest.raises(ValueError, match="unknown agent 'nope'.*mpc-fd"):
         agents.make("nope", make_env())
     with pytest.raises(ValueError, match="no 'Missing'"):
-        agents.make("agents.pid:Missing", make_env())
+        agents.make("maglev_gym.agents.pid:Missing", make_env())
 
 
 def test_bad_yaml_file_names_file_and_field(tmp_path):
     path = tmp_path / "mine.yaml"
-    path.write_text("entry_point: agents.mpc:MPC\nsettings:\n  horizn: 20\n")
+    path.write_text("entry_point: maglev_gym.agents.mpc:MPC\nsettings:\n  horizn: 20\n")
     with pytest.raises(ConfigError, match=r"mine\.yaml.*horizn"):
         agents.make(str(path), make_env())
-    path.write_text("entry_point: agents.mpc:MPC\ncolour: red\n")
+    path.write_text("entry_point: maglev_gym.agents.mpc:MPC\ncolour: red\n")
     with pytest.raises(ConfigError, match=r"mine\.yaml.*colour"):
         agents.make(str(path), make_env())
 

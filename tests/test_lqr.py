@@ -6,9 +6,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import agents
 import maglev_gym  # noqa: F401
-from agents.lqr import LQR, LQRSettings
+from maglev_gym import agents
+from maglev_gym.agents.lqr import LQR, LQRSettings
 
 
 def riccati_iteration(a, b, q, r, tol=1e-13, max_iter=1_000_000):

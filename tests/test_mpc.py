@@ -8,11 +8,11 @@ import proxsuite
 import pytest
 import qpsolvers
 
-import agents
 import maglev_gym  # noqa: F401
-from agents.mpc import MPC, MPCFd, MPCSettings
-from agents.prediction import condensed_prediction
-from agents.qp import ProxsuiteQP, newton_step, unconstrained_minimizer
+from maglev_gym import agents
+from maglev_gym.agents.mpc import MPC, MPCFd, MPCSettings
+from maglev_gym.agents.prediction import condensed_prediction
+from maglev_gym.agents.qp import ProxsuiteQP, newton_step, unconstrained_minimizer
 
 PAPER_STEPS = 10_000
 

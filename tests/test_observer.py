@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import maglev_gym  # noqa: F401  (registers MaglevEMS-v0)
-from agents.observer import DisturbanceObserver
+from maglev_gym.agents.observer import DisturbanceObserver
 from maglev_gym.dynamics.sensors import gap_sensor
 
 LOAD_N, LOAD_T_S = 4000.0, 0.1
@@ -73,8 +73,8 @@ def test_observer_is_stable_and_batched():
 
 
 def test_mpc_dob_runs_without_privileged_information():
-    from agents.mpc import MPC, MPCFd
-    from agents.mpc_dob import MPCDOB
+    from maglev_gym.agents.mpc import MPC, MPCFd
+    from maglev_gym.agents.mpc_dob import MPCDOB
 
     peaks = {}
     for cls in (MPC, MPCFd, MPCDOB):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import maglev_gym  # noqa: F401
-from agents.pid import PID, PIDSettings
+from maglev_gym.agents.pid import PID, PIDSettings
 
 
 def obs_for(gap_error_m, rate_m_s):

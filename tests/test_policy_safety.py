@@ -1,6 +1,6 @@
 """Loading a saved SB3 policy runs no code from the file: a ``policy.zip`` whose SB3 ``data``
 entry carries a crafted pickle loads its weights (``torch.load(weights_only=True)``) without
-running the payload, through ``agents.make``, an ``AgentSpec`` and ``maglev-bench evaluate``."""
+running the payload, through ``maglev_gym.agents.make``, an ``AgentSpec`` and ``maglev-bench evaluate``."""
 
 import base64
 import json
@@ -15,8 +15,8 @@ import pytest
 
 pytest.importorskip("torch")
 
-import agents  # noqa: E402
 import maglev_gym  # noqa: E402,F401
+from maglev_gym import agents  # noqa: E402
 from maglev_gym.benchmark.agent_spec import AgentSpec  # noqa: E402
 from maglev_gym.common.errors import UserInputError  # noqa: E402
 from maglev_gym.common.paths import policy_dir  # noqa: E402

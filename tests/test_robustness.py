@@ -36,7 +36,7 @@ def test_bad_robustness_scenario_names_the_file_and_field():
 
 def test_mpc_dob_runs_on_the_noisy_delayed_env_without_privileged_information():
     pytest.importorskip("agents")
-    import agents
+    from maglev_gym import agents
 
     env = load_scenario("robust-noise-delay").with_steps(2500).make_env()
     agent = agents.make("mpc-dob", env)

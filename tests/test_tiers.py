@@ -101,9 +101,9 @@ def test_unknown_tier_is_refused_in_one_line():
 
 
 def test_a_rewrapped_key_error_is_still_a_forbidden_read():
-    """``agents.base.measured_disturbance_n`` re-raises its own KeyError ``from None``."""
+    """``maglev_gym.agents.base.measured_disturbance_n`` re-raises its own KeyError ``from None``."""
     pytest.importorskip("agents")
-    from agents.base import measured_disturbance_n
+    from maglev_gym.agents.base import measured_disturbance_n
 
     class Wraps(toy_agents.PID):
         information = "none"

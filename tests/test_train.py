@@ -107,7 +107,7 @@ def test_a_training_run_killed_midway_resumes(tmp_path):
     record = json.loads((out / "training.json").read_text())
     assert record["resumed_from"] >= 128 and record["timesteps"] >= 1024
     env = gym.make(maglev_gym.ENV_ID, **TINY["env_kwargs"])
-    import agents
+    from maglev_gym import agents
 
     agent = agents.make("sb3", env, path=str(out))
     obs, info = env.reset(seed=0)
@@ -118,7 +118,7 @@ def test_a_training_run_killed_midway_resumes(tmp_path):
 def test_save_reload_gives_same_actions_and_matches_the_model(run_dir):
     from stable_baselines3 import PPO
 
-    from agents.sb3_policy import SB3Policy, SB3PolicySettings
+    from maglev_gym.agents.sb3_policy import SB3Policy, SB3PolicySettings
 
     out, _ = run_dir
     env = gym.make("MaglevEMS-v0", plant="linear", load="steady")

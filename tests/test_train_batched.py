@@ -168,7 +168,7 @@ def test_act_batch_equals_act_at_a_reset():
     import gymnasium as gym
 
     import maglev_gym
-    from agents.sb3_policy import SB3Policy, SB3PolicySettings
+    from maglev_gym.agents.sb3_policy import SB3Policy, SB3PolicySettings
     from maglev_gym.common.paths import policy_dir
 
     folder = policy_dir() / "ppo-fd"

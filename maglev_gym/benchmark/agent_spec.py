@@ -40,9 +40,9 @@ class Agent(Protocol):
 
 def _agents_module():
     try:
-        return importlib.import_module("agents")
+        return importlib.import_module("maglev_gym.agents")
     except ModuleNotFoundError as exc:
-        if exc.name != "agents":
+        if exc.name != "maglev_gym.agents":
             raise
         raise AgentSpecError("the 'agents' package is not installed") from None
 
@@ -53,7 +53,7 @@ def _registered(agents) -> list[str]:
 
 
 def registered_agents() -> list[str]:
-    """Names that ``agents.make`` knows (empty when ``agents`` is not installed)."""
+    """Names that ``maglev_gym.agents.make`` knows (empty when ``agents`` is not installed)."""
     try:
         agents = _agents_module()
     except AgentSpecError:
@@ -94,8 +94,8 @@ def _kind(spec: str) -> str:
 class AgentSpec:
     """A picklable agent factory: ``AgentSpec("pid")(env)`` builds the agent for ``env``.
 
-    Names, agent YAML files and entry points go to ``agents.make(spec, env, **overrides)``;
-    an SB3 model ``.zip`` to ``agents.make("sb3", env, path=spec, **overrides)``.
+    Names, agent YAML files and entry points go to ``maglev_gym.agents.make(spec, env, **overrides)``;
+    an SB3 model ``.zip`` to ``maglev_gym.agents.make("sb3", env, path=spec, **overrides)``.
     """
 
     spec: str

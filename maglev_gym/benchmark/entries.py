@@ -152,7 +152,7 @@ def _module_source(module: str) -> bytes:
 
 def _config_parts(spec: str) -> list[bytes]:
     """A registered name or agent YAML: the YAML's bytes and its entry point's module source."""
-    from agents import registry  # the project's own registry (a name is resolved there)
+    from maglev_gym.agents import registry  # the project's own registry (a name is resolved there)
 
     config, source = registry.resolve(spec)
     parts = [config.entry_point.encode()]

@@ -165,11 +165,11 @@ def cartpole_vector_rate(num_envs: int, env_steps: int, seed: int = 0) -> Throug
 
 
 def agent_timings(steps: int) -> dict[str, Any]:
-    """Per-step compute time of every configured agent (``agents.bench.agent_step_times``) on
+    """Per-step compute time of every configured agent (``maglev_gym.agents.bench.agent_step_times``) on
     the paper's steady scenario, linear plant; ``{"available": False, ...}`` without agents."""
     try:
-        from agents.bench import agent_step_times, paper_env
-        from agents.registry import agent_names, make
+        from maglev_gym.agents.bench import agent_step_times, paper_env
+        from maglev_gym.agents.registry import agent_names, make
     except ImportError as exc:
         return {"available": False, "reason": f"agents not importable: {exc}"}
     env = paper_env("steady", "linear")

@@ -7,7 +7,7 @@ resolved config, versions, hardware), ``config.yaml`` (the resolved config), ``t
 which ``--resume`` continues), ``best/`` (the best model on the validation envs,
 ``training.validation``), ``eval/validation.json`` (the validation score at every evaluation),
 and the exported policy: ``policy.zip``, ``obs_normalization.json``, ``policy.json`` (observation names,
-actor layout and activation: what ``agents.sb3_policy`` needs to run the weights without
+actor layout and activation: what ``maglev_gym.agents.sb3_policy`` needs to run the weights without
 unpickling anything) and ``training.json`` (config, seed, steps, wall time, env steps/s). SB3 and
 torch are imported lazily (the ``rl`` extra).
 

@@ -106,11 +106,11 @@ def normalized_policy(model: Any, norm: dict[str, Any] | None) -> Callable[[np.n
 
 
 def policy_folder_act(folder: str | Path, config: Any) -> Callable[[np.ndarray], np.ndarray]:
-    """``act`` of an exported policy folder, loaded weights-only (``agents.sb3_policy``)."""
+    """``act`` of an exported policy folder, loaded weights-only (``maglev_gym.agents.sb3_policy``)."""
     import gymnasium as gym
 
-    from agents.sb3_policy import SB3Policy, SB3PolicySettings
     from maglev_gym import ENV_ID
+    from maglev_gym.agents.sb3_policy import SB3Policy, SB3PolicySettings
 
     env = gym.make(ENV_ID, **validation_envs(config)[0])
     policy = SB3Policy(env, SB3PolicySettings(path=str(folder)))

@@ -29,16 +29,16 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from agents.base import (
+from maglev_gym.agents.base import (
     CurrentCommand,
     Information,
     ObservationGuard,
     StateReader,
     measured_disturbance_n,
 )
-from agents.prediction import condensed_prediction
-from agents.qp import FAST_PATH, BoxQP, make_solver, solver_names
-from agents.settings import check_nonnegative, check_positive
+from maglev_gym.agents.prediction import condensed_prediction
+from maglev_gym.agents.qp import FAST_PATH, BoxQP, make_solver, solver_names
+from maglev_gym.agents.settings import check_nonnegative, check_positive
 from maglev_gym.envs.spec import ControlSpec
 
 MM_PER_M = 1e3

@@ -1,4 +1,4 @@
-"""Controllers for MaglevEMS-v0 behind one small protocol (``agents.base.Agent``).
+"""Controllers for MaglevEMS-v0 behind one small protocol (``maglev_gym.agents.base.Agent``).
 
 >>> import gymnasium as gym, maglev_gym, agents
 >>> env = gym.make("MaglevEMS-v0", plant="linear", load="steady")
@@ -7,7 +7,7 @@
 >>> obs, reward, terminated, truncated, info = env.step(agent.act(obs, info))
 """
 
-from agents.base import Agent, Information, control_spec_of
-from agents.registry import agent_names, load_entry_point, make
+from maglev_gym.agents.base import Agent, Information, control_spec_of
+from maglev_gym.agents.registry import agent_names, load_entry_point, make
 
 __all__ = ["Agent", "Information", "agent_names", "control_spec_of", "load_entry_point", "make"]

@@ -1,7 +1,7 @@
 """MPC-dob: MPC-fd (paper Eq. 13) run on the disturbance observer's estimate of the load.
 
 MPC-fd holds the *measured* disturbance over its horizon, which is privileged information.
-MPC-dob holds instead the estimate of ``agents.observer.DisturbanceObserver`` (a Kalman filter
+MPC-dob holds instead the estimate of ``maglev_gym.agents.observer.DisturbanceObserver`` (a Kalman filter
 on Eq. 9 with f_d as a random-walk state), fed with the measured gap error and the current the
 agent itself commanded over the last period (clipped to the env's range, as the env applies it).
 It reads nothing from ``info``: information tier ``"estimated"``.
@@ -14,9 +14,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from agents.base import Information
-from agents.mpc import MPC, MPCSettings
-from agents.observer import DisturbanceObserver
+from maglev_gym.agents.base import Information
+from maglev_gym.agents.mpc import MPC, MPCSettings
+from maglev_gym.agents.observer import DisturbanceObserver
 from maglev_gym.envs.spec import ControlSpec
 
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agents.base import INFORMATION_LEVELS, control_spec_of
+from maglev_gym.agents.base import INFORMATION_LEVELS, control_spec_of
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.paths import config_dir

@@ -1,6 +1,6 @@
 """Per-step compute time of each agent on a paper scenario (a script, not a timed test).
 
-    python -m agents.bench [--steps N] [--json FILE] [--scenario steady|harmonic]
+    python -m maglev_gym.agents.bench [--steps N] [--json FILE] [--scenario steady|harmonic]
 
 Prints the median, p99 and max microseconds of ``agent.act`` for each agent in closed loop on
 the linear plant, and, on the QPs that MPC-fd's fast path solved, the time of
@@ -22,7 +22,7 @@ import numpy as np
 import qpsolvers
 
 import maglev_gym  # noqa: F401 - registers MaglevEMS-v0
-from agents.registry import make
+from maglev_gym.agents.registry import make
 
 AGENTS = ("pid", "lqr", "lqr-fd", "mpc", "mpc-fd")
 TARGETS_US = {"mpc-fd_median": 20.0, "mpc-fd_p99": 250.0, "speedup_vs_fresh_proxqp": 10.0}
@@ -136,7 +136,7 @@ def format_table(results: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Command-line entry point: ``python -m agents.bench``."""
+    """Command-line entry point: ``python -m maglev_gym.agents.bench``."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--scenario", choices=("steady", "harmonic"), default="steady")

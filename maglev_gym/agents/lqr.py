@@ -19,7 +19,7 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
-from agents.base import (
+from maglev_gym.agents.base import (
     CurrentCommand,
     Information,
     ObservationGuard,
@@ -27,7 +27,7 @@ from agents.base import (
     integrator_held,
     measured_disturbance_n,
 )
-from agents.settings import check_positive
+from maglev_gym.agents.settings import check_positive
 from maglev_gym.dynamics.magnet import LinearModel
 from maglev_gym.envs.spec import ControlSpec
 

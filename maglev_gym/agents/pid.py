@@ -13,14 +13,14 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from agents.base import (
+from maglev_gym.agents.base import (
     CurrentCommand,
     Information,
     ObservationGuard,
     StateReader,
     integrator_held,
 )
-from agents.settings import check_nonnegative
+from maglev_gym.agents.settings import check_nonnegative
 from maglev_gym.envs.spec import ControlSpec
 
 

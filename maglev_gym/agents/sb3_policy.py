@@ -1,4 +1,4 @@
-"""A trained Stable-Baselines3 policy as an agent (``agents.make("sb3", env, path=...)``).
+"""A trained Stable-Baselines3 policy as an agent (``maglev_gym.agents.make("sb3", env, path=...)``).
 
 Nothing is unpickled: the actor's weights are read from the ``policy.pth`` entry of
 ``policy.zip`` with ``torch.load(weights_only=True)``, its layout (algorithm, layer sizes,
@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import ObservationGuard, StateReader, control_spec_of, measured_disturbance_n
+from maglev_gym.agents.base import ObservationGuard, StateReader, control_spec_of, measured_disturbance_n
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.envs.spec import OBSERVATION_FIELDS
 from maglev_gym.training.pipeline import POLICY_DESCRIPTION, read_policy_description
