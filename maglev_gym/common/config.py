@@ -13,6 +13,7 @@ from typing import Any, TypeVar
 import yaml
 
 from maglev_gym.common.errors import UserInputError, quote
+from maglev_gym.common.files import UnsafeFileError, read_limited
 
 T = TypeVar("T")
 
@@ -44,23 +45,23 @@ class _Loader(yaml.SafeLoader):
         return super().compose_node(parent, index)
 
 
-def load_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML mapping, raising ConfigError (naming the file) if unreadable, over
-    ``MAX_YAML_BYTES``, malformed, using aliases, or not a mapping."""
+def load_yaml(path: str | Path, root: str | Path | None = None) -> dict[str, Any]:
+    """Read a YAML mapping, raising ConfigError (naming the file) if it is not a regular file
+    (inside ``root``, if given), unreadable, over ``MAX_YAML_BYTES``, malformed, nested too
+    deeply, using aliases, or not a mapping."""
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            raw = fh.read(MAX_YAML_BYTES + 1)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    if len(raw) > MAX_YAML_BYTES:
-        raise ConfigError(f"{path}: larger than {MAX_YAML_BYTES} bytes, the limit of a config file")
+    try:  # a regular file only (a FIFO or a device is refused before anything is read)
+        raw = read_limited(path, MAX_YAML_BYTES, "config file", root)
+    except UnsafeFileError as exc:
+        raise ConfigError(str(exc)) from None
     try:
         data = yaml.load(raw.decode(), Loader=_Loader)  # _Loader is a SafeLoader
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not UTF-8 text") from None
     except _AliasError as exc:
         raise ConfigError(f"{path}: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: nested too deeply for a config file") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""

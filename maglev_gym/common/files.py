@@ -6,12 +6,17 @@ import json
 import math
 import os
 import platform
+import re
 import shutil
+import stat
 import sys
 import tempfile
+import zipfile
 from importlib import metadata
 from pathlib import Path
 from typing import Any
+
+from maglev_gym.common.errors import UserInputError
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -144,3 +149,146 @@ def write_outputs(out_dir: str | Path, files: dict[str, Any], config: Any,
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return [out / name for name in (*files, RUN_RECORD)]
+
+
+# -- reading files that others made -------------------------------------------------------------
+
+class UnsafeFileError(UserInputError):
+    """A file from someone else that is not read: not a regular file, outside its folder, too
+    large, nested too deeply, or a zip whose declared contents exceed the limits."""
+
+
+def _kind_of(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def _open_regular(path: str | Path, limit: int, what: str, root: str | Path | None) -> tuple[int, int]:
+    """(an open descriptor, the size) of ``path`` if it is a regular file of at most ``limit``
+    bytes (inside ``root`` if given, symbolic links resolved); ``UnsafeFileError`` otherwise."""
+    given = Path(path)
+    real = Path(os.path.realpath(given))
+    if root is not None:
+        folder = Path(os.path.realpath(root))
+        if not real.is_relative_to(folder):
+            raise UnsafeFileError(f"{given}: the {what} leads outside its folder {str(root)!r} (to "
+                                  f"{str(real)!r}); only files inside the folder are read")
+    try:  # non-blocking: opening a FIFO returns at once (and fstat refuses it)
+        fd = os.open(real, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        raise UnsafeFileError(f"{given}: cannot read the {what} ({exc.strerror or exc})") from None
+    info = os.fstat(fd)
+    problem = (f"is {_kind_of(info.st_mode)}; only a regular file is read"
+               if not stat.S_ISREG(info.st_mode) else
+               f"has {info.st_size} bytes, larger than {limit} bytes, its limit" if info.st_size > limit
+               else None)
+    if problem is not None:
+        os.close(fd)
+        raise UnsafeFileError(f"{given}: the {what} {problem}")
+    return fd, info.st_size
+
+
+def read_limited(path: str | Path, limit: int, what: str, root: str | Path | None = None) -> bytes:
+    """The bytes of ``path``, a regular file of at most ``limit`` bytes, else ``UnsafeFileError``
+    naming ``what`` (e.g. "scenario YAML"). With ``root``, the file (symbolic links resolved) must
+    lie inside that folder. The file is opened non-blocking and checked with ``fstat`` before
+    anything is read, so a FIFO or a device (``/dev/zero``) is refused at once, never read."""
+    fd, _ = _open_regular(path, limit, what, root)
+    chunks, size = [], 0
+    try:
+        while size <= limit:
+            chunk = os.read(fd, min(1 << 20, limit + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    except OSError as exc:
+        raise UnsafeFileError(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
+    finally:
+        os.close(fd)
+    if size > limit:  # it grew while being read
+        raise UnsafeFileError(f"{path}: the {what} is larger than its limit of {limit} bytes")
+    return b"".join(chunks)
+
+
+def read_text_limited(path: str | Path, limit: int, what: str,
+                      root: str | Path | None = None) -> str:
+    """``read_limited`` decoded as UTF-8 (``UnsafeFileError`` if it is not UTF-8)."""
+    try:
+        return read_limited(path, limit, what, root).decode()
+    except UnicodeDecodeError:
+        raise UnsafeFileError(f"{path}: the {what} is not UTF-8 text") from None
+
+
+MAX_JSON_DEPTH = 32
+"""The deepest nesting of arrays and objects a JSON file from someone else may have."""
+_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"', re.DOTALL)
+
+
+def json_depth(raw: bytes) -> int:
+    """The deepest nesting of ``[``/``{`` in JSON text, brackets inside strings left out; a linear
+    scan that never recurses (so it measures a file that would overflow a recursive parser)."""
+    import numpy as np
+
+    code = np.frombuffer(_JSON_STRING.sub(b'""', raw), dtype=np.uint8)
+    step = np.isin(code, (0x5B, 0x7B)).astype(np.int64) - np.isin(code, (0x5D, 0x7D))
+    return int(np.cumsum(step).max()) if step.size else 0
+
+
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not JSON")
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"number {text[:40]} is out of range (not a finite double)")
+    return value
+
+
+def parse_json(raw: bytes | str, source: str, max_depth: int = MAX_JSON_DEPTH) -> Any:
+    """Strict JSON: nesting at most ``max_depth`` (checked before parsing), no NaN or Infinity,
+    every number finite; ``UnsafeFileError`` naming ``source`` otherwise."""
+    data = raw.encode() if isinstance(raw, str) else raw
+    depth = json_depth(data)
+    if depth > max_depth:
+        raise UnsafeFileError(f"{source}: JSON nested {depth} levels deep, more than the limit "
+                              f"of {max_depth}")
+    try:
+        return json.loads(data, parse_constant=_refuse_constant, parse_float=_finite_float)
+    except RecursionError:  # pragma: no cover - json_depth bounds the nesting first
+        raise UnsafeFileError(f"{source}: JSON nested too deeply") from None
+    except ValueError as exc:
+        raise UnsafeFileError(f"{source}: not valid JSON ({exc})") from None
+
+
+def read_json_limited(path: str | Path, limit: int, what: str, root: str | Path | None = None,
+                      max_depth: int = MAX_JSON_DEPTH) -> Any:
+    """A JSON file from someone else: ``read_limited`` then ``parse_json``."""
+    return parse_json(read_limited(path, limit, what, root), str(path), max_depth)
+
+
+def check_zip(path: str | Path, what: str, *, max_bytes: int, max_members: int,
+              max_unpacked: int, root: str | Path | None = None) -> None:
+    """Refuse (``UnsafeFileError``) a zip that is not a regular file (inside ``root``), is larger
+    than ``max_bytes`` on disk, has more than ``max_members`` members, or whose members' declared
+    uncompressed sizes add up to more than ``max_unpacked``. Only the central directory is read,
+    nothing is extracted. The declared sizes bind the reader: ``zipfile`` inflates a member no
+    further than its declared size (a member that holds more fails its CRC check)."""
+    fd, raw_size = _open_regular(path, max_bytes, what, root)
+    try:
+        with os.fdopen(fd, "rb") as fh, zipfile.ZipFile(fh) as z:
+            members = z.infolist()
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+        raise UnsafeFileError(f"{path}: the {what} is not a readable zip ({exc})") from None
+    if len(members) > max_members:
+        raise UnsafeFileError(f"{path}: the {what} has {len(members)} members, more than its limit "
+                              f"of {max_members}")
+    unpacked = sum(m.file_size for m in members)
+    if unpacked > max_unpacked:
+        raise UnsafeFileError(f"{path}: the {what} declares {unpacked} bytes uncompressed "
+                              f"({raw_size} on disk), more than its limit of {max_unpacked}")
