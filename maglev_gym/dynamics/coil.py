@@ -45,6 +45,7 @@ from maglev_gym.common.validate import check_int, check_positive
 from maglev_gym.dynamics.integrate import rk4
 from maglev_gym.dynamics.magnet import LinearModel, nonlinear_acceleration_m_s2
 from maglev_gym.dynamics.params import MU0_H_M, MagnetParams
+from maglev_gym.dynamics.xp import finite_or, namespace
 
 Array = np.ndarray | float
 
@@ -115,17 +116,13 @@ class CurrentLoop:
 def _clip(x, lo: float, hi: float):
     if isinstance(x, float):
         return lo if x < lo else (hi if x > hi else x)
-    return np.clip(x, lo, hi)
-
-
-def _finite(x: Array) -> bool:
-    return math.isfinite(x) if isinstance(x, float) else bool(np.isfinite(x).all())
+    return namespace(x).clip(x, lo, hi)
 
 
 def _nonneg(x):
     if isinstance(x, float):
         return x if x > 0.0 else 0.0
-    return np.maximum(x, 0.0)
+    return namespace(x).maximum(x, 0.0)
 
 
 def _interp_quadratic(s0: Array, sm: Array, s1: Array, k: int) -> list:
@@ -183,7 +180,7 @@ def coil_step(
             if isinstance(raw, float):
                 dui = ki * e if -vmax < raw < vmax else 0.0
             else:
-                dui = np.where(raw == u, ki * e, 0.0)
+                dui = namespace(raw).where(raw == u, ki * e, 0.0)
         a = nonlinear_acceleration_m_s2(g, i, f, params)
         return gd, a, (u - r * i) * g / c + i * gd / g, dui, u
 
@@ -193,8 +190,7 @@ def coil_step(
     state = (gap_m, velocity_m_s, current_a, integrator_v, 0.0 * current_a)
     z, v, i, ui, volt_s = rk4(deriv, state, refine_samples(forces_n, electrical_substeps),
                               dt_s, project)
-    if not _finite(i):  # a diverged coil (e.g. stepped on after touch-down): no current
-        i = np.where(np.isfinite(i), i, 0.0) if isinstance(i, np.ndarray) else 0.0
+    i = finite_or(i, 0.0)  # a diverged coil (e.g. stepped on after touch-down): no current
     return z, v, i, ui, volt_s / dt_s
 
 

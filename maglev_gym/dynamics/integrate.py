@@ -20,6 +20,8 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
+from maglev_gym.dynamics.xp import namespace
+
 Array = Any  # a Python float or a numpy array; the functions here take either
 Derivative = Callable[[tuple, Any], tuple]
 
@@ -96,7 +98,11 @@ class ZOHStep:
 
     @classmethod
     def exact(cls, a: np.ndarray, b: np.ndarray, g: np.ndarray, dt_s: float) -> ZOHStep:
-        """The step of the continuous system (A (2, 2), B (2, 1), G (2, 1)) over ``dt_s``."""
+        """The step of the continuous system (A (2, 2), B (2, 1), G (2, 1)) over ``dt_s``
+        (numpy: ``scipy.linalg.expm``; JAX arrays: ``jax.scipy.linalg.expm``, differentiable)."""
+        xp = namespace(a, b, g)
+        if xp is not np:
+            return cls._exact_jax(xp, a, b, g, dt_s)
         aug = np.zeros((3, 3))
         aug[:2, :2] = a * dt_s
         aug[:2, 2:] = b * dt_s
@@ -111,6 +117,26 @@ class ZOHStep:
             return tuple(float(v) for v in x.ravel())
 
         return cls(floats(ad), floats(bd), floats(w0), floats(wm), floats(w1))
+
+    @classmethod
+    def _exact_jax(cls, jnp: Any, a: Any, b: Any, g: Any, dt_s: float) -> ZOHStep:
+        """``exact`` with JAX (the same formulas; the augmented matrix built without writes)."""
+        from jax.scipy.linalg import expm as jexpm
+
+        aug = jnp.concatenate([jnp.concatenate([a * dt_s, b * dt_s], axis=1),
+                               jnp.zeros((1, 3), dtype=a.dtype)], axis=0)
+        e = jexpm(aug)
+        ad, bd = e[:2, :2], e[:2, 2]
+        half = jexpm(a * dt_s / 2.0)
+        w0 = dt_s / 6.0 * (ad @ g)[:, 0]
+        wm = 4.0 * dt_s / 6.0 * (half @ g)[:, 0]
+        w1 = dt_s / 6.0 * g[:, 0]
+
+        def entries(x: Any) -> tuple:
+            flat = x.ravel()
+            return tuple(flat[i] for i in range(flat.shape[0]))
+
+        return cls(entries(ad), entries(bd), entries(w0), entries(wm), entries(w1))
 
     @classmethod
     def stacked(cls, steps: Sequence[ZOHStep]) -> ZOHStep:

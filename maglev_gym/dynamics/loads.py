@@ -3,7 +3,8 @@
 A load is a small frozen dataclass. Every parameter is either a number or a ``(low, high)``
 range; ranged parameters are drawn uniformly once per episode in ``draw(rng)`` from the env's
 ``np_random`` (never re-drawn during an episode). ``force_n(t, p)`` is vectorized: ``t`` and the
-drawn parameters ``p`` may be floats or arrays of one shape (the batched env uses per-env arrays).
+drawn parameters ``p`` may be floats or arrays of one shape (the batched env uses per-env arrays);
+``force_n(t, p, xp=jax.numpy)`` computes the same with JAX (``maglev_gym.jax``).
 """
 
 from __future__ import annotations
@@ -63,8 +64,8 @@ class Load:
             out[f.name] = float(rng.uniform(lo, hi)) if hi > lo else lo
         return out
 
-    def force_n(self, t_s, p: dict):  # pragma: no cover - abstract
-        """The force [N] at times ``t_s`` for the drawn parameters ``p``."""
+    def force_n(self, t_s, p: dict, xp=np):  # pragma: no cover - abstract
+        """The force [N] at times ``t_s`` for the drawn parameters ``p`` (array module ``xp``)."""
         raise NotImplementedError
 
     def max_abs_force_n(self) -> tuple[float, float]:
@@ -79,9 +80,9 @@ class NoLoad(Load):
     name: ClassVar[str] = "none"
     paper_choice: ClassVar[str] = "No disturbance (not a paper scenario)."
 
-    def force_n(self, t_s, p: dict):
+    def force_n(self, t_s, p: dict, xp=np):
         """The force [N] at times ``t_s`` for the drawn parameters ``p``."""
-        return 0.0 * np.asarray(t_s, dtype=float)
+        return 0.0 * xp.asarray(t_s)
 
     def max_abs_force_n(self) -> tuple[float, float]:
         """(largest downward, largest upward) force magnitude over all parameter draws."""
@@ -101,9 +102,9 @@ class SteadyLoad(Load):
     ramp_time_s: Param = 5.0
     start_time_s: Param = 0.0
 
-    def force_n(self, t_s, p: dict):
+    def force_n(self, t_s, p: dict, xp=np):
         """The force [N] at times ``t_s`` for the drawn parameters ``p``."""
-        frac = np.clip((np.asarray(t_s) - p["start_time_s"]) / p["ramp_time_s"], 0.0, 1.0)
+        frac = xp.clip((xp.asarray(t_s) - p["start_time_s"]) / p["ramp_time_s"], 0.0, 1.0)
         return p["magnitude_n"] * frac
 
     def max_abs_force_n(self) -> tuple[float, float]:
@@ -135,10 +136,10 @@ class HarmonicLoad(Load):
     phase_rad: Param = 0.0
     mean_n: Param = 0.0
 
-    def force_n(self, t_s, p: dict):
+    def force_n(self, t_s, p: dict, xp=np):
         """The force [N] at times ``t_s`` for the drawn parameters ``p``."""
-        omega = 2.0 * math.pi * np.asarray(p["frequency_hz"])
-        return p["mean_n"] + p["amplitude_n"] * np.sin(omega * np.asarray(t_s) + p["phase_rad"])
+        omega = 2.0 * math.pi * xp.asarray(p["frequency_hz"])
+        return p["mean_n"] + p["amplitude_n"] * xp.sin(omega * xp.asarray(t_s) + p["phase_rad"])
 
     def max_abs_force_n(self) -> tuple[float, float]:
         """(largest downward, largest upward) force magnitude over all parameter draws."""
@@ -157,9 +158,9 @@ class StepLoad(Load):
     magnitude_n: Param = 4000.0
     time_s: Param = 1.0
 
-    def force_n(self, t_s, p: dict):
+    def force_n(self, t_s, p: dict, xp=np):
         """The force [N] at times ``t_s`` for the drawn parameters ``p``."""
-        return np.where(np.asarray(t_s) >= p["time_s"], p["magnitude_n"], 0.0)
+        return xp.where(xp.asarray(t_s) >= p["time_s"], p["magnitude_n"], 0.0)
 
     def max_abs_force_n(self) -> tuple[float, float]:
         """(largest downward, largest upward) force magnitude over all parameter draws."""
@@ -187,12 +188,12 @@ class MixedLoad(Load):
     frequency_hz: Param = (0.2, 5.0)
     phase_rad: Param = (0.0, 2.0 * math.pi)
 
-    def force_n(self, t_s, p: dict):
+    def force_n(self, t_s, p: dict, xp=np):
         """The force [N] at times ``t_s`` for the drawn parameters ``p``."""
-        t = np.asarray(t_s)
-        ramp = p["ramp_magnitude_n"] * np.clip(t / p["ramp_time_s"], 0.0, 1.0)
-        omega = 2.0 * math.pi * np.asarray(p["frequency_hz"])
-        return ramp + p["amplitude_n"] * np.sin(omega * t + p["phase_rad"])
+        t = xp.asarray(t_s)
+        ramp = p["ramp_magnitude_n"] * xp.clip(t / p["ramp_time_s"], 0.0, 1.0)
+        omega = 2.0 * math.pi * xp.asarray(p["frequency_hz"])
+        return ramp + p["amplitude_n"] * xp.sin(omega * t + p["phase_rad"])
 
     def max_abs_force_n(self) -> tuple[float, float]:
         """(largest downward, largest upward) force magnitude over all parameter draws."""

@@ -16,6 +16,7 @@ import numpy as np
 
 from maglev_gym.dynamics.integrate import ZOHStep, rk4_levitation
 from maglev_gym.dynamics.params import MU0_H_M, MagnetParams
+from maglev_gym.dynamics.xp import namespace
 
 Array = np.ndarray | float
 
@@ -72,12 +73,13 @@ class LinearModel:
         return math.sqrt(self.kz_n_m / self.mass_kg)
 
     def continuous(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(A1, B1, G1, C1) of Eq. 9."""
+        """(A1, B1, G1, C1) of Eq. 9 (JAX arrays when the coefficients are JAX values)."""
         m = self.mass_kg
-        a1 = np.array([[0.0, 1.0], [self.kz_n_m / m, 0.0]])
-        b1 = np.array([[0.0], [-self.ki_n_a / m]])
-        g1 = np.array([[0.0], [1.0 / m]])
-        c1 = np.array([[1.0, 0.0]])
+        xp = namespace(m, self.kz_n_m, self.ki_n_a)
+        a1 = xp.array([[0.0, 1.0], [self.kz_n_m / m, 0.0]])
+        b1 = xp.array([[0.0], [-self.ki_n_a / m]])
+        g1 = xp.array([[0.0], [1.0 / m]])
+        c1 = xp.array([[1.0, 0.0]])
         return a1, b1, g1, c1
 
     def euler(self, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -30,6 +30,7 @@ import numpy as np
 
 from maglev_gym.common.validate import check_keys, check_number_or_range
 from maglev_gym.dynamics.params import MU0_H_M, MagnetParams
+from maglev_gym.dynamics.xp import is_jax, namespace
 
 Factor = float | tuple[float, float]
 
@@ -126,11 +127,20 @@ class BatchParams:
 
     @classmethod
     def build(cls, params: MagnetParams, factors: dict) -> BatchParams:
-        """Per-env parameters: the nominal ones scaled by the (N,) ``factors``."""
-        return cls(params, params.mass_kg * np.asarray(factors["mass_factor"], dtype=float),
-                   params.pole_area_m2 * np.asarray(factors["pole_area_factor"], dtype=float),
-                   params.turns * np.asarray(factors["turns_factor"], dtype=float),
-                   np.asarray(factors["load_share"], dtype=float))
+        """Per-env parameters: the nominal ones scaled by the (N,) ``factors`` (numpy or JAX)."""
+        return cls.scaled(params, factors, params.mass_kg, params.pole_area_m2, params.turns)
+
+    @classmethod
+    def scaled(cls, params: MagnetParams, factors: dict, mass_kg: Any, pole_area_m2: Any,
+               turns: Any) -> BatchParams:
+        """``build`` from given magnet values (``maglev_gym.jax``: its ``EnvParams``' magnet, so
+        that gradients reach them), limits and gaps from ``params``."""
+        def arr(x: Any) -> Any:
+            return x if is_jax(x) else np.asarray(x, dtype=float)
+
+        return cls(params, mass_kg * arr(factors["mass_factor"]),
+                   pole_area_m2 * arr(factors["pole_area_factor"]),
+                   turns * arr(factors["turns_factor"]), arr(factors["load_share"]))
 
     def __getattr__(self, name: str):  # limits and gaps: the shared nominal values
         if name.startswith("_") or name == "nominal":
@@ -150,4 +160,5 @@ class BatchParams:
     @property
     def balance_current_a(self) -> np.ndarray:
         """Current that holds m g at z0 per env (Eq. 4 and Eq. 8)."""
-        return self.nominal.nominal_gap_m * np.sqrt(self.weight_n / self.force_constant_n_m2_a2)
+        xp = namespace(self.mass_kg)
+        return self.nominal.nominal_gap_m * xp.sqrt(self.weight_n / self.force_constant_n_m2_a2)

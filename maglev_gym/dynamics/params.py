@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from maglev_gym.common.validate import check_keys
+from maglev_gym.common.validate import check_keys, check_positive
 
 MU0_H_M = 4.0e-7 * math.pi
 """Vacuum permeability mu0 [H/m] (Eq. 2-4)."""
@@ -75,8 +75,7 @@ class MagnetParams:
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f"MagnetParams.{f.name} must be a number, got {value!r}")
-            if not math.isfinite(value) or value <= 0:
-                raise ValueError(f"MagnetParams.{f.name} must be finite and > 0, got {value!r}")
+            value = check_positive(f"MagnetParams.{f.name}", value)
             lo, hi = PARAM_LIMITS
             if not lo <= value <= hi:
                 raise ValueError(f"MagnetParams.{f.name} must lie in [{lo:g}, {hi:g}] (a sanity "

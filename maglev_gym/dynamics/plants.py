@@ -84,16 +84,22 @@ class LinearPlant:
         import numpy as np
 
         first = plants[0]
-        obj = object.__new__(cls)
-        for name in ("params", "dt_s", "name", "_point"):
-            object.__setattr__(obj, name, getattr(first, name))
         m = first.model
         mass, ki, kz = (np.array([getattr(p.model, a) for p in plants])
                         for a in ("mass_kg", "ki_n_a", "kz_n_m"))
         model = LinearModel(mass, ki, kz, m.operating_current_a,  # type: ignore[arg-type]
                             m.operating_gap_m)  # per-env (N,) arrays where floats stand
+        return cls.assembled(first, model, ZOHStep.stacked([p.coeffs for p in plants]))
+
+    @classmethod
+    def assembled(cls, template: LinearPlant, model: LinearModel, coeffs: ZOHStep) -> LinearPlant:
+        """``template`` with another model and step coefficients (arrays or JAX values computed
+        elsewhere: ``stacked``, and ``maglev_gym.jax``, which computes them at reset)."""
+        obj = object.__new__(cls)
+        for name in ("params", "dt_s", "name", "_point"):
+            object.__setattr__(obj, name, getattr(template, name))
         object.__setattr__(obj, "model", model)
-        object.__setattr__(obj, "coeffs", ZOHStep.stacked([p.coeffs for p in plants]))
+        object.__setattr__(obj, "coeffs", coeffs)
         return obj
 
 

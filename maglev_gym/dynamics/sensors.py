@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from maglev_gym.common.validate import check_int, check_keys, check_nonnegative, check_positive
+from maglev_gym.dynamics.xp import namespace
 
 Array = np.ndarray | float
 
@@ -134,12 +135,22 @@ class Sensor:
             value = buf[self._head]  # the oldest entry: x_{k-d}
         else:
             value = true_value
-        if self._noisy and standard_normal is not None:
-            value = value + self.noise_std * standard_normal
-        q = self.quantization_step
-        if q > 0:
-            value = q * round(value / q) if shape == () else q * np.round(value / q)
-        return value
+        return noisy_quantized(value, self.noise_std if self._noisy else 0.0,
+                               standard_normal, self.quantization_step)
+
+
+def noisy_quantized(value: Array, noise_std: Array, standard_normal: Array | None,
+                    quantization_step: float) -> Array:
+    """``q round((x + std n) / q)``, the reading of the (delayed) value x (no noise term when
+    ``standard_normal`` is None or the std a plain 0, no rounding when q = 0). Floats, numpy
+    or JAX arrays (``maglev_gym.jax`` keeps the delay line in its state and calls this)."""
+    if standard_normal is not None and not (isinstance(noise_std, float) and noise_std == 0.0):
+        value = value + noise_std * standard_normal
+    q = quantization_step
+    if q > 0:
+        value = q * round(value / q) if isinstance(value, float) \
+            else q * namespace(value).round(value / q)
+    return value
 
 
 def gap_sensor(noise_std_m: float | np.ndarray = 10e-6, quantization_m: float = 1e-6,

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from maglev_gym.common.validate import check_int, check_nonnegative, check_positive
+from maglev_gym.dynamics.xp import namespace
 
 Array = np.ndarray | float
 
@@ -128,13 +129,19 @@ class TrackIrregularity:
         assert isinstance(self.spectrum, TrackSpectrum)  # names are resolved on construction
         return self.spectrum
 
-    def draw(self, rng: np.random.Generator, n_envs: int | None = None,
-             start_position_m: Array = 0.0) -> TrackProfile:
-        """One episode's profile (per env: arrays of shape (n_envs, K) when ``n_envs`` given)."""
+    def components(self) -> tuple[np.ndarray, np.ndarray]:
+        """(the K + 1 log-spaced bin edges [rad/m], the K cosine amplitudes [m]) of the synthesis
+        (module docstring): what ``draw`` draws the frequencies and phases for."""
         lo, hi = self.band_rad_m
         edges = np.geomspace(lo, hi, self.n_components + 1)
         amp = self.amplitude_scale * np.sqrt(
             2.0 * self._spectrum.band_variance_m2(edges[:-1], edges[1:]))
+        return edges, amp
+
+    def draw(self, rng: np.random.Generator, n_envs: int | None = None,
+             start_position_m: Array = 0.0) -> TrackProfile:
+        """One episode's profile (per env: arrays of shape (n_envs, K) when ``n_envs`` given)."""
+        edges, amp = self.components()
         size = (self.n_components,) if n_envs is None else (n_envs, self.n_components)
         omega = rng.uniform(edges[:-1], edges[1:], size)
         phase = rng.uniform(0.0, 2.0 * math.pi, size)
@@ -147,7 +154,8 @@ class TrackProfile:
     """A drawn profile w(x) = sum_k a_k cos(Omega_k x + phi_k), seen at x = x0 + v t.
 
     ``omega_rad_m`` and ``phase_rad`` have shape (K,) (one env) or (N, K) (N envs). Times:
-    any shape for one env; for N envs, shape (N,) or (N, S) (S sample times per env).
+    any shape for one env; for N envs, shape (N,) or (N, S) (S sample times per env). The
+    arrays may be JAX arrays (one env: ``maglev_gym.jax``), the results then JAX arrays.
     """
 
     amplitude_m: np.ndarray
@@ -157,7 +165,8 @@ class TrackProfile:
     start_position_m: np.ndarray
 
     def _argument(self, t_s) -> tuple[np.ndarray, np.ndarray]:
-        t = np.asarray(t_s, dtype=float)
+        xp = namespace(self.omega_rad_m, t_s)
+        t = np.asarray(t_s, dtype=float) if xp is np else xp.asarray(t_s)
         omega, phase = self.omega_rad_m, self.phase_rad
         x0 = self.start_position_m
         if omega.ndim == 2:
@@ -175,20 +184,23 @@ class TrackProfile:
     def offset_m(self, t_s) -> Array:
         """w(x0 + v t): downward guideway displacement [m]."""
         _, arg = self._argument(t_s)
-        out = np.sum(self.amplitude_m * np.cos(arg), axis=-1)  # per-row sums: bit-stable
-        return float(out) if out.ndim == 0 else out
+        xp = namespace(arg)
+        out = xp.sum(self.amplitude_m * xp.cos(arg), axis=-1)  # per-row sums: bit-stable
+        return float(out) if out.ndim == 0 and xp is np else out
 
     def rate_m_s(self, t_s) -> Array:
         """dw/dt = -v sum_k a_k Omega_k sin(Omega_k x + phi_k) [m/s]."""
         omega, arg = self._argument(t_s)
-        out = -self.speed_m_s * np.sum(self.amplitude_m * omega * np.sin(arg), axis=-1)
-        return float(out) if out.ndim == 0 else out
+        xp = namespace(arg)
+        out = -self.speed_m_s * xp.sum(self.amplitude_m * omega * xp.sin(arg), axis=-1)
+        return float(out) if out.ndim == 0 and xp is np else out
 
     def acceleration_m_s2(self, t_s) -> Array:
         """d^2w/dt^2 = -v^2 sum_k a_k Omega_k^2 cos(Omega_k x + phi_k) [m/s^2]."""
         omega, arg = self._argument(t_s)
-        out = -self.speed_m_s**2 * np.sum(self.amplitude_m * omega * omega * np.cos(arg), axis=-1)
-        return float(out) if out.ndim == 0 else out
+        xp = namespace(arg)
+        out = -self.speed_m_s**2 * xp.sum(self.amplitude_m * omega * omega * xp.cos(arg), axis=-1)
+        return float(out) if out.ndim == 0 and xp is np else out
 
 
 def gap_frame_force_n(forces_n: Sequence, track_accel_m_s2: Sequence, mass_kg: Array) -> list:

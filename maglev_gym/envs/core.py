@@ -10,7 +10,10 @@ reward and episode-end flags;
 env and (N,) arrays for the batched env; the only difference is the elementwise ``Ops`` the core
 is built with (conditional expressions for floats, ``np.minimum``/``np.maximum`` for arrays,
 the same numbers). The shells (``single``, ``vector``) own the random generators and episode
-draws, the sample buffers, autoreset and info masks.
+draws, the sample buffers, autoreset and info masks. ``maglev_gym.jax`` builds the same core
+with JAX ops (branch-free guards: ``finite`` always false, ``either`` always true, so the
+guards always apply, and they are the identity on a finite state inside the stops) and runs
+this very ``step`` on a ``State`` of JAX values inside its pure functions.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from maglev_gym.common.validate import (
     check_keys,
     check_positive,
     check_range,
+    check_string_keys,
     is_number,
     option_object,
 )
@@ -168,11 +172,12 @@ class State:
     track_offset_m: Any
     plant: Plant
     load_share: Any
+    sensor_line: Any  # the JAX backend's sensor delay line (buffer, head); None elsewhere
     __slots__ = tuple(__annotations__)
 
     def __init__(self, **values: Any) -> None:
         for name in self.__slots__:
-            setattr(self, name, values[name])
+            setattr(self, name, values.get(name) if name == "sensor_line" else values[name])
 
 
 _FAST_DTYPES = frozenset({np.dtype(np.float32), np.dtype(np.float64)})
@@ -224,7 +229,7 @@ def _resolve_load(options: EnvOptions) -> Load:
         raise ValueError(f"load_kwargs must be a dict, got {kwargs!r}")
     if not isinstance(options.load, (str, Load)):
         raise ValueError(f"load must be a load name or a Load, got {options.load!r}")
-    return make_load(options.load, **(kwargs or {}))
+    return make_load(options.load, **check_string_keys("load_kwargs", kwargs or {}))
 
 
 def _resolve_plant(options: EnvOptions, params: MagnetParams) -> Plant:
@@ -243,11 +248,15 @@ def _resolve_plant(options: EnvOptions, params: MagnetParams) -> Plant:
 class Core:
     """The validated options of an env and the rules of its step (module docstring)."""
 
-    def __init__(self, options: EnvOptions, batched: bool) -> None:
-        """Validate ``options`` (a ``ValueError`` for a bad one) and choose the stages."""
+    xp: Any = np
+    """The array module of the guards (``jax.numpy`` in ``maglev_gym.jax``)."""
+
+    def __init__(self, options: EnvOptions, batched: bool, ops: Any = None) -> None:
+        """Validate ``options`` (a ``ValueError`` for a bad one) and choose the stages
+        (``ops``: the elementwise rules, by default ``ArrayOps`` if ``batched`` else ``FloatOps``)."""
         self.options = options
         self.batched = batched
-        self.ops = ops = ArrayOps if batched else FloatOps
+        self.ops = ops = ops or (ArrayOps if batched else FloatOps)
         params = options.params
         if not isinstance(params, MagnetParams):
             if params is not None and not isinstance(params, dict):
@@ -516,10 +525,10 @@ class Core:
         """The state with any non-finite entry (a diverged integration) replaced by rest at the
         limit it crossed: the loss-of-levitation gap if the gap ran off above z0, else the
         touch-down gap."""
-        p = self.params
-        ok = np.isfinite(gap_m) & np.isfinite(velocity_m_s)
-        limit = np.where(np.greater(gap_m, p.nominal_gap_m), p.gap_max_m, p.gap_min_m)
-        gap, vel = np.where(ok, gap_m, limit), np.where(ok, velocity_m_s, 0.0)
+        p, xp = self.params, self.xp
+        ok = xp.isfinite(gap_m) & xp.isfinite(velocity_m_s)
+        limit = xp.where(xp.greater(gap_m, p.nominal_gap_m), p.gap_max_m, p.gap_min_m)
+        gap, vel = xp.where(ok, gap_m, limit), xp.where(ok, velocity_m_s, 0.0)
         return (gap, vel) if self.batched else (float(gap), float(vel))
 
     def at_stops(self, gap_m: Any, velocity_m_s: Any, ended: Any) -> tuple[Any, Any]:
@@ -528,8 +537,9 @@ class Core:
         rest (an inelastic contact). Episodes end on reaching a stop; the stops keep a state
         stepped beyond that finite and physical."""
         z_min, _, z_max = self._gap_limits
-        gap = np.minimum(np.maximum(gap_m, z_min), z_max)
-        vel = np.where(ended, 0.0, velocity_m_s)
+        xp = self.xp
+        gap = xp.minimum(xp.maximum(gap_m, z_min), z_max)
+        vel = xp.where(ended, 0.0, velocity_m_s)
         return (gap, vel) if self.batched else (float(gap), float(vel))
 
     def reward(self, gap_error_m: Any, current_a: Any) -> Any:
