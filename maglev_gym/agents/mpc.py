@@ -39,6 +39,7 @@ from maglev_gym.agents.base import (
 from maglev_gym.agents.prediction import condensed_prediction
 from maglev_gym.agents.qp import FAST_PATH, BoxQP, make_solver, solver_names
 from maglev_gym.agents.settings import check_nonnegative, check_positive
+from maglev_gym.common.validate import check_between
 from maglev_gym.envs.spec import ControlSpec
 
 MM_PER_M = 1e3
@@ -55,7 +56,7 @@ class MPCSettings:
 
     Attributes:
         horizon: prediction = control horizon P (Table 2: 20).
-        correction: feedback correction coefficient delta (Table 2: 0.8; Eq. 14).
+        correction: feedback correction coefficient delta in [0, 1] (Table 2: 0.8; Eq. 14).
         output_weight: q of Q = q I_P per mm^2 (Table 2: Q = I).
         control_weight: w of W = w I_P per A^2 (not in the paper; calibrated, ``MPC.paper_choices``).
         gap_band_m: half-width of the gap constraint of Eq. 17 around the reference
@@ -87,7 +88,7 @@ class MPCSettings:
                              f"horizon unknowns and horizon^2 matrix entries), got {self.horizon!r}")
         if not 1 <= self.max_iter <= 1_000_000:
             raise ValueError(f"field 'max_iter' must be >= 1 and <= 1000000, got {self.max_iter!r}")
-        check_nonnegative("correction", self.correction)
+        check_between("field 'correction'", self.correction, 0.0, 1.0)  # Eq. 14's delta
         check_nonnegative("output_weight", self.output_weight)
         check_positive("control_weight", self.control_weight)  # > 0: u(k+P-1) moves no output
         check_positive("slack_weight", self.slack_weight)

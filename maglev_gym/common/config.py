@@ -4,7 +4,6 @@ types with one clear message naming the file and the field."""
 from __future__ import annotations
 
 import dataclasses
-import math
 import types
 import typing
 from pathlib import Path
@@ -14,6 +13,7 @@ import yaml
 
 from maglev_gym.common.errors import UserInputError, quote
 from maglev_gym.common.files import UnsafeFileError, read_limited
+from maglev_gym.common.validate import finite_float
 
 T = TypeVar("T")
 
@@ -140,9 +140,10 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, got {quote(value)}"
                               + (_FLOAT_HINT if _looks_numeric(value) else ""))
-        if not math.isfinite(value):
+        number = finite_float(value)  # None for NaN, the infinities and ints like 10**400
+        if number is None:
             raise ConfigError(f"{where}: expected a finite number, got {quote(value)}")
-        return float(value)
+        return number
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():

@@ -12,29 +12,78 @@ from maglev_gym.common.errors import quote
 T = TypeVar("T")
 
 
+SEED_LIMIT = 2**32
+"""Seeds are integers 0 <= seed < 2**32 (what numpy's seeding takes)."""
+
+
 def is_number(value: Any) -> bool:
     """True for an int or float that is not a bool."""
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+def finite_float(value: Any) -> float | None:
+    """``value`` as a float if it is a number (not a bool) that a float holds finitely, else
+    None: NaN, the infinities and an int too large for a float (``10**400``) are not."""
+    if not is_number(value):
+        return None
+    try:
+        x = float(value)
+    except OverflowError:
+        return None
+    return x if math.isfinite(x) else None
+
+
 def check_positive(name: str, value: Any, maximum: float | None = None) -> float:
     """``value`` as a float, or a ValueError unless it is a finite number > 0 (and <=
     ``maximum`` when given: a sanity bound that keeps the work and the numbers finite)."""
-    if not is_number(value) or not math.isfinite(value) or value <= 0:
+    x = finite_float(value)
+    if x is None or x <= 0:
         raise ValueError(f"{name} must be a finite number > 0, got {quote(value)}")
-    if maximum is not None and value > maximum:
+    if maximum is not None and x > maximum:
         raise ValueError(f"{name} must be at most {maximum:g}, got {quote(value)}")
-    return float(value)
+    return x
 
 
 def check_nonnegative(name: str, value: Any, maximum: float | None = None) -> float:
     """``value`` as a float, or a ValueError unless it is a finite number >= 0 (and <=
     ``maximum`` when given)."""
-    if not is_number(value) or not math.isfinite(value) or value < 0:
+    x = finite_float(value)
+    if x is None or x < 0:
         raise ValueError(f"{name} must be a finite number >= 0, got {quote(value)}")
-    if maximum is not None and value > maximum:
+    if maximum is not None and x > maximum:
         raise ValueError(f"{name} must be at most {maximum:g}, got {quote(value)}")
-    return float(value)
+    return x
+
+
+def check_between(name: str, value: Any, low: float, high: float) -> float:
+    """``value`` as a float, or a ValueError unless it is a number with ``low <= value <=
+    high`` (both finite)."""
+    x = finite_float(value)
+    if x is None or not low <= x <= high:
+        raise ValueError(f"{name} must be a number in [{low:g}, {high:g}], got {quote(value)}")
+    return x
+
+
+def check_seed(name: str, value: Any) -> int:
+    """``value``, or a ValueError unless it is an integer seed, 0 <= seed < ``SEED_LIMIT``."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < SEED_LIMIT:
+        raise ValueError(f"{name} must be an integer from 0 to {SEED_LIMIT - 1} (0 <= seed < "
+                         f"2**32), got {quote(value)}")
+    return value
+
+
+def check_seeds(name: str, value: Any, least: int = 1, most: int | None = None) -> list[int]:
+    """``value`` as a list of distinct seeds (each as ``check_seed`` allows), at least ``least``
+    and at most ``most`` of them; a ValueError naming ``name`` (and the bad item) if not."""
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"{name} must be a list of seeds, got {quote(value)}")
+    seeds = [check_seed(f"{name}[{i}]", s) for i, s in enumerate(value)]
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"{name} must hold distinct seeds, got {quote(value)}")
+    if len(seeds) < least or (most is not None and len(seeds) > most):
+        count = f"at least {least}" if most is None else f"{least} to {most}"
+        raise ValueError(f"{name} must hold {count} distinct seeds, got {quote(value)}")
+    return seeds
 
 
 def check_int(name: str, value: Any, minimum: int, maximum: int | None = None) -> int:
@@ -59,14 +108,16 @@ def check_range(name: str, value: Any) -> tuple[float, float]:
     if isinstance(value, (list, tuple)):
         if len(value) != 2 or not all(is_number(v) for v in value):
             raise ValueError(f"{name} must be a number or (low, high), got {quote(value)}")
-        lo, hi = (float(v) for v in value)
+        bounds = [finite_float(v) for v in value]
     elif is_number(value):
         if value < 0:
             raise ValueError(f"{name} half-width must be >= 0, got {quote(value)}")
-        lo, hi = -float(value), float(value)
+        half = finite_float(value)
+        bounds = [None if half is None else -half, half]
     else:
         raise ValueError(f"{name} must be a number or (low, high), got {quote(value)}")
-    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+    lo, hi = bounds
+    if lo is None or hi is None or lo > hi:
         raise ValueError(f"{name} needs finite low <= high, got {quote(value)}")
     return lo, hi
 
@@ -77,13 +128,16 @@ def check_number_or_range(name: str, value: Any, bound: float = 1e9) -> tuple[fl
     if isinstance(value, (list, tuple)):
         if len(value) != 2 or not all(is_number(v) for v in value):
             raise ValueError(f"{name} range must be (low, high), got {quote(value)}")
-        lo, hi = float(value[0]), float(value[1])
-        if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+        low, high = finite_float(value[0]), finite_float(value[1])
+        if low is None or high is None or low > high:
             raise ValueError(f"{name} range needs finite low <= high, got {quote(value)}")
-    elif not is_number(value) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a number or (low, high), both finite, got {quote(value)}")
+        lo, hi = low, high
     else:
-        lo = hi = float(value)
+        x = finite_float(value)
+        if x is None:
+            raise ValueError(f"{name} must be a number or (low, high), both finite, got "
+                             f"{quote(value)}")
+        lo = hi = x
     if max(abs(lo), abs(hi)) > bound:
         raise ValueError(f"{name} must lie within +-{bound:g}, got {quote(value)}")
     return lo, hi
@@ -95,6 +149,16 @@ def check_keys(what: str, value: Any, allowed: list[str], where: str = "") -> di
     unknown = sorted(set(value) - set(allowed), key=str)
     if unknown:
         raise ValueError(f"unknown {what}(s) {unknown}{where}; allowed: {allowed}")
+    return value
+
+
+def check_string_keys(name: str, value: dict) -> dict:
+    """``value`` if every key is a string (a keyword-argument name), else a ValueError naming
+    the keys that are not."""
+    bad = sorted((k for k in value if not isinstance(k, str)), key=repr)
+    if bad:
+        raise ValueError(f"{name} keys must be strings (parameter names), got non-string key(s) "
+                         f"{quote(bad)} in {quote(value)}")
     return value
 
 

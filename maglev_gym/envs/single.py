@@ -68,6 +68,12 @@ class MaglevEMSEnv(gym.Env):
     ## Episode End
     Terminated on touch-down (gap <= 2 mm, ``gap_min_m``) or loss of levitation
     (gap >= 20 mm, ``gap_max_m``). Truncated by the registered time limit: 10 000 steps (10 s).
+    The env itself has no time limit: Gymnasium's ``TimeLimit`` wrapper, which ``gym.make``
+    adds, truncates the episode. ``gym.make(..., max_episode_steps=N)`` replaces the 10 000
+    steps with N (an integer > 0: Gymnasium's ``ValueError`` refuses 0 and -2, ...), and
+    ``max_episode_steps=-1`` is Gymnasium's documented way to add no ``TimeLimit`` at all: the
+    episode then ends only on touch-down or loss of levitation (``env.spec.max_episode_steps``
+    is None; the env cannot see the -1, since ``gym.make`` does not pass it to the env).
 
     ## Arguments
     ``gym.make("MaglevEMS-v0", render_mode=None, **options)`` with the options of
