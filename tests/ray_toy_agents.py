@@ -13,8 +13,8 @@ class _DiesAtStep10(PID):
     """The toy PID, except that at step 10 of an episode it kills its worker process when
     ``dies()`` says so (``marker``: a file that records it)."""
 
-    def __init__(self, env, marker: str, **kwargs) -> None:
-        super().__init__(env, **kwargs)
+    def __init__(self, spec, marker: str, **kwargs) -> None:
+        super().__init__(spec, **kwargs)
         self.marker, self.steps = Path(marker), 0
 
     def reset(self, seed=None) -> None:

@@ -14,7 +14,7 @@ import pytest
 import toy_agents
 
 from maglev_gym.benchmark.agent_spec import AgentSpec, AgentSpecError
-from maglev_gym.benchmark.harness import EpisodeTask, evaluate, run_episodes
+from maglev_gym.benchmark.harness import EpisodeTask, agent_seed, evaluate, run_episodes
 from maglev_gym.benchmark.scenarios import load_scenario
 
 TIMING = ("compute_median_us", "compute_p99_us", "compute_max_us", "deadline_misses",
@@ -28,8 +28,8 @@ def _quick(name: str, steps: int = 300):
 class Recorder(toy_agents.PID):
     """Checks that act gets its tier's view of the env's info on every step."""
 
-    def __init__(self, env):
-        super().__init__(env)
+    def __init__(self, spec):
+        super().__init__(spec)
         self.calls, self.seeds, self.episode_calls = 0, [], 0
 
     def reset(self, seed=None):
@@ -47,9 +47,13 @@ class Recorder(toy_agents.PID):
 
 def test_evaluate_live_agent_rows_and_aggregate():
     sc = _quick("nonlinear-steady")
-    agent = Recorder(sc.make_env())
-    rows, agg = evaluate(agent, sc, [0, 1, 2], label="rec")
-    assert agent.seeds == [0, 1, 2] and agent.calls == 3 * 300
+    agent = Recorder(sc.make_env().unwrapped.control_spec)
+    secret = b"k" * 32
+    rows, agg = evaluate(agent, sc, [0, 1, 2], label="rec", isolation="in-process", secret=secret)
+    # the agent's seeds are derived one-way from the episode and the secret, never the env seeds
+    assert agent.seeds == [agent_seed(secret, sc.name, s) for s in (0, 1, 2)]
+    assert not set(agent.seeds) & {0, 1, 2} and agent.calls == 3 * 300
+    assert all(r["isolation"] == "in-process" for r in rows)
     assert [r["seed"] for r in rows] == [0, 1, 2]
     assert all(r["agent"] == "rec" and r["scenario"] == "nonlinear-steady" and r["steps"] == 300
                and r["information"] == "none" for r in rows)
@@ -75,9 +79,11 @@ def test_same_seed_same_episode_and_parallel_equals_serial():
 
 def test_parallel_needs_factories():
     sc = _quick("paper-steady", 10)
-    agent = toy_agents.PID(sc.make_env())
-    with pytest.raises(ValueError, match="factories"):
-        evaluate(agent, sc, [0, 1], workers=2)
+    agent = toy_agents.PID(sc.make_env().unwrapped.control_spec)
+    with pytest.raises(ValueError, match="live object"):
+        evaluate(agent, sc, [0, 1])  # a live agent only in the in-process debug mode
+    with pytest.raises(ValueError, match="AgentSpecs"):
+        evaluate(agent, sc, [0, 1], workers=2, isolation="in-process")
 
 
 def test_failure_is_reported():
@@ -97,11 +103,11 @@ def test_privileged_agent_tier_and_trace():
 def test_bad_agent_specs():
     env = _quick("paper-steady", 10).make_env()
     with pytest.raises(ValueError):
-        AgentSpec("toy_agents:Nope")(env)
+        AgentSpec("toy_agents:Nope").build(env)
     with pytest.raises(ValueError):
-        AgentSpec("no_such_module_xyz:Agent")(env)
+        AgentSpec("no_such_module_xyz:Agent").build(env)
     with pytest.raises(AgentSpecError, match="no SB3 model"):
-        AgentSpec("missing.zip")(env)
+        AgentSpec("missing.zip").build(env)
 
 
 def test_harness_does_not_import_agents():
@@ -127,8 +133,10 @@ def test_registered_baselines_run():
 @pytest.mark.parametrize("workers", [1, 2])
 def test_non_finite_action_fails_its_episode_and_the_run_goes_on(workers):
     scenario = _quick("paper-steady", 200)
-    spec = AgentSpec("toy_agents:NaNAt50OnSeed1")
-    rows, agg = evaluate(spec, scenario, [0, 1, 2], workers=workers)
+    secret = b"s" * 32
+    spec = AgentSpec("toy_agents:NaNAt50OnSeed",
+                     {"seed_to_fail": agent_seed(secret, scenario.name, 1)})
+    rows, agg = evaluate(spec, scenario, [0, 1, 2], workers=workers, secret=secret)
     bad = rows[1]
     assert bad["failed"] and bad["failure"] == "non-finite action [nan] at step 50"
     assert bad["steps"] == 50 and bad["failure_time_s"] == pytest.approx(0.05)
@@ -141,11 +149,11 @@ def test_non_finite_action_fails_its_episode_and_the_run_goes_on(workers):
 
 def test_cli_evaluate_reports_the_failed_episode(tmp_path, cli):
     js = tmp_path / "ev.json"
-    r = cli("evaluate", "--agent", "toy_agents:NaNAt50OnSeed1", "--scenario", "paper-steady",
+    r = cli("evaluate", "--agent", "toy_agents:NaNAt50OnSeed", "--scenario", "paper-steady",
             "--seeds", "0-2", "--steps", "100", "--workers", "1", "--json", str(js))
     assert r.returncode == 0, r.stderr
     rows = json.loads(js.read_text())["rows"]
-    assert [row["failure"] for row in rows] == ["", "non-finite action [nan] at step 50", ""]
+    assert [row["failure"] for row in rows] == ["non-finite action [nan] at step 50"] * 3
 
 
 def _tagged_pids(tag: str) -> list[int]:

@@ -1,5 +1,6 @@
-"""Small agents for the harness and CLI tests (stand-ins for ``agents/``, importable as
-``toy_agents:PID`` with ``tests/`` on the path)."""
+"""Small agents for the harness and CLI tests (stand-ins for ``maglev_gym.agents``, importable
+as ``toy_agents:PID`` with ``tests/`` on the path). Each is built as ``Class(control_spec,
+**overrides)``: it gets the env's ``ControlSpec``, never the env."""
 
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ class PID:
 
     information = "none"
 
-    def __init__(self, env, kp: float = 7000.0, ki: float = 1000.0, kd: float = 800.0) -> None:
-        self.spec = env.unwrapped.control_spec
+    def __init__(self, spec, kp: float = 7000.0, ki: float = 1000.0, kd: float = 800.0) -> None:
+        self.spec = spec
         self.kp, self.ki, self.kd = kp, ki, kd
         self.integral_m_s = 0.0
 
@@ -46,7 +47,7 @@ class Falls:
 
     information = "none"
 
-    def __init__(self, env) -> None:
+    def __init__(self, spec) -> None:
         pass
 
     def reset(self, seed=None) -> None:
@@ -56,8 +57,13 @@ class Falls:
         return np.array([-1.0], dtype=np.float32)
 
 
-class NaNAt50OnSeed1(PID):
-    """The toy PID, except that on seed 1 it returns NaN at step 50."""
+class NaNAt50OnSeed(PID):
+    """The toy PID, except that in the episode whose agent seed is ``seed_to_fail`` (every
+    episode if it is -1) it returns NaN at step 50."""
+
+    def __init__(self, spec, seed_to_fail: int = -1, **kwargs) -> None:
+        super().__init__(spec, **kwargs)
+        self.seed_to_fail = seed_to_fail
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
@@ -65,7 +71,7 @@ class NaNAt50OnSeed1(PID):
 
     def act(self, obs, info) -> np.ndarray:
         self.steps += 1
-        if self.seed == 1 and self.steps == 51:
+        if self.seed_to_fail in (-1, self.seed) and self.steps == 51:
             return np.array([np.nan], dtype=np.float32)
         return super().act(obs, info)
 
@@ -81,7 +87,7 @@ class ReadsTrueGap(PID):
 class Undeclared:
     """No ``information`` attribute (the harness enforces tier ``none``); holds the current."""
 
-    def __init__(self, env) -> None:
+    def __init__(self, spec) -> None:
         pass
 
     def reset(self, seed=None) -> None:

@@ -8,8 +8,10 @@
 A class with a ``settings_type`` dataclass is built as ``Class(control_spec, settings)``, the
 settings validated by ``maglev_gym.common.config.from_dict`` (unknown keys and wrong types raise
 ``ConfigError`` naming the file and the field); overrides are validated the same way. Any other
-class is built as ``Class(env, **overrides)``, the overrides checked against its signature first.
-Every bad name, file or override raises a ``UserInputError`` (``ConfigError`` is one).
+class is built as ``Class(control_spec, **overrides)`` (``CONTRACT``): it receives the env's
+``ControlSpec``, never the env; its signature is checked first (a first parameter that takes the
+``ControlSpec`` positionally without a default, and the overrides). Every bad name, file,
+signature or override raises a ``UserInputError`` (``ConfigError`` is one).
 """
 
 from __future__ import annotations
@@ -81,8 +83,15 @@ def resolve(name_or_entry_point: str) -> tuple[AgentConfig, str]:
     return from_dict(AgentConfig, load_yaml(path), str(path)), str(path)
 
 
+CONTRACT = ("an agent class is built as Class(control_spec, settings) if it has a settings_type "
+            "dataclass, else as Class(control_spec, **overrides): its first parameter receives "
+            "the env's ControlSpec (see agents/template.py)")
+"""The constructor contract, stated in every signature error."""
+
+
 def make(name_or_entry_point: str, env: Any, **overrides: Any):
-    """Build an agent for ``env`` (a MaglevEMS env, wrapped or not, or its ControlSpec)."""
+    """Build an agent for ``env``'s ``ControlSpec`` (``env``: a MaglevEMS env, wrapped or not, or
+    its ControlSpec; only the ControlSpec reaches the agent)."""
     config, source = resolve(name_or_entry_point)
     cls = load_entry_point(config.entry_point)
     settings_type = getattr(cls, "settings_type", None)
@@ -90,8 +99,8 @@ def make(name_or_entry_point: str, env: Any, **overrides: Any):
         if config.settings:
             raise ConfigError(f"{source}: {config.entry_point} has no settings_type, so "
                               "'settings' cannot be given")
-        _check_overrides(cls, config.entry_point, overrides)
-        agent = cls(env, **overrides)
+        _check_signature(cls, config.entry_point, overrides)
+        agent = cls(control_spec_of(env), **overrides)
     else:
         where = source + (f" with overrides {sorted(overrides)}" if overrides else "")
         settings = from_dict(settings_type, {**config.settings, **overrides}, where)
@@ -103,9 +112,22 @@ def make(name_or_entry_point: str, env: Any, **overrides: Any):
     return agent
 
 
-def _check_overrides(cls: type, entry_point: str, overrides: dict[str, Any]) -> None:
-    """Overrides of a class without ``settings_type`` must fit ``cls(env, **overrides)``."""
+def _check_signature(cls: Any, entry_point: str, overrides: dict[str, Any]) -> None:
+    """``cls`` must fit ``cls(control_spec, **overrides)`` (``CONTRACT``)."""
+    if not callable(cls):
+        raise UserInputError(f"{entry_point} is not a class; {CONTRACT}")
     try:
-        inspect.signature(cls).bind(None, **overrides)
+        signature = inspect.signature(cls)
+    except (TypeError, ValueError):  # a builtin without a signature: let the call decide
+        return
+    params = list(signature.parameters.values())
+    first = params[0] if params else None
+    positional = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    if first is None or first.kind not in positional or first.default is not first.empty \
+            or first.name in overrides:
+        raise UserInputError(f"{entry_point}{signature} does not fit: {CONTRACT}")
+    try:
+        signature.bind(None, **overrides)
     except TypeError as exc:
-        raise ConfigError(f"{entry_point}: bad overrides {sorted(overrides)} ({exc})") from None
+        raise ConfigError(f"{entry_point}: bad overrides {sorted(overrides)} ({exc}); "
+                          f"{CONTRACT}") from None

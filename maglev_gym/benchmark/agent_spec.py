@@ -1,15 +1,18 @@
 """Agent specifications: the one place where a command-line agent SPEC becomes an agent.
 
-A SPEC is a registered agent name (``pid``, ``mpc``, ...), an entry point ``module:Class``, or
-the path to a saved Stable-Baselines3 model (``*.zip``, or a policy folder written by
-``maglev-bench train`` holding ``policy.zip``). ``AgentSpec`` is a small picklable
-factory, so the harness can build the agent inside a worker process. ``agents`` is imported
-lazily, only when a spec is built: ``maglev_gym`` never imports it at module level.
+A SPEC is one of ``SPEC_FORMS``: a registered agent name (``pid``, ``mpc``, ...), a committed
+policy by name (``ppo``, ...), an agent YAML file, an entry point ``module:Class``, the path to a
+saved Stable-Baselines3 model (``*.zip``, or a policy folder written by ``maglev-bench train``
+holding ``policy.zip``), or ``exec:PATH``. ``AgentSpec`` is small and picklable; the harness runs
+it in its own process (``agent_process``, started with ``AgentSpec.command()``). ``agents`` is
+imported lazily, only when a spec is built: ``maglev_gym`` never imports it at module level.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +22,7 @@ import numpy as np
 
 from maglev_gym.benchmark.tiers import INFORMATION_TIERS, information_tier  # noqa: F401 (re-exported)
 from maglev_gym.common.errors import UserInputError
+from maglev_gym.common.paths import COMMITTED_POLICIES, policy_dir, resolve_suite_path
 
 SB3_NAME = "sb3"
 
@@ -66,23 +70,27 @@ def registered_baselines() -> list[str]:
     return [n for n in registered_agents() if n != SB3_NAME]
 
 
-def _load_entry_point(text: str):
-    """Fallback when ``agents`` is not installed: the object named by ``module:attr``."""
-    module_name, _, attr = text.partition(":")
-    if not module_name or not attr:
-        raise AgentSpecError(f"bad entry point {text!r}; expected 'module:Class'")
-    try:
-        obj = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise AgentSpecError(f"cannot import {module_name!r} for agent {text!r}: {exc}") from None
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise AgentSpecError(f"module {module_name!r} has no attribute {attr!r}")
-        obj = getattr(obj, part)
-    return obj
+EXEC_PREFIX = "exec:"
+"""``exec:PATH``: an executable that speaks the agent protocol on stdin/stdout."""
+
+SPEC_FORMS = ("a registered name (pid, lqr, lqr-fd, mpc, mpc-fd, mpc-dob), a committed policy by "
+              "name (ppo, ppo-fd, sac, td3), an agent YAML file, an entry point module:Class "
+              "(imported with the current folder on the path), a policy folder of maglev-bench "
+              "train or its policy.zip (weights only: nothing in it is unpickled), or exec:PATH "
+              "(an executable speaking docs/agent-protocol.md)")
+"""Every SPEC form, for the help of each ``--agent`` option and the docs."""
+
+
+def committed_policy_names() -> list[str]:
+    """The committed trained policies addressable by name (``ppo``, ``ppo-fd``, ...)."""
+    root = policy_dir()
+    return sorted(p.name for p in root.iterdir() if (p / "policy.zip").is_file()) \
+        if root.is_dir() else []
 
 
 def _kind(spec: str) -> str:
+    if spec.startswith(EXEC_PREFIX):
+        return "exec"
     if spec.endswith(".zip") or (Path(spec) / "policy.zip").is_file():
         return "sb3"
     if ":" in spec:
@@ -90,12 +98,24 @@ def _kind(spec: str) -> str:
     return "name"
 
 
+def _resolve(spec: str) -> str:
+    """``spec`` with a committed policy's name (or its ``results/policies/NAME`` outside a clone)
+    replaced by the policy folder."""
+    if _kind(spec) != "name" or spec.endswith((".yaml", ".yml")) or spec in registered_agents():
+        return spec
+    if spec in committed_policy_names():
+        return resolve_suite_path(str(COMMITTED_POLICIES / spec))
+    return resolve_suite_path(spec)
+
+
 @dataclass(frozen=True)
 class AgentSpec:
-    """A picklable agent factory: ``AgentSpec("pid")(env)`` builds the agent for ``env``.
+    """A picklable agent spec (one of ``SPEC_FORMS``): the harness runs it in its own process
+    (``agent_process``); ``build(control_spec)`` builds it here (the in-process debug mode).
 
-    Names, agent YAML files and entry points go to ``maglev_gym.agents.make(spec, env, **overrides)``;
-    an SB3 model ``.zip`` to ``maglev_gym.agents.make("sb3", env, path=spec, **overrides)``.
+    Names, agent YAML files and entry points go to ``maglev_gym.agents.make(spec, control_spec,
+    **overrides)``; an SB3 policy to ``make("sb3", control_spec, path=spec, **overrides)``; a
+    committed policy's name becomes its folder (``label`` stays the name).
     """
 
     spec: str
@@ -105,44 +125,76 @@ class AgentSpec:
     def __post_init__(self) -> None:
         if not isinstance(self.spec, str) or not self.spec.strip():
             raise AgentSpecError(f"agent spec must be a non-empty string, got {self.spec!r}")
+        given = self.spec
+        object.__setattr__(self, "spec", _resolve(given))
+        kind = self.kind
+        if kind == "exec" and not self.spec[len(EXEC_PREFIX):]:
+            raise AgentSpecError(f"agent spec {given!r}: exec: needs the path of an executable")
+        if kind == "sb3" and "path" in self.overrides:
+            raise AgentSpecError(f"agent {given!r} is a policy (its path is the SPEC itself), so "
+                                 "--set path=... cannot be given")
         if not self.label:
-            path = Path(self.spec)
-            if _kind(self.spec) != "sb3":
-                name = self.spec
-            elif path.suffix != ".zip" or path.stem == "policy":  # a policy folder: its name
-                name = (path if path.suffix != ".zip" else path.parent).resolve().name
-            else:
-                name = path.stem
-            object.__setattr__(self, "label", name)
+            object.__setattr__(self, "label", _default_label(given, self.spec, kind))
 
     @property
     def kind(self) -> str:
-        """``"name"``, ``"entry_point"`` or ``"sb3"``."""
+        """``"name"`` (a registered name or agent YAML), ``"entry_point"``, ``"sb3"`` (a policy)
+        or ``"exec"``."""
         return _kind(self.spec)
 
-    def __call__(self, env: Any) -> Agent:
-        """``build(env)``: the spec is the agent factory the harness calls."""
-        return self.build(env)
+    @property
+    def executable(self) -> str:
+        """The path of an ``exec:`` agent's executable (``AgentSpecError`` for other kinds)."""
+        if self.kind != "exec":
+            raise AgentSpecError(f"agent {self.spec!r} is not an exec: agent")
+        return self.spec[len(EXEC_PREFIX):]
+
+    def command(self) -> list[str]:
+        """The command that starts this agent's process (``agent_process``): the executable of
+        an ``exec:`` agent, else ``python -m maglev_gym.agents.runner SPEC`` with paths made
+        absolute (the process runs in a temporary folder)."""
+        if self.kind == "exec":
+            path = Path(self.executable).expanduser()
+            if not path.is_file() or not os.access(path, os.X_OK):
+                raise AgentSpecError(f"agent {self.spec!r}: {str(path)!r} is not an executable "
+                                     "file")
+            return [str(path.resolve())]
+        spec = self.spec
+        if self.kind == "sb3" or spec.endswith((".yaml", ".yml")):
+            spec = str(Path(spec).resolve())
+        return [sys.executable, "-m", RUNNER_MODULE, spec]
 
     def build(self, env: Any) -> Agent:
-        """Build the agent for ``env`` (see the class docstring)."""
+        """Build the agent here for ``env`` (a ControlSpec, or an env: only its ControlSpec is
+        passed on). ``exec:`` agents run only in their own process."""
         overrides = dict(self.overrides)
-        try:
-            agents = _agents_module()
-        except AgentSpecError:
-            if self.kind != "entry_point":
-                raise
-            target = _load_entry_point(self.spec)
-            return target(env, **overrides)
+        if self.kind == "exec":
+            raise AgentSpecError(f"agent {self.spec!r}: an exec: agent runs only in its own "
+                                 "process (not --in-process)")
+        agents = _agents_module()
+        control_spec = agents.control_spec_of(env)
         if self.kind == "sb3":
             if not Path(self.spec).exists():
                 raise AgentSpecError(f"no SB3 model file {self.spec!r}")
-            if SB3_NAME not in _registered(agents):
-                raise AgentSpecError(
-                    f"cannot load {self.spec!r}: SB3 models need the '{SB3_NAME}' agent "
-                    f"(agents.make('{SB3_NAME}', env, path=...)), which is not registered")
-            return agents.make(SB3_NAME, env, path=self.spec, **overrides)
-        return agents.make(self.spec, env, **overrides)
+            return agents.make(SB3_NAME, control_spec, path=self.spec, **overrides)
+        return agents.make(self.spec, control_spec, **overrides)
+
+
+RUNNER_MODULE = "maglev_gym.agents.runner"
+"""The module that hosts a Python agent in its process (``python -m``)."""
+
+
+def _default_label(given: str, spec: str, kind: str) -> str:
+    if kind == "exec":
+        return Path(spec[len(EXEC_PREFIX):]).stem or spec
+    if kind != "sb3":
+        return given
+    if spec != given and ":" not in given and "/" not in given:  # a committed policy's name
+        return given
+    path = Path(spec)
+    if path.suffix != ".zip" or path.stem == "policy":  # a policy folder: its name
+        return (path if path.suffix != ".zip" else path.parent).resolve().name
+    return path.stem
 
 
 def diagnostics(agent: Any) -> dict[str, Any]:

@@ -1,47 +1,64 @@
 """The evaluation harness: run agents on scenarios over a seed list, one flat metric row per
 episode, plus the aggregate over seeds.
 
-Any object with ``reset(seed=None)`` and ``act(obs, info) -> action`` is an agent. ``act`` gets
-the observation and only what the agent's information tier allows of ``info``
-(``maglev_gym.benchmark.tiers``: a fresh read-only view per step); the harness keeps the env's
-full ``info`` (the physical truth) for the metrics, and the row's ``information`` is the tier it
-enforced. Reading a key the tier does not give fails the episode (``failure`` names the key and
-the tier). ``act`` is timed with
-``time.perf_counter_ns`` (wall time, the real-time criterion) and ``time.thread_time_ns`` (CPU
-time of the thread, which leaves out the time the OS gives to other processes). Seed s resets
-both the agent and the env with ``seed=s``, so every agent meets the same initial gaps and load
-draws. An action that is not finite ends its episode as a failure (``failure`` says why and
-when); the other episodes keep their results. Episodes run in worker processes when
-``workers > 1``; the agent must then be given as a picklable factory ``env -> agent`` (such as
-``AgentSpec``), which is called in the worker.
+Every agent runs in its own process (``agent_process``; ``docs/agent-protocol.md``): an
+``EpisodeTask``'s agent is an ``AgentSpec``, the child gets the env's ``ControlSpec`` and the
+overrides, never the env, a harness object, the env seed or the scenario options. A worker reuses
+its child across the episodes of the same spec and starts a new one after a failure. The debug
+mode ``isolation="in-process"`` builds the agent here (or takes a live agent object) as before;
+every row says which (``isolation``: ``process`` or ``in-process``).
+
+``act`` gets the observation and only what the agent's information tier allows of ``info``
+(``maglev_gym.benchmark.tiers``); the harness keeps the env's full ``info`` (the physical truth)
+for the metrics, and the row's ``information`` is the tier it enforced. Reading a key the tier
+does not give fails the episode (``failure`` names the key and the tier). ``compute_time_s`` is
+the wall time of each act (``time.perf_counter_ns``, the real-time criterion; in a process: the
+whole round trip through the pipe); ``compute_cpu_time_s`` is the CPU time of the agent's thread
+around ``act`` (``time.thread_time_ns``; an agent process reports its own). The env is reset with
+the episode's seed, so every agent meets the same initial gaps and load draws; the agent's seed is
+``agent_seed``: one-way from the episode and a secret made per ``run_episodes`` call. A crash of
+the agent process, a malformed reply, an act slower than ``agent_process.ACT_TIMEOUT_S`` or a
+non-finite action ends its episode as a failure (``failure`` says why and when); the other
+episodes keep their results. Episodes run in worker processes when ``workers > 1``.
 """
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import ctypes.util
+import dataclasses
+import hashlib
+import hmac
+import json
 import multiprocessing
+import multiprocessing.util
 import os
+import secrets
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, cast
 
 import numpy as np
 
-from maglev_gym.benchmark.agent_spec import Agent, AgentSpec, diagnostics
+from maglev_gym.benchmark.agent_process import AgentFailure, AgentProcess, start_message
+from maglev_gym.benchmark.agent_spec import Agent, AgentSpec, AgentSpecError, diagnostics
 from maglev_gym.benchmark.metrics import EpisodeArrays, aggregate, episode_metrics
 from maglev_gym.benchmark.scenarios import Scenario
-from maglev_gym.benchmark.tiers import forbidden_read, information_tier, tier_view
+from maglev_gym.benchmark.tiers import DEFAULT_TIER, forbidden_read, information_tier, tier_view
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.envs.single import MaglevEMSEnv
 
-AgentFactory = Callable[[Any], Agent]
-AgentSource = Agent | AgentFactory
+AgentSource = AgentSpec | Agent
 Row = dict[str, Any]
+
+ISOLATIONS = ("process", "in-process")
+"""How an episode runs its agent: in its own process, or (debugging, never ranked) in the
+harness's."""
 
 
 @dataclass(frozen=True)
@@ -56,13 +73,27 @@ class Trace:
 
 @dataclass(frozen=True)
 class EpisodeTask:
-    """One episode to run: ``agent`` (factory or agent) on ``scenario`` with ``seed``."""
+    """One episode to run: ``agent`` on ``scenario`` with ``seed``.
+
+    ``agent`` is an ``AgentSpec``; a live agent object only with ``isolation="in-process"``.
+    ``secret`` keys ``agent_seed`` (``run_episodes`` sets one per call; it never reaches the
+    agent)."""
 
     label: str
     agent: AgentSource
     scenario: Scenario
     seed: int
     keep_trace: bool = False
+    isolation: str = "process"
+    secret: bytes = field(default=b"", repr=False)
+
+    def __post_init__(self) -> None:
+        if self.isolation not in ISOLATIONS:
+            raise ValueError(f"unknown isolation {self.isolation!r}; allowed: {list(ISOLATIONS)}")
+        if not isinstance(self.agent, AgentSpec) and self.isolation != "in-process":
+            raise ValueError(f"agent {self.label!r} is a live object: the harness runs agents in "
+                             "their own process from an AgentSpec; a live agent needs "
+                             "isolation='in-process' (debugging)")
 
 
 @dataclass
@@ -74,43 +105,147 @@ class EpisodeResult:
     trace: Trace | None = None
 
 
+def agent_seed(secret: bytes, scenario_name: str, seed: int) -> int:
+    """The agent's seed of an episode: ``HMAC-SHA256(secret, name NUL seed as uint64 LE)``, its
+    first 8 bytes little-endian, truncated to 63 bits (one-way: it tells nothing of ``seed``)."""
+    message = scenario_name.encode() + b"\0" + int(seed).to_bytes(8, "little")
+    digest = hmac.new(secret, message, hashlib.sha256).digest()
+    return int.from_bytes(digest[:8], "little") & ((1 << 63) - 1)
+
+
+@dataclass(frozen=True)
+class AgentInfo:
+    """What an agent declared when it was built: its tier, class, settings, paper choices."""
+
+    information: str
+    name: str = ""
+    class_name: str = ""
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    paper_choices: tuple[str, ...] = ()
+
+
+class _InProcess:
+    """The debug mode: the agent object in this process."""
+
+    def __init__(self, agent: Agent) -> None:
+        self.agent = agent
+        self.tier = information_tier(agent)
+        self.view = tier_view(self.tier)
+
+    def reset(self, seed: int) -> None:
+        self.agent.reset(seed=seed)
+
+    def act(self, obs: np.ndarray, info: Mapping[str, Any]) -> tuple[Any, int, int]:
+        seen = self.view(info)
+        c0 = time.thread_time_ns()
+        t0 = time.perf_counter_ns()
+        try:
+            action = self.agent.act(obs, seen)
+        except Exception as exc:
+            forbidden = forbidden_read(exc)
+            if forbidden is None:
+                raise
+            raise AgentFailure(str(forbidden)) from None
+        t1 = time.perf_counter_ns()
+        return action, t1 - t0, time.thread_time_ns() - c0
+
+    def diagnostics(self) -> dict[str, Any]:
+        return diagnostics(self.agent)
+
+
+class _Child:
+    """An agent process behind the same calls as ``_InProcess``."""
+
+    def __init__(self, process: AgentProcess) -> None:
+        self.process = process
+        self.tier = str(process.ready["information"])
+
+    def reset(self, seed: int) -> None:
+        self.process.reset(seed)
+
+    def act(self, obs: np.ndarray, info: Mapping[str, Any]) -> tuple[Any, int, int]:
+        t0 = time.perf_counter_ns()
+        action, cpu_ns = self.process.act(obs, info)
+        t1 = time.perf_counter_ns()
+        return np.array([action], dtype=np.float32), t1 - t0, cpu_ns
+
+    def diagnostics(self) -> dict[str, Any]:
+        return self.process.diagnostics() if self.process.alive else {}
+
+
+_children: dict[tuple[tuple[str, ...], str], AgentProcess] = {}
+"""This process's agent children, by (command, START payload): reused across episodes."""
+
+
+def agent_process(spec: AgentSpec, control_spec: Any) -> AgentProcess:
+    """The running child for ``spec`` on ``control_spec`` (started if none or if it died)."""
+    command = spec.command()
+    start = start_message(control_spec, spec.overrides)
+    key = (tuple(command), json.dumps(start, sort_keys=True, default=str))
+    child = _children.get(key)
+    if child is not None and child.alive:
+        return child
+    if child is not None:
+        child.close()
+    child = AgentProcess(command, start, spec.label)
+    _children[key] = child
+    child.start()
+    return child
+
+
+def close_agent_processes() -> None:
+    """Stop every agent child of this process (end of a run, worker exit)."""
+    while _children:
+        _children.popitem()[1].close()
+
+
+atexit.register(close_agent_processes)
+
+
+def _driver(task: EpisodeTask, control_spec: Any) -> _InProcess | _Child:
+    if task.isolation == "in-process":
+        agent = task.agent if not isinstance(task.agent, AgentSpec) else task.agent.build(control_spec)
+        return _InProcess(agent)
+    return _Child(agent_process(cast(AgentSpec, task.agent), control_spec))
+
+
 def run_episode(task: EpisodeTask) -> EpisodeResult:
     """Run one episode and compute its metrics."""
     scenario = task.scenario
     env = scenario.make_env()
     try:
-        agent = task.agent if isinstance(task.agent, Agent) else task.agent(env)
-        tier = information_tier(agent)
-        check_observation(tier, env)
-        view = tier_view(tier)
-        agent.reset(seed=task.seed)
+        core = cast(MaglevEMSEnv, env.unwrapped)
+        spec = core.control_spec
+        agent_failure = ""
+        driver: _InProcess | _Child | None
+        try:
+            driver = _driver(task, spec)
+        except AgentFailure as exc:
+            driver, agent_failure = None, f"agent process failed to start: {exc}"
+        tier = driver.tier if driver is not None else DEFAULT_TIER
+        if driver is not None:
+            check_observation(tier, env)
         obs, info = env.reset(seed=task.seed)
+        if driver is not None:
+            try:
+                driver.reset(agent_seed(task.secret, scenario.name, task.seed))
+            except AgentFailure as exc:
+                agent_failure = f"{exc} at reset"
         n = scenario.steps
         keys = ("time_s", "gap_m", "current_a", "acceleration_m_s2", "disturbance_n",
                 "gap_constraint_violated", "current_saturated")
         samples = {k: [info[k]] for k in keys}
         compute_ns = np.empty(n, dtype=np.int64)
         cpu_ns = np.empty(n, dtype=np.int64)
-        clock, cpu_clock = time.perf_counter_ns, time.thread_time_ns
-        act, step = agent.act, env.step
+        step = env.step
         terminated = truncated = False
-        agent_failure = ""
         k = 0
-        while k < n and not (terminated or truncated):
-            seen = view(info)
-            c0 = cpu_clock()
-            t0 = clock()
+        while driver is not None and not agent_failure and k < n and not (terminated or truncated):
             try:
-                action = act(obs, seen)
-            except Exception as exc:
-                forbidden = forbidden_read(exc)
-                if forbidden is None:
-                    raise
-                agent_failure = f"{forbidden} at step {k}"
+                action, compute_ns[k], cpu_ns[k] = driver.act(obs, info)
+            except AgentFailure as exc:
+                agent_failure = f"{exc} at step {k}"
                 break
-            t1 = clock()
-            cpu_ns[k] = cpu_clock() - c0
-            compute_ns[k] = t1 - t0
             if not np.all(np.isfinite(action)):
                 agent_failure = f"non-finite action {np.asarray(action).tolist()} at step {k}"
                 break
@@ -118,22 +253,27 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
             for key in keys:
                 samples[key].append(info[key])
             k += 1
+        cpu = cpu_ns[:k] * 1e-9 if not np.any(cpu_ns[:k] < 0) else None
         arrays = EpisodeArrays(
             **{key: np.asarray(v) for key, v in samples.items()},
-            compute_time_s=compute_ns[:k] * 1e-9, compute_cpu_time_s=cpu_ns[:k] * 1e-9,
+            compute_time_s=compute_ns[:k] * 1e-9, compute_cpu_time_s=cpu,
             touchdown=bool(info["touchdown"]), levitation_lost=bool(info["levitation_lost"]),
             agent_failure=agent_failure)
-        core = cast(MaglevEMSEnv, env.unwrapped)
-        spec = core.control_spec
         metrics = episode_metrics(arrays, reference_gap_m=spec.reference_gap_m,
                                   settling_band_m=scenario.settling_band_m, period_s=spec.dt_s,
                                   coil_resistance_ohm=core.params.coil_resistance_ohm)
         row: Row = {"agent": task.label, "scenario": scenario.name, "seed": task.seed,
-                    "information": tier, "steps": k,
+                    "information": tier, "isolation": task.isolation, "steps": k,
                     "duration_s": float(arrays.time_s[-1]), **metrics}
         trace = Trace(arrays.time_s, arrays.gap_m, arrays.current_a,
                       arrays.disturbance_n) if task.keep_trace else None
-        return EpisodeResult(row, diagnostics(agent), trace)
+        diag: dict[str, Any] = {}
+        if driver is not None:
+            try:
+                diag = driver.diagnostics()
+            except AgentFailure as exc:
+                diag = {"diagnostics_failed": str(exc)}
+        return EpisodeResult(row, diag, trace)
     finally:
         env.close()
 
@@ -155,6 +295,7 @@ def _die_with_parent(parent_pid: int) -> None:
     died before this ran; elsewhere nothing. SIGINT is left to the parent, which stops the
     pool."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    multiprocessing.util.Finalize(None, close_agent_processes, exitpriority=100)
     if sys.platform != "linux":
         return
     try:
@@ -189,13 +330,33 @@ ProgressFactory = Callable[[int], Callable[[EpisodeResult], None]]
 """Called once with the number of episodes; returns the callback for each finished episode."""
 
 
-def check_agent(spec: AgentSpec, scenario: Scenario) -> Agent:
-    """Build the agent once on ``scenario`` (so bad input fails before any episode runs)."""
+def check_agent(spec: AgentSpec, scenario: Scenario, isolation: str = "process") -> AgentInfo:
+    """Start (or build, in-process) the agent once on ``scenario``, so that bad input fails
+    before any episode runs: ``AgentSpecError`` (one line) if it cannot start, ``UserInputError``
+    if its tier may not see the scenario's observation. The started child is kept for the
+    episodes this process runs."""
     env = scenario.make_env()
     try:
-        agent = spec.build(env)
-        check_observation(information_tier(agent), env)
-        return agent
+        control = cast(MaglevEMSEnv, env.unwrapped).control_spec
+        if isolation == "in-process":
+            agent = spec.build(control)
+            settings = getattr(agent, "settings", None)
+            cls = type(agent)
+            info = AgentInfo(information_tier(agent), cls.__name__,
+                             f"{cls.__module__}:{cls.__qualname__}",
+                             dataclasses.asdict(settings) if dataclasses.is_dataclass(settings)
+                             and not isinstance(settings, type) else {},
+                             tuple(getattr(agent, "paper_choices", ())))
+        else:
+            try:
+                ready = agent_process(spec, control).ready
+            except AgentFailure as exc:
+                raise AgentSpecError(f"agent {spec.label!r}: {exc}") from None
+            info = AgentInfo(str(ready["information"]), str(ready.get("name", "")),
+                             str(ready.get("class", "")), dict(ready.get("settings") or {}),
+                             tuple(str(c) for c in ready.get("paper_choices") or ()))
+        check_observation(info.information, env)
+        return info
     finally:
         env.close()
 
@@ -207,28 +368,35 @@ def default_workers(n_tasks: int) -> int:
 
 def run_episodes(tasks: Sequence[EpisodeTask], workers: int | None = None,
                  progress: Callable[[EpisodeResult], None] | None = None,
-                 backend: str = "local", address: str | None = None) -> list[EpisodeResult]:
+                 backend: str = "local", address: str | None = None,
+                 secret: bytes | None = None) -> list[EpisodeResult]:
     """Run ``tasks`` (in parallel processes if ``workers > 1``); results in task order.
 
     ``progress`` is called once per finished episode (e.g. to advance a progress bar).
     ``backend="ray"`` runs every episode as a Ray task (``ray_backend``), on the cluster at
-    ``address`` or on a local Ray with ``workers`` CPUs.
+    ``address`` or on a local Ray with ``workers`` CPUs. ``secret`` keys the agents' seeds
+    (``agent_seed``; default ``secrets.token_bytes(32)``, made here for this call).
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; allowed: {list(BACKENDS)}")
+    key = secrets.token_bytes(32) if secret is None else secret
+    tasks = [t if t.secret else dataclasses.replace(t, secret=key) for t in tasks]
     if backend == "ray":
         from maglev_gym.benchmark.ray_backend import run_episodes_ray
 
-        live = [t.label for t in tasks if isinstance(t.agent, Agent)]
+        live = [t.label for t in tasks if not isinstance(t.agent, AgentSpec)]
         if live:
-            raise ValueError(f"the ray backend needs agent factories, got live agent(s) {live}")
-        return run_episodes_ray(tasks, workers, progress, address)
+            raise ValueError(f"the ray backend needs AgentSpecs, got live agent(s) {live}")
+        try:
+            return run_episodes_ray(tasks, workers, progress, address)
+        finally:
+            close_agent_processes()
     workers = default_workers(len(tasks)) if workers is None else max(1, workers)
     if workers > 1 and len(tasks) > 1:
-        live = [t.label for t in tasks if isinstance(t.agent, Agent)]
+        live = [t.label for t in tasks if not isinstance(t.agent, AgentSpec)]
         if live:
-            raise ValueError(f"parallel runs need agent factories, got live agent(s) {live}; "
-                             "pass an AgentSpec or use workers=1")
+            raise ValueError(f"parallel runs need AgentSpecs, got live agent(s) {live}; "
+                             "use workers=1")
         pool = _pool(min(workers, len(tasks)))
         try:
             results = []
@@ -239,27 +407,34 @@ def run_episodes(tasks: Sequence[EpisodeTask], workers: int | None = None,
         except BaseException:  # interrupted (SIGINT/SIGTERM) or failed: no worker outlives it
             _stop(pool)
             raise
+        finally:
+            close_agent_processes()  # this process's (started by check_agent)
         pool.shutdown()
         return results
-    results = []
-    for task in tasks:
-        result = run_episode(task)
-        if progress:
-            progress(result)
-        results.append(result)
-    return results
+    try:
+        results = []
+        for task in tasks:
+            result = run_episode(task)
+            if progress:
+                progress(result)
+            results.append(result)
+        return results
+    finally:
+        close_agent_processes()
 
 
 def evaluate(agent: AgentSource, scenario: Scenario, seeds: Iterable[int], *,
              label: str | None = None, workers: int = 1,
              progress: Callable[[EpisodeResult], None] | None = None,
+             isolation: str = "process", secret: bytes | None = None,
              ) -> tuple[list[Row], dict[str, dict[str, float | int]]]:
     """Run ``agent`` on ``scenario`` once per seed: (one metric row per seed, aggregate).
 
-    ``agent`` is an agent object (serial only) or a factory ``env -> agent``; the aggregate maps
-    every numeric metric to its mean, 95 % CI half-width and count over the seeds.
+    ``agent`` is an ``AgentSpec`` (run in its own process) or, with ``isolation="in-process"``
+    (debugging, serial only), a live agent object; the aggregate maps every numeric metric to its
+    mean, 95 % CI half-width and count over the seeds; ``secret``: see ``run_episodes``.
     """
     name = label or getattr(agent, "label", None) or type(agent).__name__
-    tasks = [EpisodeTask(name, agent, scenario, int(s)) for s in seeds]
-    rows = [r.row for r in run_episodes(tasks, workers, progress)]
+    tasks = [EpisodeTask(name, agent, scenario, int(s), isolation=isolation) for s in seeds]
+    rows = [r.row for r in run_episodes(tasks, workers, progress, secret=secret)]
     return rows, aggregate(rows)

@@ -1,20 +1,19 @@
-"""The Ray backend of ``harness.run_episodes``: every episode is a Ray task.
-
-The tasks are the harness's own picklable ``EpisodeTask``s (an ``AgentSpec`` builds the agent
-in the worker) run by ``harness.run_episode``, so a row equals the local backend's, metric for
-metric (compute times aside). Results come back in task order; ``progress`` is called as
-episodes finish (``ray.wait``). A task whose worker dies (a crash, ``os._exit``, the OOM killer,
-a lost node) is retried ``MAX_RETRIES`` times by Ray; one that still dies becomes a failed
-episode row whose ``failure`` gives the reason, so no episode is lost. An error raised by the
-episode itself (a bug) propagates as it does locally. On an interrupt (Ctrl-C, SIGTERM) or an
-error, a Ray started or connected for the run is shut down, which ends its job and with it the
-outstanding tasks; in a Ray the caller initialised (and keeps), those tasks are cancelled. The
-run does not cancel tasks in its own session: ``ray.cancel`` races with a task finishing at the
-same moment and can abort the driver inside Ray (a failed ``RAY_CHECK`` in ``task_manager.cc``,
-seen with Ray 2.61; ray-project/ray#54798 fixed one path of it). A Ctrl-C that lands while
-the driver runs Ray's own code can be consumed there (once in CI the run went on to its end and
-exited 0), so while the tasks run SIGINT is also recorded by a handler of this module and the
-wait loop, which returns to Python every ``WAIT_S``, raises it.
+"""The Ray backend of ``harness.run_episodes``: every episode is a Ray task. The tasks are the
+harness's own picklable ``EpisodeTask``s (an ``AgentSpec``: the Ray worker starts the agent's
+process, ``agent_process``) run by ``harness.run_episode``, so a row equals the local backend's,
+metric for metric (compute times aside). Results come back in task order; ``progress`` is called
+as episodes finish (``ray.wait``). A task whose worker dies (a crash, ``os._exit``, the OOM
+killer, a lost node) is retried ``MAX_RETRIES`` times by Ray; one that still dies becomes a
+failed episode row whose ``failure`` gives the reason, so no episode is lost. An error raised by
+the episode itself (a bug) propagates as it does locally. On an interrupt (Ctrl-C, SIGTERM) or
+an error, a Ray started or connected for the run is shut down, which ends its job and with it
+the outstanding tasks; in a Ray the caller initialised (and keeps), those tasks are cancelled.
+The run does not cancel tasks in its own session: ``ray.cancel`` races with a task finishing at
+the same moment and can abort the driver inside Ray (a failed ``RAY_CHECK`` in
+``task_manager.cc``, seen with Ray 2.61; ray-project/ray#54798 fixed one path of it). A Ctrl-C
+that lands while the driver runs Ray's own code can be consumed there (once in CI the run went
+on to its end and exited 0), so while the tasks run SIGINT is also recorded by a handler of this
+module and the wait loop, which returns to Python every ``WAIT_S``, raises it.
 
 Ray is the optional ``distributed`` extra and is imported only when this backend runs.
 """
@@ -105,13 +104,12 @@ def failed_result(task: Any, reason: str) -> Any:
     """The row of an episode that never finished (its worker kept dying): the scenario's
     initial state, no steps, ``failed`` with ``failure`` = ``reason``; built here, in the
     driver, so the row has the same columns as a finished one."""
-    from maglev_gym.benchmark.agent_spec import Agent, information_tier
-    from maglev_gym.benchmark.harness import EpisodeResult
+    from maglev_gym.benchmark.harness import EpisodeResult, check_agent
     from maglev_gym.benchmark.metrics import EpisodeArrays, episode_metrics
 
+    information = check_agent(task.agent, task.scenario, task.isolation).information
     env = task.scenario.make_env()
     try:
-        agent = task.agent if isinstance(task.agent, Agent) else task.agent(env)
         _, info = env.reset(seed=task.seed)
         core = env.unwrapped
         one = {k: np.asarray([info[k]]) for k in ("time_s", "gap_m", "current_a",
@@ -126,7 +124,7 @@ def failed_result(task: Any, reason: str) -> Any:
     finally:
         env.close()
     row = {"agent": task.label, "scenario": task.scenario.name, "seed": task.seed,
-           "information": information_tier(agent), "steps": 0,
+           "information": information, "isolation": task.isolation, "steps": 0,
            "duration_s": float(arrays.time_s[-1]), **metrics}
     return EpisodeResult(row, {})
 

@@ -1,0 +1,186 @@
+"""Host a Python agent in its own process: ``python -m maglev_gym.agents.runner SPEC``.
+
+The harness (``maglev_gym.benchmark.agent_process``) starts this with the agent's SPEC and
+speaks the protocol of ``maglev_gym.common.agent_protocol`` (``docs/agent-protocol.md``) on its
+stdin/stdout. START brings the env's ``ControlSpec`` and the overrides; the agent is built from
+them (``AgentSpec.build``: never from an env) and READY answers with its information tier. Each
+ACT's info values are handed to ``act`` as the tier's read-only view (``tiers.tier_view``), so
+reading a key the tier does not give fails with the same message as in the harness. Whatever the
+agent prints goes to stderr: the protocol's stdout is a private file descriptor.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import struct
+import sys
+import time
+import traceback
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from maglev_gym.common import agent_protocol as wire
+
+
+def control_spec_from_json(obj: Mapping[str, Any]):
+    """The ``ControlSpec`` of START's ``control_spec`` object (``agent_process.control_spec_json``
+    wrote it)."""
+    from maglev_gym.dynamics.magnet import LinearModel
+    from maglev_gym.envs.spec import ControlSpec, ObservationLayout
+
+    names = {f.name for f in dataclasses.fields(ControlSpec)} - {"model", "observation"}
+    try:
+        model_names = {f.name for f in dataclasses.fields(LinearModel)}
+        model = LinearModel(**{k: float(obj["model"][k]) for k in model_names})
+        layout = ObservationLayout(tuple(str(n) for n in obj["observation"]["names"]))
+        return ControlSpec(model=model, observation=layout, **{k: float(obj[k]) for k in names})
+    except (KeyError, TypeError, ValueError) as exc:
+        raise wire.ProtocolError(f"START control_spec is malformed ({exc!r})") from None
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}"[:500]
+
+
+class _Session:
+    """One agent behind the protocol's file descriptors."""
+
+    def __init__(self, spec: str, rfd: int, wfd: int) -> None:
+        self.spec, self.wfd = spec, wfd
+        self.reader = wire.FrameReader(rfd)
+
+    def send(self, frame: bytes) -> None:
+        n = os.write(self.wfd, frame)
+        if n != len(frame):
+            wire.write_all(self.wfd, frame[n:])
+
+    def error(self, text: str) -> None:
+        self.send(wire.pack(wire.ERROR, text.encode()))
+
+    def start(self) -> None:
+        from maglev_gym.benchmark.agent_spec import AgentSpec, diagnostics
+        from maglev_gym.benchmark.tiers import TIER_KEYS, information_tier, tier_view
+
+        kind, payload = self.reader.next()
+        if kind != wire.START:
+            raise wire.ProtocolError(f"expected START, got {wire.FRAME_NAMES[kind]}")
+        start = wire.unpack_json(payload)
+        if start.get("protocol_version") != wire.PROTOCOL_VERSION:
+            raise wire.ProtocolError(f"protocol version {start.get('protocol_version')!r} "
+                                     f"(this runner speaks {wire.PROTOCOL_VERSION})")
+        control = control_spec_from_json(start["control_spec"])
+        self.agent = AgentSpec(self.spec, dict(start.get("overrides") or {})).build(control)
+        self.tier = information_tier(self.agent)
+        self.n_obs = len(control.observation.names)
+        self.keys = TIER_KEYS[self.tier]
+        self.view = tier_view(self.tier)
+        self.diagnostics = diagnostics
+        cls = type(self.agent)
+        settings = getattr(self.agent, "settings", None)
+        self.send(wire.pack_json(wire.READY, {
+            "protocol_version": wire.PROTOCOL_VERSION, "information": self.tier,
+            "name": cls.__name__, "class": f"{cls.__module__}:{cls.__qualname__}",
+            "settings": (dataclasses.asdict(settings) if dataclasses.is_dataclass(settings)
+                         and not isinstance(settings, type) else {}),
+            "paper_choices": [str(c) for c in getattr(self.agent, "paper_choices", ())]}))
+
+    def serve(self) -> None:
+        """Answer frames until CLOSE or the end of stdin."""
+        from maglev_gym.benchmark.tiers import forbidden_read
+
+        agent, n_obs, view, keys = self.agent, self.n_obs, self.view, self.keys
+        values = struct.Struct(f"<{n_obs + len(keys)}d")
+        act_header = wire.HEADER.pack(values.size, wire.ACT)
+        act_frame = wire.HEADER.size + values.size
+        action_frame, action_size = wire.ACTION_WITH_CPU, wire.ACTION_SIZE
+        reader, send, cpu = self.reader, self.send, time.thread_time_ns
+        fd = reader.fd
+        while True:
+            if not reader.buffer:  # the usual ACT: one whole frame in one read
+                data = os.read(fd, 1 << 16)
+                if not data:
+                    return
+                if len(data) == act_frame and data[:5] == act_header:
+                    kind, payload = wire.ACT, data[5:]
+                else:
+                    reader.buffer = data
+                    kind = -1
+            else:
+                kind = -1
+            if kind < 0:
+                try:
+                    kind, payload = reader.next()
+                except EOFError:
+                    return
+            if kind == wire.ACT:
+                if len(payload) != values.size:
+                    raise wire.ProtocolError(f"ACT of {len(payload)} bytes (expected "
+                                             f"{values.size})")
+                v = values.unpack(payload)
+                obs = np.array(v[:n_obs], dtype=np.float32)
+                info = view(dict(zip(keys, v[n_obs:])))
+                c0 = cpu()
+                try:
+                    action = agent.act(obs, info)
+                except Exception as exc:  # the agent's failure: reported, the episode fails
+                    forbidden = forbidden_read(exc)
+                    traceback.print_exc()
+                    self.error(str(forbidden) if forbidden is not None
+                               else f"act raised {_one_line(exc)}")
+                    continue
+                c1 = cpu()
+                flat = np.asarray(action, dtype=np.float64).reshape(-1)
+                if flat.size != action_size:
+                    self.error(f"act returned {flat.size} values (expected {action_size})")
+                    continue
+                send(action_frame.pack(action_frame.size - 5, wire.ACTION, *flat.tolist(),
+                                       c1 - c0))
+            elif kind == wire.RESET:
+                agent.reset(seed=wire.unpack_seed(payload))
+            elif kind == wire.DIAGNOSTICS:
+                send(wire.pack_json(wire.DIAGNOSTICS, self.diagnostics(agent)))
+            elif kind == wire.CLOSE:
+                return
+            else:
+                raise wire.ProtocolError(f"unexpected {wire.FRAME_NAMES[kind]} frame")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Serve the agent named by ``argv[0]`` on stdin/stdout (module docstring)."""
+    args = sys.argv[1:] if argv is None else argv
+    # The protocol keeps private copies of stdin/stdout; fd 1 and sys.stdout become stderr, so
+    # an agent's print() cannot corrupt a frame.
+    rfd, wfd = os.dup(0), os.dup(1)
+    os.dup2(2, 1)
+    devnull = os.open(os.devnull, os.O_RDONLY)
+    os.dup2(devnull, 0)
+    os.close(devnull)
+    sys.stdout = sys.stderr
+    if len(args) != 1:
+        os.write(2, b"usage: python -m maglev_gym.agents.runner SPEC\n")
+        return 2
+    session = _Session(args[0], rfd, wfd)
+    try:
+        session.start()
+    except Exception as exc:
+        from maglev_gym.common.errors import UserInputError
+
+        if not isinstance(exc, UserInputError | wire.ProtocolError):
+            traceback.print_exc()
+        session.error(str(exc).strip().splitlines()[0] if isinstance(exc, UserInputError)
+                      else _one_line(exc))
+        return 2
+    try:
+        session.serve()
+    except wire.ProtocolError as exc:
+        session.error(f"protocol error: {exc}")
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,313 @@
+"""The harness side of an agent in its own process: start it sandboxed, talk, time, stop.
+
+``AgentProcess`` starts ``AgentSpec.command()`` (the Python runner, or an ``exec:`` executable)
+and speaks ``maglev_gym.common.agent_protocol`` with it (``docs/agent-protocol.md``). The child
+gets the env's ``ControlSpec`` and the overrides, never the env, a harness object, the env seed
+or the scenario options. Any failure of the child (it exits or is killed, a malformed frame, an
+ERROR, an act slower than ``ACT_TIMEOUT_S`` or a start-up slower than ``START_TIMEOUT_S``)
+raises ``AgentFailure`` with the reason; the harness fails that episode and starts a new child.
+
+Sandbox (Linux; ``docs/agent-protocol.md`` says what it does not cover): a clean environment
+(``clean_environment``), a temporary working folder removed on close, ``resource.setrlimit``
+(``LIMITS``), its own network namespace (no network) and user namespace (no capabilities over
+the harness), ``PR_SET_PDEATHSIG`` (it dies with its parent), and ``PR_SET_DUMPABLE = 0`` in the
+harness process so that the child cannot read its memory (``/proc/<ppid>/mem``, ptrace).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import dataclasses
+import os
+import resource
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from maglev_gym.common import agent_protocol as wire
+from maglev_gym.envs.spec import OBSERVATION_FIELDS, ControlSpec
+
+ACT_TIMEOUT_S = 2.0
+"""The wall-time limit of one act round trip (and of RESET / DIAGNOSTICS)."""
+START_TIMEOUT_S = 120.0
+"""The wall-time limit from starting the child to its READY (imports, torch, building)."""
+
+GIB = 1 << 30
+LIMITS: dict[str, int] = {
+    "RLIMIT_CPU": 3600,          # CPU seconds over the child's life (it is reused across episodes)
+    "RLIMIT_AS": 16 * GIB,       # address space: torch maps ~5 GiB of virtual memory at import
+    "RLIMIT_FSIZE": 64 << 20,    # the largest file it may write (its stderr included)
+    "RLIMIT_NOFILE": 256,        # open file descriptors
+}
+"""The child's ``resource.setrlimit`` limits (soft = hard)."""
+
+CLONE_NEWUSER, CLONE_NEWNET = 0x10000000, 0x40000000
+PR_SET_PDEATHSIG, PR_SET_DUMPABLE = 1, 4
+STDERR_TAIL = 3
+"""Lines of the child's stderr quoted in a failure reason."""
+
+
+_FULL_ACTION = wire.ACTION_WITH_CPU.size
+_ACTION_HEADER = wire.HEADER.pack(_FULL_ACTION - wire.HEADER.size, wire.ACTION)
+_ACTION_BODY = struct.Struct("<dQ")
+
+
+class AgentFailure(Exception):
+    """The agent process failed; ``str`` is the reason for the episode's ``failure`` field."""
+
+
+def control_spec_json(spec: ControlSpec) -> dict[str, Any]:
+    """START's ``control_spec`` object: the flat fields first, then the nominal model and the
+    observation layout with its scales (``docs/agent-protocol.md``)."""
+    flat = {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec)
+            if f.name not in ("model", "observation")}
+    names = list(spec.observation.names)
+    return {**flat, "action_size": wire.ACTION_SIZE, "model": dataclasses.asdict(spec.model),
+            "observation": {"names": names,
+                            "scales_si": [OBSERVATION_FIELDS[n][0] for n in names]}}
+
+
+def start_message(spec: ControlSpec, overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """The START payload: protocol version, ControlSpec, overrides and every tier's info keys."""
+    from maglev_gym.benchmark.tiers import TIER_KEYS
+
+    return {"protocol_version": wire.PROTOCOL_VERSION, "control_spec": control_spec_json(spec),
+            "overrides": dict(overrides), "tier_info_keys": {t: list(k) for t, k in TIER_KEYS.items()}}
+
+
+def clean_environment(workdir: str) -> dict[str, str]:
+    """The child's environment: what Python needs, the working folder as HOME and TMPDIR, one
+    thread per math library, and PYTHONPATH = the current folder then this process's import path
+    (so ``--agent my_ctrl:MyPD`` imports ``my_ctrl.py`` from the folder the user is in)."""
+    path = [os.getcwd(), *(p for p in sys.path if p and os.path.isdir(p))]
+    env = {"PATH": os.environ.get("PATH", os.defpath), "HOME": workdir, "TMPDIR": workdir,
+           "LANG": "C.UTF-8", "PYTHONPATH": os.pathsep.join(dict.fromkeys(path)),
+           "PYTHONNOUSERSITE": "1", "PYTHONDONTWRITEBYTECODE": "1", "OMP_NUM_THREADS": "1",
+           "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    configs = os.environ.get("MAGLEV_GYM_CONFIGS")
+    if configs:
+        env["MAGLEV_GYM_CONFIGS"] = configs
+    return env
+
+
+def _libc() -> Any:
+    return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+
+
+def protect_harness() -> None:
+    """``prctl(PR_SET_DUMPABLE, 0)`` in this process (Linux): no process without privileges over
+    it can read its memory or ptrace it."""
+    if sys.platform == "linux":
+        _libc().prctl(PR_SET_DUMPABLE, 0)
+
+
+def _sandbox(limits: Mapping[str, int]) -> Callable[[], None]:
+    """The child's ``preexec_fn`` (runs after fork, before exec): die with the parent, the
+    resource limits, then a user and network namespace (network only, or nothing, where the OS
+    refuses)."""
+    libc = _libc() if sys.platform == "linux" else None
+    pairs = [(getattr(resource, name), value) for name, value in limits.items()]
+
+    def apply() -> None:
+        if libc is not None:
+            libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL))
+        for which, value in pairs:
+            resource.setrlimit(which, (value, value))
+        if libc is not None and libc.unshare(CLONE_NEWUSER | CLONE_NEWNET) != 0:
+            libc.unshare(CLONE_NEWNET)
+    return apply
+
+
+def _describe_exit(code: int) -> str:
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = str(-code)
+        return f"was killed by signal {name}"
+    return f"exited with code {code}"
+
+
+class AgentProcess:
+    """One sandboxed agent child (module docstring); reused across episodes."""
+
+    def __init__(self, command: Sequence[str], start: Mapping[str, Any], label: str = "agent",
+                 act_timeout_s: float = ACT_TIMEOUT_S, start_timeout_s: float = START_TIMEOUT_S,
+                 limits: Mapping[str, int] | None = None) -> None:
+        self.command, self.start_payload, self.label = list(command), dict(start), label
+        self.act_timeout_s, self.start_timeout_s = act_timeout_s, start_timeout_s
+        self._act_ms = int(act_timeout_s * 1000) + 1
+        self.limits = dict(LIMITS if limits is None else limits)
+        self.process: subprocess.Popen[bytes] | None = None
+        self.ready: dict[str, Any] = {}
+
+    # -- life cycle ---------------------------------------------------------------------------
+    def start(self) -> dict[str, Any]:
+        """Start the child, send START, wait for READY (its JSON is returned and kept)."""
+        protect_harness()
+        self.workdir = tempfile.mkdtemp(prefix="maglev-agent-")
+        fd, self.stderr_path = tempfile.mkstemp(prefix="maglev-agent-", suffix=".stderr")
+        try:
+            self.process = subprocess.Popen(
+                self.command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=fd,
+                cwd=self.workdir, env=clean_environment(self.workdir),
+                preexec_fn=_sandbox(self.limits), close_fds=True, bufsize=0)
+        except OSError as exc:
+            self.close()
+            raise AgentFailure(f"cannot start the agent process {self.command[0]!r} ({exc})") from None
+        finally:
+            os.close(fd)
+        assert self.process.stdin is not None and self.process.stdout is not None
+        self._wfd = self.process.stdin.fileno()
+        self._reader = wire.FrameReader(self.process.stdout.fileno())
+        self._send(wire.pack_json(wire.START, self.start_payload), "START")
+        kind, payload = self._recv(self.start_timeout_s, "start-up")
+        if kind != wire.READY:
+            self._malformed(f"expected READY, got {wire.FRAME_NAMES[kind]}")
+        ready = wire.unpack_json(payload)
+        from maglev_gym.benchmark.tiers import TIER_KEYS
+
+        tier = ready.get("information", "none")
+        if tier not in TIER_KEYS:
+            self._malformed(f"READY declares information {tier!r}; allowed: {list(TIER_KEYS)}")
+        self.ready = {**ready, "information": tier}
+        self.tier = tier
+        self.keys = TIER_KEYS[tier]
+        n_obs = len(self.start_payload["control_spec"]["observation"]["names"])
+        self._act_fmt = struct.Struct(f"<IB{n_obs + len(self.keys)}d")
+        return self.ready
+
+    @property
+    def alive(self) -> bool:
+        """True while the child runs."""
+        return self.process is not None and self.process.poll() is None
+
+    def close(self) -> None:
+        """Send CLOSE, give the child a moment, kill it, remove its working folder."""
+        process, self.process = self.process, None
+        if process is not None:
+            try:
+                if process.poll() is None:
+                    wire.write_all(self._wfd, wire.pack(wire.CLOSE))
+                    process.wait(0.5)
+            except (OSError, subprocess.TimeoutExpired):
+                pass
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+            for stream in (process.stdin, process.stdout):
+                if stream is not None:
+                    stream.close()
+        for path in (getattr(self, "stderr_path", None),):
+            if path and os.path.exists(path):
+                os.unlink(path)
+        workdir = getattr(self, "workdir", None)
+        if workdir:
+            shutil.rmtree(workdir, ignore_errors=True)
+
+    # -- messages -----------------------------------------------------------------------------
+    def reset(self, seed: int) -> None:
+        """RESET with the agent seed."""
+        self._send(wire.pack_seed(seed), "RESET")
+
+    def act(self, obs: np.ndarray, info: Mapping[str, Any]) -> tuple[float, int]:
+        """(action, the child's CPU ns or -1) for ``obs`` and the tier's ``info`` keys.
+
+        The usual reply (one whole ACTION frame with its CPU time, in one read) takes a fast
+        path; anything else goes through ``FrameReader``."""
+        fmt, reader = self._act_fmt, self._reader
+        frame = fmt.pack(fmt.size - 5, wire.ACT, *obs.tolist(), *[info[k] for k in self.keys])
+        try:
+            sent = os.write(self._wfd, frame)
+        except OSError:
+            sent = -1
+        if sent != len(frame):
+            self._send(frame[max(sent, 0):], "ACT")
+        if not reader.buffer and reader.poll(self._act_ms):
+            data = os.read(reader.fd, 1 << 16)
+            if len(data) == _FULL_ACTION and data[:5] == _ACTION_HEADER:
+                action, cpu_ns = _ACTION_BODY.unpack_from(data, 5)
+                return action, cpu_ns
+            if not data:
+                self._died("during act")
+            reader.buffer = data
+        kind, payload = self._recv(self.act_timeout_s, "act")
+        if kind != wire.ACTION:
+            self._malformed(f"expected ACTION, got {wire.FRAME_NAMES[kind]}")
+        try:
+            values, cpu = wire.unpack_action(payload)
+        except wire.ProtocolError as exc:
+            self._malformed(str(exc))
+            raise  # unreachable: _malformed raises
+        return float(values[0]), cpu
+
+    def diagnostics(self) -> dict[str, Any]:
+        """The agent's diagnostics (DIAGNOSTICS request and reply)."""
+        self._send(wire.pack(wire.DIAGNOSTICS), "DIAGNOSTICS")
+        kind, payload = self._recv(self.act_timeout_s, "diagnostics")
+        if kind != wire.DIAGNOSTICS:
+            self._malformed(f"expected DIAGNOSTICS, got {wire.FRAME_NAMES[kind]}")
+        return wire.unpack_json(payload)
+
+    # -- transport ----------------------------------------------------------------------------
+    def _send(self, frame: bytes, what: str) -> None:
+        try:
+            n = os.write(self._wfd, frame)
+            if n != len(frame):
+                wire.write_all(self._wfd, frame[n:])
+        except OSError:  # EPIPE: the child is gone
+            self._died(f"before {what}")
+
+    def _recv(self, timeout_s: float, what: str) -> tuple[int, bytes]:
+        """The next frame, ERROR frames raised as ``AgentFailure``."""
+        try:
+            kind, payload = self._reader.next(timeout_s)
+        except wire.ProtocolError as exc:
+            self._malformed(str(exc))
+        except TimeoutError:
+            self.kill()
+            raise AgentFailure(f"{what} took longer than the {timeout_s:g} s wall limit "
+                               "(agent process killed)") from None
+        except EOFError:
+            self._died(f"during {what}")
+        if kind == wire.ERROR:
+            self.kill()
+            raise AgentFailure(payload.decode(errors="replace")[:500])
+        return kind, payload
+
+    def kill(self) -> None:
+        """Kill the child now (after a failure); ``close`` still cleans up."""
+        if self.process is not None and self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+
+    def _malformed(self, detail: str) -> None:
+        self.kill()
+        raise AgentFailure(f"malformed reply from the agent process: {detail}")
+
+    def _died(self, when: str) -> None:
+        assert self.process is not None
+        try:
+            code = self.process.wait(2.0)
+        except subprocess.TimeoutExpired:
+            self.kill()
+            code = self.process.returncode
+        raise AgentFailure(f"agent process {_describe_exit(code)} {when}{self._stderr_tail()}")
+
+    def _stderr_tail(self) -> str:
+        try:
+            with open(self.stderr_path, "rb") as fh:
+                fh.seek(max(0, os.path.getsize(self.stderr_path) - 4096))
+                lines = fh.read().decode(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        tail = " | ".join(line.strip() for line in lines[-STDERR_TAIL:])
+        return f"; its stderr ends: {tail[-400:]}" if tail else ""
