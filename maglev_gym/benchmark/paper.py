@@ -9,7 +9,6 @@ paper and what does not (``findings``), the choices made where the paper is sile
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -99,14 +98,9 @@ def choices(agents: dict[str, Any], scenarios: dict[str, Scenario]) -> dict[str,
     paper is silent (an agent's ``paper_choices``)."""
     out: dict[str, Any] = {"controllers": {}, "loads": {}}
     for c, agent in agents.items():
-        settings = getattr(agent, "settings", None)
-        out["controllers"][c] = {
-            "class": f"{type(agent).__module__}:{type(agent).__qualname__}",
-            "information": information_tier(agent),
-            "settings": (dataclasses.asdict(settings)
-                         if dataclasses.is_dataclass(settings) and not isinstance(settings, type)
-                         else {}),
-            "documented_choices": list(getattr(agent, "paper_choices", ()))}
+        out["controllers"][c] = {  # agent: harness.AgentInfo, what the agent's process declared
+            "class": agent.class_name, "information": agent.information,
+            "settings": dict(agent.settings), "documented_choices": list(agent.paper_choices)}
     for load, sc in scenarios.items():
         env = sc.make_env()
         load_obj = cast(MaglevEMSEnv, env.unwrapped).load

@@ -32,9 +32,12 @@ SUMMARY = ("peak_gap_deviation_mm", "rms_gap_error_mm", "iae_gap_error_mm_s", "s
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the command's options to ``parser``."""
     parser.add_argument("--agent", required=True, metavar="SPEC",
-                        help="registered name (pid, mpc, ...), entry point module:Class, "
-                             "or a policy folder of maglev-bench train or its policy.zip "
-                             "(weights only: nothing in it is unpickled)")
+                        help=f"the agent, run in its own process: {SPEC_FORMS}")
+    parser.add_argument("--label", default=None, metavar="NAME",
+                        help="the agent's label in the results (default: from the SPEC)")
+    parser.add_argument("--in-process", action="store_true",
+                        help="debugging: run the agent inside the harness process (rows marked "
+                             "isolation: in-process, never ranked)")
     parser.add_argument("--scenario", required=True, metavar="NAME",
                         help="a scenario of configs/scenarios/ or a path to a scenario YAML")
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-4"), metavar="LIST",
@@ -54,18 +57,23 @@ def run(args: argparse.Namespace) -> int:
     if args.steps:
         scenario = scenario.with_steps(args.steps)
     backend = backend_options(args)
-    spec = AgentSpec(args.agent, dict(args.overrides))
-    information = information_tier(check_agent(spec, scenario))
+    spec = AgentSpec(args.agent, dict(args.overrides), args.label or "")
+    isolation = "in-process" if args.in_process else "process"
+    if args.in_process:
+        print(f"debug mode: {spec.label} runs inside the harness process (isolation: in-process; "
+              "such rows are never ranked)")
+    information = check_agent(spec, scenario, isolation).information
 
-    tasks = [EpisodeTask(spec.label, spec, scenario, s) for s in args.seeds]
+    tasks = [EpisodeTask(spec.label, spec, scenario, s, isolation=isolation) for s in args.seeds]
     with ProgressBar(f"evaluate {spec.label}") as bar:
         results = run_episodes(tasks, args.workers, bar.start(len(tasks)), **backend)
     rows = [r.row for r in results]
     agg = aggregate(rows)
     config = {"agent": {"spec": spec.spec, "overrides": dict(spec.overrides),
-                        "information": information},
+                        "information": information, "isolation": isolation},
               "scenario": scenario.as_dict(), "seeds": list(args.seeds)}
     report = {"agent": spec.label, "scenario": scenario.name, "information": information,
+              "isolation": isolation,
               "seeds": list(args.seeds), "aggregate": agg, "rows": rows,
               "diagnostics": [r.diagnostics for r in results], "run": run_record(config)}
 
