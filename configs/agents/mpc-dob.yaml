@@ -1,6 +1,6 @@
 # MPC-fd on a disturbance observer's estimate of the load (no privileged information).
 description: "MPC-dob: MPC-fd (paper Section 3) fed by a Kalman-filter load estimate instead of the measured force"
-entry_point: "agents.mpc_dob:MPCDOB"
+entry_point: "maglev_gym.agents.mpc_dob:MPCDOB"
 settings:
   horizon: 20                    # P, Table 2
   correction: 0.8                # delta, Table 2 / Eq. 14

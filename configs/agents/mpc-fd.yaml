@@ -1,6 +1,6 @@
 # The paper's MPC-fd (Section 3): the measured disturbance, held over the horizon (Eq. 13).
 description: "MPC-fd of paper Section 3: MPC with the measured disturbance in the prediction (privileged)"
-entry_point: "agents.mpc:MPCFd"
+entry_point: "maglev_gym.agents.mpc:MPCFd"
 settings:
   horizon: 20                    # P, Table 2
   correction: 0.8                # delta, Table 2 / Eq. 14

@@ -1,6 +1,6 @@
 # The paper's conventional MPC (Section 3): predicts with zero disturbance.
 description: "MPC of paper Section 3 (Euler model, P = 20, delta = 0.8), no disturbance in the prediction"
-entry_point: "agents.mpc:MPC"
+entry_point: "maglev_gym.agents.mpc:MPC"
 settings:
   horizon: 20                    # P, Table 2
   correction: 0.8                # delta, Table 2 / Eq. 14
