@@ -30,7 +30,8 @@ def test_overshoot_needs_a_start_offset():
 def test_recovery_episode_of_the_toy_pid():
     sc = load_scenario("nonlinear-recovery")
     assert sc.randomized and sc.load == "none"
-    row = run_episode(EpisodeTask("pid", toy_agents.PID(sc.make_env()), sc, 4)).row
+    row = run_episode(EpisodeTask("pid", toy_agents.PID(sc.make_env()), sc, 4,
+                                  isolation="in-process")).row
     env = sc.make_env()
     _, info = env.reset(seed=4)
     start_mm = (info["gap_m"] - 0.01) * 1e3

@@ -58,7 +58,8 @@ def _scenario(name: str = "nonlinear-step") -> Scenario:
 
 
 def _run(agent, scenario: Scenario | None = None):
-    return run_episode(EpisodeTask("a", agent, scenario or _scenario(), 0)).row
+    isolation = "process" if isinstance(agent, AgentSpec) else "in-process"
+    return run_episode(EpisodeTask("a", agent, scenario or _scenario(), 0, isolation=isolation)).row
 
 
 def _env():
@@ -70,8 +71,11 @@ def _env():
     ("estimated", "disturbance_n"), ("estimated", "gap_m"),
     ("measured", "gap_m"), ("measured", "acceleration_m_s2"),
 ])
-def test_a_cheating_agent_fails_its_episode_naming_the_key_and_tier(tier, key):
-    row = _run(Cheater(_env(), tier, key))
+@pytest.mark.parametrize("in_process", [True, False])
+def test_a_cheating_agent_fails_its_episode_naming_the_key_and_tier(tier, key, in_process):
+    agent = Cheater(_env(), tier, key) if in_process else AgentSpec(
+        "test_tiers:Cheater", {"tier": tier, "key": key})
+    row = _run(agent)
     assert row["failed"] and row["information"] == tier
     assert row["failure"].startswith(f"read info['{key}'], which tier '{tier}' does not give")
     assert row["failure"].endswith("at step 5")

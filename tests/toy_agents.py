@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from maglev_gym.agents.base import control_spec_of
+
 
 class PID:
     """The paper's PID (KP = 7000 A/m, KI = 1000 A/(m s), KD = 800 A s/m) on the gap error."""
@@ -13,7 +15,7 @@ class PID:
     information = "none"
 
     def __init__(self, spec, kp: float = 7000.0, ki: float = 1000.0, kd: float = 800.0) -> None:
-        self.spec = spec
+        self.spec = control_spec_of(spec)  # the harness gives the ControlSpec; tests may pass an env
         self.kp, self.ki, self.kd = kp, ki, kd
         self.integral_m_s = 0.0
 
