@@ -12,7 +12,7 @@ from maglev_gym.benchmark.agent_spec import AgentSpec
 from maglev_gym.benchmark.scenarios import load_scenario
 from maglev_gym.common.paths import policy_dir
 
-QUICK = ("--only", "--agent", "toy_agents:PID", "--seeds", "0-1", "--steps", "60", "--workers", "1",
+QUICK = ("--only", "--agent", "pid", "--seeds", "0-1", "--steps", "60", "--workers", "1",
          "--scenarios", "paper-steady,nonlinear-step", "--robustness", "", "--curve", "")
 
 
@@ -45,16 +45,20 @@ def test_scenario_hash_follows_the_options_not_the_description():
 
 
 def test_agent_hash_follows_the_policy_files_and_the_overrides(tmp_path):
-    pytest.importorskip("agents")
+    pytest.importorskip("maglev_gym.agents")
     folder = tmp_path / "ppo"
     shutil.copytree(policy_dir() / "ppo", folder)
     h = entries.agent_hash(AgentSpec(str(folder)))
     assert h == entries.agent_hash(AgentSpec(str(policy_dir() / "ppo")))  # the bytes, not the path
-    (folder / "run.json").write_text("{}")  # not read by the agent: same hash
+    (folder / "__pycache__").mkdir()
+    (folder / "__pycache__" / "x.pyc").write_bytes(b"cache")  # caches are left out
     assert entries.agent_hash(AgentSpec(str(folder))) == h
+    (folder / "run.json").write_text("{}")  # every file of the folder counts
+    h_run = entries.agent_hash(AgentSpec(str(folder)))
+    assert h_run != h
     norm = folder / "obs_normalization.json"
     norm.write_text(norm.read_text().replace("1", "2", 1))
-    assert entries.agent_hash(AgentSpec(str(folder))) != h
+    assert entries.agent_hash(AgentSpec(str(folder))) not in (h, h_run)
     assert entries.agent_hash(AgentSpec("pid")) != entries.agent_hash(AgentSpec("pid", {"kp_a_m": 1.0}))
     assert entries.agent_hash(AgentSpec("pid")) != entries.agent_hash(AgentSpec("mpc"))
 
@@ -62,12 +66,12 @@ def test_agent_hash_follows_the_policy_files_and_the_overrides(tmp_path):
 def test_leaderboard_stores_valid_entries_and_reuses_them(tmp_path, cli):
     out = tmp_path / "board"
     r = run_board(cli, out)
-    assert "entry toy_agents:PID: re-run (missing)" in r.stdout
-    path = out / "entries" / "toy_agents_PID.json"
+    assert "entry pid: re-run (missing)" in r.stdout
+    path = out / "entries" / "pid.json"
     entry = entries.load_entry(path)  # validates
     board = json.loads((out / "leaderboard.json").read_text())
     assert entry["rows"]["main"] == board["rows"] and len(board["rows"]) == 4
-    assert entry["label"] == "toy_agents:PID" and entry["agent"]["kind"] == "entry_point"
+    assert entry["label"] == "pid" and entry["agent"]["kind"] == "name"
     assert entry["information"] == "none" and entry["env_version"] == entries.env_version()
     assert entry["suite"]["seeds"] == [0, 1] and entry["suite"]["steps"]["paper-steady"] == 60
     assert set(entry["traces"]) == {"paper-steady"}  # the paper scenarios of the suite only
@@ -79,7 +83,7 @@ def test_leaderboard_stores_valid_entries_and_reuses_them(tmp_path, cli):
     before = path.read_bytes()
     r = run_board(cli, out)
     assert "reused (created" in r.stdout and path.read_bytes() == before
-    assert "`toy_agents:PID`: reused" in (out / "leaderboard.md").read_text()
+    assert "`pid`: reused" in (out / "leaderboard.md").read_text()
     assert json.loads((out / "leaderboard.json").read_text())["entries"] == board["entries"]
 
     assert "re-run (--rerun)" in run_board(cli, out, "--rerun").stdout
@@ -93,7 +97,7 @@ def test_leaderboard_stores_valid_entries_and_reuses_them(tmp_path, cli):
 def test_a_changed_agent_or_env_version_is_re_run(tmp_path, cli, monkeypatch):
     out = tmp_path / "board"
     run_board(cli, out)
-    path = out / "entries" / "toy_agents_PID.json"
+    path = out / "entries" / "pid.json"
     entry = json.loads(path.read_text())
     entry["agent"]["hash"] = "sha256:" + "0" * 64
     path.write_text(json.dumps(entry))
@@ -106,7 +110,7 @@ def test_a_changed_agent_or_env_version_is_re_run(tmp_path, cli, monkeypatch):
 def test_a_malformed_stored_entry_is_re_run_not_trusted(tmp_path, cli):
     out = tmp_path / "board"
     run_board(cli, out)
-    path = out / "entries" / "toy_agents_PID.json"
+    path = out / "entries" / "pid.json"
     path.write_text("{not json")
     assert "re-run (missing)" in run_board(cli, out).stdout
     entries.load_entry(path)
@@ -118,7 +122,7 @@ def genuine(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("board")
     assert main(["leaderboard", "--out", str(out), *QUICK]) == 0
-    return json.loads((out / "entries" / "toy_agents_PID.json").read_text())
+    return json.loads((out / "entries" / "pid.json").read_text())
 
 
 @pytest.mark.parametrize("doctor, field", [

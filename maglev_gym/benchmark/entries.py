@@ -21,10 +21,12 @@ from __future__ import annotations
 import datetime
 import functools
 import hashlib
-import importlib.util
+import importlib.machinery
 import json
+import os
 import re
 import subprocess
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +41,7 @@ from maglev_gym.benchmark.metrics import metric_names
 from maglev_gym.benchmark.paper import LOADS
 from maglev_gym.benchmark.scenarios import Scenario
 from maglev_gym.common import files
+from maglev_gym.common.config import MAX_YAML_BYTES
 from maglev_gym.common.errors import UserInputError, quote
 from maglev_gym.common.paths import REPO_DIR
 
@@ -138,51 +141,114 @@ def git_commit() -> str | None:
     return commit if re.fullmatch(r"[0-9a-f]{40}", commit) else None
 
 
-def _module_source(module: str) -> bytes:
-    """The source bytes of ``module`` (found without running it; its parent packages are
-    imported, as ``importlib.util.find_spec`` does)."""
-    try:
-        found = importlib.util.find_spec(module)
-    except (ImportError, ValueError):
-        found = None
-    if found is None or not found.origin or not Path(found.origin).is_file():
+MAX_AGENT_FILES = 5000
+"""The most files an agent's hash reads (a package, a policy folder)."""
+MAX_AGENT_BYTES = 256 * 2**20
+"""The most bytes an agent's hash reads (256 MiB): a bigger agent is refused, not hashed."""
+_SKIPPED = ("__pycache__", ".git", ".mypy_cache", ".pytest_cache", ".ruff_cache")
+"""Folders left out of an agent's hash (caches, version control)."""
+
+
+def _folder_files(folder: Path, pattern: str = "**/*") -> list[Path]:
+    """The regular files under ``folder`` matching ``pattern``, sorted (cache folders left out)."""
+    out = []
+    for p in sorted(folder.glob(pattern)):
+        rel = p.relative_to(folder).parts
+        if any(part in _SKIPPED for part in rel) or not p.is_file():
+            continue
+        out.append(p)
+        if len(out) > MAX_AGENT_FILES:
+            raise UserInputError(f"{folder}: more than {MAX_AGENT_FILES} files to hash as the agent; "
+                                 "submit the agent's own package or folder")
+    return out
+
+
+def _files_parts(folder: Path, paths: Sequence[Path]) -> list[bytes]:
+    """Each file as (its path relative to ``folder``, its bytes), within ``MAX_AGENT_BYTES``."""
+    parts: list[bytes] = []
+    total = 0
+    for p in paths:
+        raw = files.read_limited(p, MAX_AGENT_BYTES - total, "agent file")
+        total += len(raw)
+        parts += [p.relative_to(folder).as_posix().encode(), raw]
+    return parts
+
+
+def _module_files(module: str) -> list[bytes]:
+    """Every file of the top-level package folder of ``module`` (a single-file module: every
+    ``.py`` file of its folder), found without importing anything, the current folder first on
+    the path (as the agent process has it)."""
+    top = module.split(".")[0]
+    found = importlib.machinery.PathFinder.find_spec(top, [os.getcwd(), *sys.path])
+    if found is None:
+        raise UserInputError(f"cannot find module {module!r} to hash the agent")
+    locations = list(found.submodule_search_locations or [])
+    if locations:
+        folder = Path(locations[0])
+        return [b"package", top.encode(), *_files_parts(folder, _folder_files(folder))]
+    if not found.origin or not Path(found.origin).is_file():
         raise UserInputError(f"cannot find the source of module {module!r} to hash the agent")
-    return Path(found.origin).read_bytes()
+    folder = Path(found.origin).parent
+    return [b"module", top.encode(), *_files_parts(folder, _folder_files(folder, "*.py"))]
 
 
 def _config_parts(spec: str) -> list[bytes]:
-    """A registered name or agent YAML: the YAML's bytes and its entry point's module source."""
+    """A registered name or agent YAML: the YAML's bytes, every file of ``maglev_gym.agents``
+    and, for an entry point outside it, every file of that module's package."""
     from maglev_gym.agents import registry  # the project's own registry (a name is resolved there)
 
     config, source = registry.resolve(spec)
     parts = [config.entry_point.encode()]
     if Path(source).is_file():
-        parts.append(Path(source).read_bytes())
-    return [*parts, _module_source(config.entry_point.partition(":")[0])]
+        parts.append(files.read_limited(source, MAX_YAML_BYTES, "agent YAML"))
+    parts += _agents_package_parts()
+    module = config.entry_point.partition(":")[0]
+    if not module.startswith("maglev_gym.agents"):
+        parts += _module_files(module)
+    return parts
+
+
+def _agents_package_parts() -> list[bytes]:
+    """Every file of the ``maglev_gym.agents`` package (the project's agents and their helpers)."""
+    import maglev_gym.agents as package
+
+    folder = Path(package.__file__).resolve().parent
+    return [b"maglev_gym.agents", *_files_parts(folder, _folder_files(folder))]
 
 
 POLICY_FILES = ("policy.json", "obs_normalization.json")
 """The files beside a policy's ``.zip`` that the ``sb3`` agent reads (with the zip itself)."""
 
 
+def _policy_parts(spec: str) -> list[bytes]:
+    """A policy folder: every file of it; a ``.zip``: it and the ``POLICY_FILES`` beside it."""
+    path = Path(spec)
+    if path.suffix != ".zip":
+        if not (path / "policy.zip").is_file():
+            raise UserInputError(f"no SB3 model file {str(path / 'policy.zip')!r} to hash")
+        return [b"folder", *_files_parts(path, _folder_files(path))]
+    if not path.is_file():
+        raise UserInputError(f"no SB3 model file {str(path)!r} to hash")
+    beside = [path, *(path.parent / n for n in POLICY_FILES if (path.parent / n).is_file())]
+    return [b"zip", *_files_parts(path.parent, beside)]
+
+
 def agent_hash(spec: AgentSpec) -> str:
-    """sha256 of what defines the agent: a registered name or agent YAML, its YAML and the source
-    of the module it names; an entry point ``module:Class``, its module's source (imports its
-    parent packages: only for an agent the user asked to run); a policy folder or ``.zip``, the
-    files the ``sb3`` agent reads (zip, ``policy.json``, ``obs_normalization.json``) and the
-    ``sb3`` agent's own YAML and source; plus the overrides."""
+    """sha256 of the whole agent and its overrides: a registered name or agent YAML, the YAML and
+    every file of the ``maglev_gym.agents`` package (and of the entry point's package if it lies
+    elsewhere); an entry point ``module:Class``, every file of its top-level package folder (a
+    single-file module: every ``.py`` file of its folder); ``exec:PATH``, the executable's bytes;
+    a policy folder, every file of it (a ``.zip``: it and the ``POLICY_FILES`` beside it), with
+    the ``sb3`` agent's YAML and source. Caches (``__pycache__``) are left out; an agent of more
+    than ``MAX_AGENT_FILES`` files or ``MAX_AGENT_BYTES`` is refused. Nothing is imported."""
     parts = [spec.kind.encode(), canonical_json(dict(spec.overrides))]
     if spec.kind == "entry_point":
-        parts += [spec.spec.encode(), _module_source(spec.spec.partition(":")[0])]
+        parts += [spec.spec.encode(), *_module_files(spec.spec.partition(":")[0])]
+    elif spec.kind == "exec":
+        exe = Path(spec.spec[len("exec:"):])
+        parts += [b"exec", files.read_limited(exe, MAX_AGENT_BYTES, "agent executable")]
     elif spec.kind == "sb3":
-        path = Path(spec.spec)
-        zip_path = path if path.suffix == ".zip" else path / "policy.zip"
-        if not zip_path.is_file():
-            raise UserInputError(f"no SB3 model file {str(zip_path)!r} to hash")
-        parts += [zip_path.read_bytes()] + [
-            (zip_path.parent / n).read_bytes() if (zip_path.parent / n).is_file() else b""
-            for n in POLICY_FILES]
-        parts += _config_parts("sb3")
+        parts += [*_policy_parts(spec.spec), *_config_parts("sb3")]
     else:
         parts += _config_parts(spec.spec)
     return digest(*parts)
@@ -220,6 +286,8 @@ def make_entry(spec: AgentSpec, agent_hash_: str, suite: dict[str, Any],
 def stale_reason(entry: Mapping[str, Any], agent_hash_: str, suite: Mapping[str, Any],
                  scenario_hashes: Mapping[str, str]) -> str | None:
     """Why a stored entry cannot be reused for this run (None if it can)."""
+    if in_process_rows(entry):
+        return "in-process rows (the debug mode is never ranked)"
     if entry["agent"]["hash"] != agent_hash_:
         return "agent changed"
     if entry["env_version"] != env_version():
@@ -316,44 +384,68 @@ def check_entry(entry: Any, source: str) -> dict[str, Any]:
     return entry
 
 
-def load_entry(path: str | Path) -> dict[str, Any]:
-    """Read and validate an entry file (``check_entry``); ``EntryError`` if it is unreadable,
-    not JSON or malformed."""
+MAX_ENTRY_BYTES = 64 * 2**20
+"""The largest entry file read (64 MiB; a full leaderboard entry is about 0.3 MB)."""
+
+
+def load_entry(path: str | Path, root: str | Path | None = None) -> dict[str, Any]:
+    """Read and validate an entry file (``check_entry``); ``EntryError`` if it is not a regular
+    file (inside ``root``, if given), larger than ``MAX_ENTRY_BYTES``, not strict JSON (NaN, an
+    overflowing number, nesting deeper than ``files.MAX_JSON_DEPTH``) or malformed."""
     path = Path(path)
     try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise EntryError(f"{path}: cannot read the entry ({getattr(exc, 'strerror', None) or exc})"
-                         ) from None
-    try:
-        data = json.loads(text, parse_constant=_no_constant)
-    except ValueError as exc:
-        raise EntryError(f"{path}: not valid JSON ({exc})") from None
+        data = files.read_json_limited(path, MAX_ENTRY_BYTES, "entry file", root)
+    except files.UnsafeFileError as exc:
+        raise EntryError(str(exc)) from None
     return check_entry(data, str(path))
 
 
-def _no_constant(name: str) -> Any:
-    raise ValueError(f"{name} is not JSON")
+def content_hash(entry: Mapping[str, Any]) -> str:
+    """sha256 of an entry's canonical content (``canonical_json``: sorted keys, compact): what
+    the maintainer's ledger records, so any change to the file's content unverifies it."""
+    return digest(canonical_json(dict(entry)))
 
 
-def stored_entries(folder: str | Path) -> dict[str, dict[str, Any]]:
-    """The valid entries of an entries folder by label (malformed files are left out: the
-    leaderboard re-runs its own agents and only includes verified outside entries)."""
+def in_process_rows(entry: Mapping[str, Any]) -> int:
+    """How many of the entry's rows ran the agent in the harness's process (the debug mode,
+    ``isolation: in-process``): an entry with any is never ranked."""
+    return sum(1 for p in PARTS for r in entry["rows"][p] if r.get("isolation") == "in-process")
+
+
+def stored_entries(folder: str | Path, refused: dict[str, str] | None = None
+                   ) -> dict[str, dict[str, Any]]:
+    """The valid entries of an entries folder by label. A file that fails to read or validate
+    (or whose name is not its label's) is left out, with the reason in ``refused`` (file name
+    -> one line) when given: a malformed file never reaches a table. A valid but stale entry is
+    returned (the caller's ``stale_reason`` decides)."""
     out: dict[str, dict[str, Any]] = {}
     for p in sorted(Path(folder).glob("*.json")) if Path(folder).is_dir() else []:
         try:
-            entry = load_entry(p)
-        except EntryError:
+            entry = load_entry(p, root=folder)
+        except EntryError as exc:
+            if refused is not None:
+                refused[p.name] = str(exc)
             continue
-        if p.name == entry_filename(entry["label"]):
-            out[entry["label"]] = entry
+        if p.name != entry_filename(entry["label"]):
+            if refused is not None:
+                refused[p.name] = f"{p}: its label {entry['label']!r} belongs in " \
+                                  f"{entry_filename(entry['label'])}"
+            continue
+        out[entry["label"]] = entry
     return out
 
 
-def is_verified(entry: Mapping[str, Any]) -> bool:
-    """True if ``maglev-bench verify --accept`` stored the entry."""
+def claims_verification(entry: Mapping[str, Any]) -> bool:
+    """True if the entry's own ``verification`` field says verified (anyone can write that; the
+    ledger decides, ``maglev_gym.benchmark.ledger``)."""
     v = entry.get("verification")
     return bool(v and v.get("verified"))
+
+
+def is_verified(entry: Mapping[str, Any], accepted: frozenset[str] | set[str] = frozenset()) -> bool:
+    """True if the maintainer's ledger (``accepted``: its content hashes) holds the entry's
+    ``content_hash``; the entry's own ``verification`` field does not count."""
+    return bool(entry) and content_hash(entry) in accepted
 
 
 @dataclass

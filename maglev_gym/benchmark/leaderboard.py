@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from maglev_gym.benchmark import entries
+from maglev_gym.benchmark import entries, ledger
 from maglev_gym.benchmark.agent_spec import AgentSpec, AgentSpecError, registered_baselines
 from maglev_gym.benchmark.harness import ProgressFactory, Row, check_agent
 from maglev_gym.benchmark.metrics import (
@@ -308,6 +308,8 @@ class LeaderboardResult:
     """The entry behind each ranked agent, by label (``maglev_gym.benchmark.entries``)."""
     entry_status: dict[str, str] = field(default_factory=dict)
     """Per label, whether its entry was reused, re-run (and why) or is a verified outside one."""
+    verified: list[str] = field(default_factory=list)
+    """The labels of the ranked outside entries whose content hash the ledger holds."""
 
     @property
     def config(self) -> dict[str, Any]:
@@ -363,6 +365,33 @@ def _curve_frequencies(scenarios: Sequence[Scenario]) -> dict[str, float]:
     return frequencies
 
 
+def outside_entries(got: entries.Collected, stored: Mapping[str, Mapping[str, Any]],
+                    accepted: frozenset[str], block: Mapping[str, Any],
+                    hashes: Mapping[str, str]) -> list[str]:
+    """Add to ``got`` the outside entries (stored, not of this run's agents) that are verified --
+    the ledger (``accepted``) holds their content hash -- and made on this very suite without
+    in-process rows; give every outside entry its status. One that claims verification in its own
+    ``verification`` field without a ledger line is shown unverified, never ranked. The labels
+    ranked are returned."""
+    ranked = []
+    for label, entry in stored.items():
+        if label in got.entries:
+            continue
+        if not entries.is_verified(entry, accepted):
+            got.status[label] = ("unverified outside entry, not included (it claims verification "
+                                 "but the ledger has no line for its content)"
+                                 if entries.claims_verification(entry)
+                                 else "unverified outside entry, not included")
+            continue
+        reason = entries.stale_reason(entry, entry["agent"]["hash"], block, hashes)
+        if reason is None:
+            got.entries[label] = dict(entry)
+            ranked.append(label)
+        got.status[label] = ("verified outside entry" if reason is None
+                             else f"verified outside entry, not included ({reason})")
+    return ranked
+
+
 def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = False,
                     seeds: Sequence[int] | None = None, scenarios: Sequence[str] | None = None,
                     robustness: Sequence[str] | None = None, curve: Sequence[str] | None = None,
@@ -413,21 +442,19 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
 
     parts = {"main": main, "robustness": robust, "recovery": recovering, "rejection_curve": swept}
     block, hashes = entries.suite_block(suite_name, parts, run_seeds, curve_seeds)
-    stored = entries.stored_entries(entries_dir) if entries_dir is not None else {}
+    refused: dict[str, str] = {}
+    stored = entries.stored_entries(entries_dir, refused) if entries_dir is not None else {}
     got = entries.collect_entries(specs, parts, block, hashes, stored, rerun=rerun,
                                   workers=workers, progress=progress,
                                   backend=backend, address=address)
     if entries_dir is not None:
         for label in got.fresh:
             entries.write_entry(entries_dir, got.entries[label])
-    for label, entry in stored.items():  # verified outside entries of this very suite
-        if label in got.entries or not entries.is_verified(entry):
-            continue
-        reason = entries.stale_reason(entry, entry["agent"]["hash"], block, hashes)
-        if reason is None:
-            got.entries[label] = entry
-        got.status[label] = ("verified outside entry" if reason is None
-                             else f"verified outside entry, not included ({reason})")
+    accepted = ledger.accepted_hashes(Path(entries_dir).parent) if entries_dir is not None \
+        else frozenset()
+    verified = outside_entries(got, stored, accepted, block, hashes)
+    for name, reason in refused.items():  # malformed files: never in a table
+        got.status[f"file {name}"] = f"refused ({reason})"
     used = list(got.entries.values())
     rows, robust_rows, recovery_rows, curve_rows = (
         [r for e in used for r in e["rows"][p]] for p in entries.PARTS)
@@ -450,4 +477,4 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
         curve_rows=curve_rows,
         curve=rejection_curve(curve_rows, frequencies, suite.score) if swept else None,
         versions=files.versions(), hardware=files.hardware(), stored=got.entries,
-        entry_status=got.status)
+        entry_status=got.status, verified=verified)

@@ -264,8 +264,12 @@ def entries_markdown(result: LeaderboardResult) -> str:
     lines = ["", "## Stored entries", "",
              "Each agent's rows come from its stored entry (`entries/<agent>.json`, "
              "schema version 1): reused when its agent, suite, scenarios and env version are "
-             "unchanged, else re-run; verified outside entries were checked by "
-             "`maglev-bench verify`. The page: [index.html](index.html).", ""]
+             "unchanged, else re-run. An outside entry is ranked only as verified: "
+             "`maglev-bench verify --accept` re-ran it and recorded its content hash in the "
+             "ledger (`ledger.jsonl`); one without a ledger line (whatever its own "
+             "`verification` field says), made on another suite or with in-process rows is "
+             "listed, not ranked, and a malformed file is refused. The page: "
+             "[index.html](index.html).", ""]
     lines += [f"- `{label}`: {status}" for label, status in result.entry_status.items()]
     return "\n".join(lines) + "\n"
 

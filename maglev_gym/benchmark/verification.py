@@ -1,27 +1,62 @@
-"""Verifying an outside leaderboard entry: re-run a sample of its episodes and compare.
+"""Verifying an outside leaderboard entry: re-run it in full, then on private seeds.
 
 ``verify_entry`` takes a validated entry (``maglev_gym.benchmark.entries.load_entry``), checks
 that it was made with this env version and these scenarios (their hashes), builds its agent
-only if that is safe or allowed (``permitted_spec``), checks the agent's hash, re-runs
-``sample`` seeds of every scenario (chosen by ``random.Random(seed)``; on a paper scenario the
-traced seed is always among them) and compares every metric of each re-run row with the
-stored one within ``REL_TOL`` / ``ABS_TOL`` (``COMPUTE_METRIC`` excepted), and the gap trace.
+only if that is safe or allowed (``permitted_spec``) and checks the agent's hash (the whole
+agent, ``entries.agent_hash``). Then:
+
+1. **Public seeds.** Every row of every part is re-run (``sample=None``, the default) and each
+   metric compared with the stored one within ``REL_TOL`` / ``ABS_TOL`` (``COMPUTE_METRIC``
+   excepted), and the gap traces. ``sample=K`` re-runs only K seeds per scenario of each part
+   (drawn by ``random.Random(seed)``; a traced scenario's traced seed among them): a quick check
+   that cannot catch doctored rows outside the draw.
+2. **Private seeds** (``private`` seeds, ``PRIVATE_SEEDS`` by default): env seeds drawn from
+   ``os.urandom`` at verify time (distinct, not among the public seeds, below 2**32), run on the
+   entry's main scenarios by the submission and the ``REFERENCES`` (``lqr``, ``lqr-fd``), which
+   also run on the public seeds (or come from the maintainer's stored entries of this very
+   suite). Scores are the leaderboard's (``leaderboard.ScoreRule`` defaults: per seed the mean
+   over the main scenarios of the peak gap deviation, a failure scoring 10 mm; the mean over
+   seeds with its 95 % Student-t CI half-width h). The private check (``private_check``) passes
+   only if (a) the private and public means of the submission agree within their intervals,
+   ``|m_private - m_public| <= h_private + h_public`` (the two 95 % intervals overlap; plus a
+   1e-6 relative allowance for a deterministic suite, whose h is 0), and (b) against each
+   reference, wherever the public seeds order the two (the paired 95 % CI of the per-seed score
+   differences, submission minus reference, excludes zero), the mean paired difference on the
+   private seeds has the same sign (a zero difference fails). An agent that has learned or
+   simulates the public seeds' loads scores as itself on seeds it has never seen, and fails (a)
+   or (b).
+
+Why ten private seeds: the interval's half-width is t_{0.975,n-1} s / sqrt(n); with 10 seeds it
+is about 1.5 times that of the suite's 20 public seeds (t 2.26 against 2.09, sqrt(2)), tight
+enough that a shift of the size that separates lqr (0.83 mm in issue 21) from lqr-fd (0.21 mm)
+is far outside it, while the cost stays at three agents x 10 seeds x the main scenarios (150
+episodes on the full suite, less than the 206 of the public re-run). More seeds (``private``)
+tighten (a) as 1/sqrt(n).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import random
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from maglev_gym.benchmark import entries as stored
 from maglev_gym.benchmark.agent_spec import AgentSpec, registered_agents
-from maglev_gym.benchmark.harness import EpisodeTask, ProgressFactory, check_agent, run_episodes
+from maglev_gym.benchmark.harness import (
+    EpisodeResult,
+    EpisodeTask,
+    ProgressFactory,
+    check_agent,
+    run_episodes,
+)
+from maglev_gym.benchmark.metrics import mean_ci95, paired_difference_ci95
 from maglev_gym.benchmark.scenarios import Scenario, available_scenarios, load_scenario
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.files import json_safe
+from maglev_gym.common.paths import policy_dir
 
 REL_TOL = 1e-6
 """Relative tolerance of a physics metric. The same code gives bit-identical episodes twice and
@@ -31,6 +66,14 @@ ABS_TOL = 1e-9
 """Absolute tolerance (for metrics that are zero, such as a constraint-violation time)."""
 COMPUTE_METRIC = ("compute_", "deadline_misses")
 """Prefixes of the compute-time metrics, which depend on the machine and are not compared."""
+REFERENCES = ("lqr", "lqr-fd")
+"""The reference baselines run beside the submission on the private seeds."""
+PRIVATE_SEEDS = 10
+"""Private seeds per main scenario by default (see the module docstring for why)."""
+SEED_LIMIT = 2**32
+"""Seeds are below this (the suite's range)."""
+DETERMINISTIC_REL = 1e-6
+"""Relative allowance of the score agreement (a), for a suite whose interval is 0."""
 
 
 class VerificationError(UserInputError):
@@ -93,19 +136,19 @@ def permitted_spec(entry: Mapping[str, Any], agent: str | None = None,
     """The agent to re-run, if that is safe or allowed.
 
     A registered name is the project's own code, a policy folder or ``.zip`` is weights only
-    (``agent`` may say where it lies here); an entry point ``module:Class`` or an agent YAML
-    file imports code named by the entry, so it runs only when the user passes that very SPEC
+    (``agent`` may say where it lies here); an entry point ``module:Class``, an agent YAML
+    file or an ``exec:PATH`` runs code named by the entry, so it runs only when the user passes that very SPEC
     as ``agent`` or ``allow_code``. ``VerificationError`` otherwise.
     """
     a = entry["agent"]
     spec, kind, label = a["spec"], a["kind"], entry["label"]
     overrides = dict(a["overrides"])
-    is_code = kind == "entry_point" or (kind == "name" and spec not in registered_agents())
+    is_code = kind in ("entry_point", "exec") or (kind == "name" and spec not in registered_agents())
     if is_code:
         if agent is not None and agent != spec:
             raise VerificationError(f"--agent {agent!r} is not the entry's agent {spec!r}")
         if agent is None and not allow_code:
-            what = "entry point" if kind == "entry_point" else "agent file"
+            what = {"entry_point": "entry point", "exec": "executable"}.get(kind, "agent file")
             raise VerificationError(
                 f"the entry's agent is the {what} {spec!r}, which imports and runs code; "
                 f"verify it only if you trust that code, with --agent {spec} (or --allow-code)")
@@ -143,16 +186,20 @@ def entry_scenarios(entry: Mapping[str, Any]) -> dict[str, Scenario]:
     return out
 
 
-def sample_episodes(entry: Mapping[str, Any], per_scenario: int = 1, seed: int = 0,
+def sample_episodes(entry: Mapping[str, Any], per_scenario: int | None = 1, seed: int = 0,
                     ) -> list[tuple[str, str, int]]:
-    """(part, scenario, seed) of the episodes to re-run: ``per_scenario`` seeds of each scenario
-    of each part, drawn by ``random.Random(seed)``; a traced scenario's traced seed included."""
+    """(part, scenario, seed) of the public episodes to re-run: every row with ``per_scenario``
+    None; else ``per_scenario`` seeds of each scenario of each part, drawn by
+    ``random.Random(seed)``, a traced scenario's traced seed included."""
     rng = random.Random(seed)
     traces = entry["traces"]
     out = []
     for part in stored.PARTS:
         seeds = sorted(stored.part_seeds(entry["suite"], part))
         for name in stored.part_names(entry["suite"])[part]:
+            if per_scenario is None:
+                out += [(part, name, s) for s in seeds]
+                continue
             chosen = rng.sample(seeds, min(per_scenario, len(seeds)))
             traced = traces.get(name, {}).get("seed") if part == "main" else None
             if traced is not None and traced not in chosen:
@@ -161,31 +208,122 @@ def sample_episodes(entry: Mapping[str, Any], per_scenario: int = 1, seed: int =
     return out
 
 
+def draw_private_seeds(n: int, public: Sequence[int]) -> list[int]:
+    """``n`` distinct env seeds from ``os.urandom`` (below ``SEED_LIMIT``), none a public one."""
+    taken = set(public)
+    out: list[int] = []
+    while len(out) < n:
+        s = int.from_bytes(os.urandom(4), "little") % SEED_LIMIT
+        if s not in taken:
+            taken.add(s)
+            out.append(s)
+    return out
+
+
+def seed_scores(rows: Sequence[Mapping[str, Any]]) -> dict[int, float]:
+    """Per seed, the leaderboard's score (``ScoreRule`` defaults): the mean over the scenarios
+    of the episode scores (peak gap deviation [mm]; a failure scores ``failure_value``)."""
+    from maglev_gym.benchmark.leaderboard import ScoreRule
+
+    rule = ScoreRule()
+    per: dict[int, list[float]] = {}
+    for r in rows:
+        per.setdefault(int(r["seed"]), []).append(rule.episode_score(r))
+    return {s: sum(v) / len(v) for s, v in sorted(per.items())}
+
+
+def _interval(scores: Mapping[int, float]) -> dict[str, Any]:
+    ci = mean_ci95(scores.values())
+    return {"mean": ci.mean, "ci95": ci.ci95, "n": ci.n}
+
+
+def private_check(public: Mapping[int, float], private: Mapping[int, float],
+                  ref_public: Mapping[str, Mapping[int, float]],
+                  ref_private: Mapping[str, Mapping[int, float]]) -> tuple[dict[str, Any], list[str]]:
+    """(the record of the comparison, the reasons to refuse: empty if it passes). ``public`` and
+    ``private``: the submission's per-seed scores; ``ref_*``: each reference's. The rule is the
+    module docstring's (a) and (b)."""
+    pub, priv = _interval(public), _interval(private)
+    reasons: list[str] = []
+    if pub["n"] < 2 or priv["n"] < 2:
+        reasons.append(f"the private check needs at least 2 public and 2 private seeds (got "
+                       f"{pub['n']} and {priv['n']})")
+        return {"public": pub, "private": priv}, reasons
+    allowed = pub["ci95"] + priv["ci95"] + DETERMINISTIC_REL * max(abs(pub["mean"]), 1.0)
+    gap = abs(priv["mean"] - pub["mean"])
+    if not gap <= allowed:
+        reasons.append(f"its private-seed score {priv['mean']:.4g} +- {priv['ci95']:.2g} mm does "
+                       f"not agree with its public-seed score {pub['mean']:.4g} +- "
+                       f"{pub['ci95']:.2g} mm (the 95 % intervals do not overlap)")
+    refs: dict[str, Any] = {}
+    for label in ref_public:
+        d_pub = paired_difference_ci95(ref_public[label], public)
+        d_priv = paired_difference_ci95(ref_private[label], private)
+        clear = math.isfinite(d_pub.ci95) and abs(d_pub.mean) > d_pub.ci95
+        same = (not clear) or (d_priv.mean != 0 and (d_priv.mean > 0) == (d_pub.mean > 0))
+        refs[label] = {"public": _interval(ref_public[label]), "private": _interval(ref_private[label]),
+                       "public_difference": d_pub.as_dict(), "private_difference": d_priv.as_dict(),
+                       "ordered_on_public": clear, "same_order": same}
+        if not same:
+            side = "better" if d_pub.mean < 0 else "worse"
+            reasons.append(f"on the public seeds it scores {side} than {label} (by "
+                           f"{abs(d_pub.mean):.4g} +- {d_pub.ci95:.2g} mm), on the private seeds "
+                           f"not (difference {d_priv.mean:+.4g} mm)")
+    return {"public": pub, "private": priv, "allowed_gap": allowed, "gap": gap,
+            "references": refs}, reasons
+
+
 @dataclass
 class Verification:
-    """The outcome: each episode re-run with its differences, and whether all agreed."""
+    """The outcome: the public episodes re-run with their differences, the private-seed check,
+    and whether both passed."""
 
     label: str
     episodes: list[dict[str, Any]] = field(default_factory=list)
     tolerance: dict[str, Any] = field(default_factory=dict)
+    coverage: str = "all"
+    private: dict[str, Any] = field(default_factory=dict)
+    private_reasons: list[str] = field(default_factory=list)
+
+    @property
+    def public_match(self) -> bool:
+        """True if every public episode re-run matched."""
+        return bool(self.episodes) and not any(e["differences"] for e in self.episodes)
 
     @property
     def accepted(self) -> bool:
-        """True if every re-run episode matched."""
-        return bool(self.episodes) and not any(e["differences"] for e in self.episodes)
+        """True if every re-run public episode matched and the private check passed."""
+        return self.public_match and bool(self.private) and not self.private_reasons
 
     def record(self) -> dict[str, Any]:
-        """The ``verification`` field of an accepted entry."""
-        return {"verified": self.accepted, "time": stored.now_utc(),
+        """The ``verification`` field of an accepted entry (the private seeds included)."""
+        return {"verified": self.accepted, "time": stored.now_utc(), "coverage": self.coverage,
                 "episodes": [{k: e[k] for k in ("part", "scenario", "seed", "max_rel_diff")}
                              for e in self.episodes],
-                "tolerance": self.tolerance, "commit": stored.git_commit()}
+                "tolerance": self.tolerance, "commit": stored.git_commit(),
+                "private": self.private}
+
+
+def _public_reference_rows(spec: AgentSpec, entry: Mapping[str, Any],
+                           maintainer: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]] | None:
+    """A reference's main rows on the entry's public seeds from the maintainer's stored entry of
+    this very suite (None if there is none or it is stale)."""
+    old = maintainer.get(spec.label)
+    if old is None or stored.stale_reason(old, stored.agent_hash(spec), entry["suite"],
+                                          entry["scenario_hashes"]) is not None:
+        return None
+    return list(old["rows"]["main"])
 
 
 def verify_entry(entry: Mapping[str, Any], *, agent: str | None = None, allow_code: bool = False,
-                 sample: int = 1, seed: int = 0, workers: int | None = None,
-                 progress: ProgressFactory | None = None) -> Verification:
-    """Re-run a sample of ``entry``'s episodes and compare them (see the module docstring).
+                 sample: int | None = None, seed: int = 0, private: int = PRIVATE_SEEDS,
+                 references: Sequence[str] = REFERENCES,
+                 maintainer: Mapping[str, Mapping[str, Any]] | None = None,
+                 workers: int | None = None, progress: ProgressFactory | None = None,
+                 ) -> Verification:
+    """Re-run ``entry``'s public episodes (all, or ``sample`` seeds per scenario) and run it and
+    the ``references`` on ``private`` fresh seeds (see the module docstring). ``maintainer``:
+    stored entries whose reference rows may be reused.
 
     Raises ``VerificationError`` when the entry cannot be checked here (another env version, a
     scenario whose hash differs, an agent that is not permitted or whose hash differs).
@@ -195,21 +333,31 @@ def verify_entry(entry: Mapping[str, Any], *, agent: str | None = None, allow_co
                                 f"this is {stored.env_version()}: re-run it with this version")
     scenarios = entry_scenarios(entry)
     spec = permitted_spec(entry, agent, allow_code)
-    first = scenarios[entry["suite"]["scenarios"][0]] if entry["suite"]["scenarios"] \
-        else next(iter(scenarios.values()))
+    main_names = list(entry["suite"]["scenarios"])
+    first = scenarios[main_names[0]] if main_names else next(iter(scenarios.values()))
     check_agent(spec, first)
     if stored.agent_hash(spec) != entry["agent"]["hash"]:
         raise VerificationError(f"agent {spec.spec!r} here is not the entry's (its hash differs: "
                                 "other settings, weights or code)")
+    refs = [AgentSpec(r) for r in references]
+    public_seeds = [int(s) for s in entry["suite"]["seeds"]]
+    secret = draw_private_seeds(private, public_seeds) if main_names else []
     chosen = sample_episodes(entry, sample, seed)
     traces = entry["traces"]
     tasks = [EpisodeTask(spec.label, spec, scenarios[name], s,
                          keep_trace=part == "main" and traces.get(name, {}).get("seed") == s)
              for part, name, s in chosen]
-    results = run_episodes(tasks, workers, progress(len(tasks)) if progress else None)
+    private_tasks = [EpisodeTask(spec.label, spec, scenarios[n], s) for n in main_names for s in secret]
+    ref_public = {r.label: _public_reference_rows(r, entry, maintainer or {}) for r in refs}
+    ref_tasks = {r.label: [EpisodeTask(r.label, r, scenarios[n], s) for n in main_names for s in secret]
+                 + ([EpisodeTask(r.label, r, scenarios[n], s) for n in main_names for s in public_seeds]
+                    if ref_public[r.label] is None else []) for r in refs}
+    every = tasks + private_tasks + [t for r in refs for t in ref_tasks[r.label]]
+    results = run_episodes(every, workers, progress(len(every)) if progress else None)
+    out = Verification(entry["label"], coverage="all" if sample is None else f"sample {sample}",
+                       tolerance={"rel": REL_TOL, "abs": ABS_TOL,
+                                  "excluded": [f"{p}*" for p in COMPUTE_METRIC]})
     rows = {(p, r["scenario"], r["seed"]): r for p in stored.PARTS for r in entry["rows"][p]}
-    out = Verification(entry["label"], tolerance={
-        "rel": REL_TOL, "abs": ABS_TOL, "excluded": [f"{p}*" for p in COMPUTE_METRIC]})
     for (part, name, s), result in zip(chosen, results):
         bad, worst = compare_rows(rows[(part, name, s)], result.row)
         if result.trace is not None:
@@ -217,6 +365,22 @@ def verify_entry(entry: Mapping[str, Any], *, agent: str | None = None, allow_co
                                                                         traces[name]["every_s"]))
         out.episodes.append({"part": part, "scenario": name, "seed": s, "max_rel_diff": worst,
                              "differences": bad})
+    if not main_names:
+        out.private_reasons = ["the entry has no main scenarios to run on private seeds"]
+        return out
+    rest: list[EpisodeResult] = results[len(tasks):]
+    mine, rest = [r.row for r in rest[:len(private_tasks)]], rest[len(private_tasks):]
+    ref_priv: dict[str, dict[int, float]] = {}
+    ref_pub: dict[str, dict[int, float]] = {}
+    for r in refs:
+        got, rest = [x.row for x in rest[:len(ref_tasks[r.label])]], rest[len(ref_tasks[r.label]):]
+        n_priv = len(main_names) * len(secret)
+        ref_priv[r.label] = seed_scores(got[:n_priv])
+        ref_pub[r.label] = seed_scores(ref_public[r.label] or got[n_priv:])
+    record, reasons = private_check(seed_scores(entry["rows"]["main"]), seed_scores(mine),
+                                    ref_pub, ref_priv)
+    out.private = json_safe({"seeds": secret, "scenarios": main_names, **record})
+    out.private_reasons = reasons
     return out
 
 
@@ -230,19 +394,72 @@ def summary_table(result: Verification) -> str:
     return "\n".join(lines) + "\n"
 
 
-def first_difference(result: Verification) -> str:
-    """One line: the first episode that differs and how (for the refusal)."""
+def refusal(result: Verification) -> str:
+    """One line: why the entry is refused (the first public episode that differs and how, or the
+    private check's first reason)."""
     bad = [e for e in result.episodes if e["differences"]]
-    if not bad:
+    if bad:
+        e = bad[0]
+        return (f"{len(bad)} of {len(result.episodes)} re-run episodes differ beyond rel "
+                f"{REL_TOL:g} / abs {ABS_TOL:g}; first: {e['scenario']} seed {e['seed']}: "
+                f"{e['differences'][0]}")
+    if result.private_reasons:
+        return f"private-seed check: {'; '.join(result.private_reasons)}"
+    return "" if result.accepted else "nothing was re-run"
+
+
+def _score(interval: Mapping[str, Any]) -> str:
+    mean, ci = interval.get("mean"), interval.get("ci95")
+    return "n/a" if mean is None else f"{mean:.4g}" + ("" if ci is None else f" +- {ci:.2g}")
+
+
+def private_summary(result: Verification) -> str:
+    """The private-seed check as a few Markdown lines."""
+    p = result.private
+    if not p:
         return ""
-    e = bad[0]
-    return (f"{len(bad)} of {len(result.episodes)} re-run episodes differ beyond rel {REL_TOL:g} / "
-            f"abs {ABS_TOL:g}; first: {e['scenario']} seed {e['seed']}: {e['differences'][0]}")
+    lines = [f"Private seeds ({len(p['seeds'])}, drawn from os.urandom): {p['seeds']}", "",
+             "| agent | public score [mm] | private score [mm] |", "|---|---|---|",
+             f"| {result.label} | {_score(p['public'])} | {_score(p['private'])} |"]
+    for label, r in p.get("references", {}).items():
+        lines.append(f"| {label} | {_score(r['public'])} | {_score(r['private'])} |")
+    verdict = "passed" if not result.private_reasons else "FAILED: " + "; ".join(result.private_reasons)
+    return "\n".join(lines) + f"\n\nPrivate-seed check {verdict}\n"
 
 
-def check_storable(existing: Mapping[str, Any] | None, entry: Mapping[str, Any]) -> None:
-    """Refuse to overwrite a stored entry of another agent under the same label."""
+def reserved_labels() -> set[str]:
+    """Labels of the suite's own agents (registered names, committed policies, the agents of
+    the configured leaderboard suite), which an outside entry may not take."""
+    from maglev_gym.benchmark import leaderboard
+
+    root = policy_dir()
+    policies = {p.name for p in root.iterdir() if (p / "policy.zip").is_file()} if root.is_dir() else set()
+    out = set(registered_agents()) | policies
+    try:
+        out |= {s.label for s in leaderboard.agent_specs(leaderboard.load_suite())}
+    except UserInputError:  # no suite here: the names above
+        pass
+    return out
+
+
+def relabel(entry: Mapping[str, Any], label: str) -> dict[str, Any]:
+    """``entry`` under another label (its rows' ``agent`` too), checked again."""
+    rows = {p: [{**r, "agent": label} for r in entry["rows"][p]] for p in stored.PARTS}
+    out = {**entry, "label": label, "rows": rows}
+    return stored.check_entry(out, f"--label {label!r}")
+
+
+def check_storable(existing: Mapping[str, Any] | None, entry: Mapping[str, Any],
+                   refused_existing: str | None = None) -> None:
+    """Refuse to store ``entry`` under a label of the suite's own agents, or over a stored entry of
+    another agent (or an unreadable one: ``refused_existing``, its reason)."""
+    label = entry["label"]
+    if label in reserved_labels():
+        raise VerificationError(f"label {label!r} belongs to one of the suite's own agents; an "
+                                "outside entry needs its own: pass --label NAME")
+    if refused_existing is not None:
+        raise VerificationError(f"an unreadable entry is stored as {label!r} ({refused_existing}); "
+                                "remove it first or pass --label NAME")
     if existing is not None and existing["agent"]["hash"] != entry["agent"]["hash"]:
-        raise VerificationError(f"an entry of another agent is stored as {entry['label']!r} "
-                                "(its agent hash differs); remove it first or rename the label")
-
+        raise VerificationError(f"an entry of another agent is stored as {label!r} "
+                                "(its agent hash differs); remove it first or pass --label NAME")

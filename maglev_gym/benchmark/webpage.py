@@ -113,7 +113,7 @@ def _table(summaries: Sequence[Mapping[str, Any]], result: LeaderboardResult,
         for key, values in (extra or {}).items():
             flat[key] = values[i]
         rows.append(flat)
-    verified = [stored.is_verified(result.stored.get(e["agent"], {})) for e in summaries]
+    verified = [e["agent"] in result.verified for e in summaries]  # the ledger's, not the file's
     return {"columns": table_columns(rows), "rows": rows, "verified": verified}
 
 
@@ -155,7 +155,7 @@ def page_data(result: LeaderboardResult, stress: Mapping[str, Any] | None = None
     for label, entry in result.stored.items():
         provenance.append({
             "agent": label, "status": result.entry_status.get(label, ""),
-            "verified": stored.is_verified(entry), "spec": entry["agent"]["spec"],
+            "verified": label in result.verified, "spec": entry["agent"]["spec"],
             "kind": entry["agent"]["kind"], "agent_hash": entry["agent"]["hash"],
             "information": entry["information"], "created": entry["created"],
             "commit": entry["commit"], "env_version": entry["env_version"],

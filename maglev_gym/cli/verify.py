@@ -1,13 +1,19 @@
 """``maglev-bench verify FILE``: check an outside leaderboard entry and (``--accept``) store it.
 
-The entry is validated against the schema, then a sample of its episodes (``--sample K`` seeds
-per scenario, drawn with ``--seed``) is re-run here and every metric compared within a relative
-1e-6 / absolute 1e-9 (compute-time metrics excluded). A malformed entry, one made with another
-env version or scenarios, an agent whose hash differs, or an episode that differs is refused:
-one line, exit code 2. An entry point agent (``module:Class``) or an agent YAML file is code:
-it runs only with ``--agent`` naming that same SPEC, or ``--allow-code``. Accepted with
-``--accept``, the entry is stored (marked verified) in ``<out>/entries/``, where
-``maglev-bench leaderboard --out <out>`` ranks it.
+The entry is validated against the schema; then every row of it is re-run here on the public
+seeds and every metric compared within a relative 1e-6 / absolute 1e-9 (compute-time metrics
+excluded): ``--sample K`` re-runs only K seeds per scenario, a quick check. Then the agent and
+the reference baselines ``lqr`` and ``lqr-fd`` run on ``--private N`` fresh seeds drawn from
+``os.urandom``: the entry is accepted only if its private-seed score agrees with its public one
+within their 95 % intervals and it keeps its order against the references
+(``maglev_gym.benchmark.verification``). A malformed entry, one made with another env version or
+scenarios, an agent whose hash differs, an episode that differs or a failed private check is
+refused: one line, exit code 2. An entry point (``module:Class``), an agent YAML or an
+``exec:PATH`` agent is code: it runs only with ``--agent`` naming that same SPEC, or
+``--allow-code``. With ``--accept`` the entry is stored in ``<out>/entries/`` and its content
+hash appended to the ledger ``<out>/ledger.jsonl``, which is what makes it verified on
+``maglev-bench leaderboard --out <out>``; the labels of the suite's own agents are refused and
+another agent's stored entry is never replaced (``--label`` names it).
 """
 
 from __future__ import annotations
@@ -16,19 +22,20 @@ import argparse
 import sys
 from pathlib import Path
 
-from maglev_gym.benchmark import entries, verification
+from maglev_gym.benchmark import entries, ledger, verification
 from maglev_gym.cli._common import (
     MAX_REPEATS,
     ProgressBar,
     add_out_option,
     bounded_int,
+    check_output,
     output_file,
     seed_int,
 )
 from maglev_gym.common import files as io
 from maglev_gym.common.errors import UserInputError
 
-HELP = "verify an outside leaderboard entry by re-running a sample of its episodes"
+HELP = "verify an outside leaderboard entry: re-run all its rows, then run it on private seeds"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -36,49 +43,85 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", metavar="FILE", help="the entry JSON (entries/<agent>.json)")
     parser.add_argument("--agent", metavar="SPEC", default=None,
                         help="the agent to re-run: where the entry's policy folder lies here, or "
-                             "the entry's own entry point / agent file (permits running its code)")
+                             "the entry's own entry point / agent file / exec:PATH (permits "
+                             "running its code)")
     parser.add_argument("--allow-code", action="store_true",
-                        help="permit running the entry point or agent file the entry names")
-    parser.add_argument("--sample", type=bounded_int(1, MAX_REPEATS), default=1, metavar="K",
-                        help="seeds re-run per scenario (default 1)")
+                        help="permit running the entry point, agent file or executable the "
+                             "entry names")
+    parser.add_argument("--sample", type=bounded_int(1, MAX_REPEATS), default=None, metavar="K",
+                        help="quick check: re-run only K seeds per scenario of each part (drawn "
+                             "with --seed; a traced paper scenario's traced seed among them), "
+                             "not every row: rows outside the draw are not checked (default: "
+                             "every row is re-run)")
     parser.add_argument("--seed", type=seed_int, default=0, metavar="N",
-                        help="seed of the choice of the episodes to re-run (default 0)")
+                        help="seed of the draw of --sample (default 0)")
+    parser.add_argument("--private", type=bounded_int(2, 1000), metavar="N",
+                        default=verification.PRIVATE_SEEDS,
+                        help="private seeds drawn from os.urandom, run on the main scenarios by "
+                             "the agent and by lqr and lqr-fd (default "
+                             f"{verification.PRIVATE_SEEDS}); accepted only if the private-seed "
+                             "score m_priv agrees with the public one m_pub, |m_priv - m_pub| <= "
+                             "h_priv + h_pub (95 %% CI half-widths), and wherever the public "
+                             "seeds order the agent and a reference (their paired 95 %% CI "
+                             "excludes zero) the private mean difference has the same sign")
     parser.add_argument("--accept", action="store_true",
-                        help="store the entry, marked verified, in <out>/entries/ if it matches")
+                        help="if accepted, store the entry in <out>/entries/ and add its content "
+                             "hash to the ledger <out>/ledger.jsonl (what makes it verified)")
+    parser.add_argument("--label", metavar="NAME", default=None,
+                        help="the label to store the entry under (default: the entry's own); "
+                             "the suite's own agents' labels are refused")
     add_out_option(parser, "leaderboard")
     parser.add_argument("--workers", type=bounded_int(1, 256), default=None, metavar="N",
                         help="worker processes (default: one per CPU core; 1 = serial)")
     parser.add_argument("--json", metavar="FILE", type=output_file,
-                        help="write the verification (episodes compared) as JSON to FILE")
+                        help="write the verification (episodes compared, private check) as JSON "
+                             "to FILE")
 
 
 def run(args: argparse.Namespace) -> int:
-    """Validate, re-run the sample, compare; store with ``--accept``."""
+    """Validate; re-run the public rows and the private seeds; compare; store with ``--accept``."""
     entry = entries.load_entry(args.file)
-    target = entries.entry_path(Path(args.out) / entries.ENTRIES_DIR, entry["label"])
-    if args.accept and target.exists():
-        try:
-            existing = entries.load_entry(target)
-        except entries.EntryError:
-            existing = None
-        verification.check_storable(existing, entry)
+    if args.label is not None and args.label != entry["label"]:
+        entry = verification.relabel(entry, args.label)
+    store = Path(args.out)
+    entries_dir = store / entries.ENTRIES_DIR
+    target = entries.entry_path(entries_dir, entry["label"])
+    refused: dict[str, str] = {}
+    maintainer = entries.stored_entries(entries_dir, refused)
+    if args.accept:
+        verification.check_storable(maintainer.get(entry["label"]), entry,
+                                    refused.get(target.name))
+        check_output(store, folder=True)  # writable before the first episode runs
+        check_output(entries_dir, folder=True)
     with ProgressBar(f"verify {entry['label']}") as bar:
         result = verification.verify_entry(entry, agent=args.agent, allow_code=args.allow_code,
                                            sample=args.sample, seed=args.seed,
+                                           private=args.private, maintainer=maintainer,
                                            workers=args.workers, progress=bar.start)
     print(verification.summary_table(result))
+    print(verification.private_summary(result))
     if args.json:
         io.atomic_write_json(args.json, io.json_safe({
             "file": str(args.file), "label": result.label, "accepted": result.accepted,
-            "episodes": result.episodes, "tolerance": result.tolerance}))
+            "coverage": result.coverage, "episodes": result.episodes,
+            "tolerance": result.tolerance, "private": result.private,
+            "private_reasons": result.private_reasons}))
     if not result.accepted:
-        raise UserInputError(f"{args.file}: refused: {verification.first_difference(result)}")
+        raise UserInputError(f"{args.file}: refused: {verification.refusal(result)}")
+    what = (f"{len(result.episodes)} episodes match"
+            + ("" if result.coverage == "all" else f" ({result.coverage} of the rows)")
+            + f", private-seed check passed on {len(result.private['seeds'])} seeds")
     if args.accept:
-        entries.write_entry(target.parent, {**entry, "verification": result.record()})
-        print(f"accepted {entry['label']!r} ({len(result.episodes)} episodes match); stored as "
-              f"{target}")
+        written = entries.write_entry(entries_dir, {**entry, "verification": result.record()})
+        accepted = entries.load_entry(written)  # the stored file's content, as the leaderboard reads it
+        ledger.append(store, {"content_hash": entries.content_hash(accepted),
+                              "label": accepted["label"], "agent_hash": accepted["agent"]["hash"],
+                              "file": written.name, "accepted": entries.now_utc(),
+                              "coverage": result.coverage,
+                              "private_seeds": result.private["seeds"]})
+        print(f"accepted {entry['label']!r} ({what}); stored as {written} and recorded in "
+              f"{ledger.ledger_path(store)}")
     else:
-        print(f"accepted {entry['label']!r} ({len(result.episodes)} episodes match); not stored "
-              "(pass --accept to store it)")
+        print(f"accepted {entry['label']!r} ({what}); not stored (pass --accept to store it)")
     sys.stdout.flush()
     return 0
