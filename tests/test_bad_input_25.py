@@ -4,9 +4,11 @@ The command-line cases run ``maglev-bench`` in a subprocess."""
 
 import dataclasses
 import os
+import re
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -141,6 +143,176 @@ def test_set_correction_5_on_mpc_is_one_line_and_exit_2():
     one_line_usage_error(r, "field 'correction' must be a number in [0, 1], got 5.0")
 
 
-def _cleanup(path: Path) -> None:  # pragma: no cover - helper for immutable folders
-    subprocess.run(["chattr", "-R", "-i", str(path)], capture_output=True)
-    shutil.rmtree(path, ignore_errors=True)
+# -- the command line -------------------------------------------------------------------------
+
+QUICK_BOARD = ("leaderboard", "--only", "--agent", "pid", "--seeds", "0", "--workers", "1")
+QUICK_EVAL = ("evaluate", "--agent", "pid", "--scenario", "paper-steady", "--steps", "5",
+              "--seeds", "0", "--workers", "1")
+
+
+def test_a_one_step_leaderboard_writes_a_whole_output_folder(tmp_path):
+    """The web page's axes hold a one-sample trace (it was a ZeroDivisionError after the entry
+    had been written), and the new entry is written with the other outputs, run.json last."""
+    out = tmp_path / "lb_1"
+    r = bench(*QUICK_BOARD, "--steps", "1", "--out", str(out))
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert (out / "run.json").is_file() and (out / "entries" / "pid.json").is_file()
+    assert "<svg" in (out / "index.html").read_text()
+    assert "entries/pid.json" in r.stdout
+
+
+def test_a_failure_while_rendering_writes_nothing(tmp_path, cli, monkeypatch):
+    """Nothing, not even the new entry, is written before the whole result is rendered."""
+    from maglev_gym.benchmark import report
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("a bug while rendering")  # a bug: its traceback shows
+
+    monkeypatch.setattr(report, "leaderboard_files", broken)
+    out = tmp_path / "lb"
+    with pytest.raises(RuntimeError, match="a bug while rendering"):
+        cli(*QUICK_BOARD, "--steps", "5", "--out", str(out))
+    assert not out.exists() or list(out.rglob("*")) == [], list(out.rglob("*"))
+
+
+def test_a_suite_with_a_negative_seed_is_refused_when_read(tmp_path):
+    suite = tmp_path / "S.yaml"
+    suite.write_text("scenarios: [paper-steady]\nseeds: [-1, 0, 1, 2, 3]\nagents: [pid]\n")
+    out = tmp_path / "lb"
+    r = bench("leaderboard", "--suite", str(suite), "--steps", "5", "--workers", "1",
+              "--out", str(out))
+    one_line_usage_error(r, "S.yaml: field 'seeds'[0] must be an integer from 0 to 4294967295",
+                         "got -1")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("seeds, message", [
+    ([0, 1, 2, 3, 2**32], "field 'seeds'[4] must be an integer from 0 to 4294967295"),
+    ([0, 0, 1, 2, 3], "field 'seeds' must hold distinct seeds"),
+    ([0, 1], "field 'seeds' must hold at least 5 distinct seeds"),
+])
+def test_the_suite_and_stress_seeds_go_through_the_one_seed_check(tmp_path, seeds, message):
+    from maglev_gym.benchmark.leaderboard import load_suite
+    from maglev_gym.benchmark.stress import load_config
+
+    suite = tmp_path / "suite.yaml"
+    suite.write_text(f"scenarios: [paper-steady]\nseeds: {seeds}\n")
+    with pytest.raises(ConfigError, match=rf"suite.yaml: {re.escape(message)}"):
+        load_suite(suite)
+    if len(seeds) < 5:
+        return
+    stress = tmp_path / "stress.yaml"
+    stress.write_text(f"seeds: {seeds}\naxes:\n  mass: {{range: [0, 40], grid_points: 5, "
+                      "resolution: 4}\n")
+    with pytest.raises(ConfigError, match=rf"stress.yaml: {re.escape(message)}"):
+        load_config(stress)
+
+
+def test_a_file_name_too_long_for_the_file_system_is_refused_up_front(tmp_path):
+    name = "x" * 250 + ".json"  # 255 bytes: the name fits, its temporary sibling would not
+    r = bench(*QUICK_EVAL, "--json", str(tmp_path / name))
+    one_line_usage_error(r, "argument --json", "has 255 bytes; at most 241 fit")
+    r = bench(*QUICK_EVAL, "--out", str(tmp_path / ("y" * 300) / "run"))
+    one_line_usage_error(r, "argument --out", "has 300 bytes; at most 255 fit")
+    assert list(tmp_path.iterdir()) == []
+    fits = tmp_path / ("x" * 236 + ".json")  # 241 bytes: written
+    assert bench(*QUICK_EVAL, "--json", str(fits)).returncode == 0 and fits.is_file()
+
+
+def test_the_stress_report_is_read_within_a_size_limit(tmp_path, monkeypatch):
+    r = bench(*QUICK_BOARD, "--steps", "5", "--stress", "/dev/zero", "--out", str(tmp_path / "a"))
+    one_line_usage_error(r, "--stress /dev/zero: the stress report is a character device")
+    from maglev_gym.cli import leaderboard
+
+    big = tmp_path / "stress.json"
+    big.write_text('{"axes": {}, "agents": {}, "pad": "' + "x" * 200 + '"}')
+    monkeypatch.setattr(leaderboard, "MAX_STRESS_BYTES", 100)
+    with pytest.raises(leaderboard.UsageError, match=r"stress report has 237 bytes.* 100 "):
+        leaderboard.load_stress(str(big), tmp_path)
+    assert not (tmp_path / "a").exists()
+
+
+def test_an_entries_path_that_is_a_file_is_refused_before_any_episode(tmp_path):
+    out = tmp_path / "lb"
+    out.mkdir()
+    (out / "entries").write_text("not a folder")
+    r = bench(*QUICK_BOARD, "--steps", "5", "--out", str(out))
+    one_line_usage_error(r, f"output folder {out / 'entries'} is not a folder")
+    assert sorted(p.name for p in out.iterdir()) == ["entries"]
+
+
+@pytest.mark.parametrize("how", ["chattr", "mkstemp"])
+def test_an_unwritable_entries_folder_is_refused_before_any_episode(tmp_path, cli, monkeypatch, how):
+    """``chattr +i`` (which stops root too; skipped where it does not work), or the OS call
+    that makes the check's probe file (mkstemp) refused there: the harness never runs."""
+    from maglev_gym.benchmark import entries
+
+    out = tmp_path / "lb"
+    folder = out / "entries"
+    folder.mkdir(parents=True)
+    if how == "chattr":
+        if shutil.which("chattr") is None or subprocess.run(
+                ["chattr", "+i", str(folder)], capture_output=True).returncode != 0:
+            pytest.skip("chattr +i does not work here")
+    else:
+        real = tempfile.mkstemp
+
+        def refuse(*args, **kwargs):
+            if Path(kwargs.get("dir", "")) == folder:
+                raise PermissionError(1, "Operation not permitted")
+            return real(*args, **kwargs)
+        monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    try:
+        ran = []
+        monkeypatch.setattr(entries, "collect_entries", lambda *a, **k: ran.append(1))
+        r = cli(*QUICK_BOARD, "--steps", "5", "--out", str(out))
+        assert r.returncode == 2 and not ran, (r.returncode, r.stderr)
+        assert f"output folder {folder}: cannot write in {folder} (Operation not permitted)" \
+            in r.stderr
+        assert sorted(p.name for p in out.iterdir()) == ["entries"]
+    finally:
+        if how == "chattr":
+            subprocess.run(["chattr", "-i", str(folder)], capture_output=True)
+
+
+def test_check_entries_folder_is_the_check_verify_accept_can_call(tmp_path):
+    from maglev_gym.cli._common import UsageError, check_entries_folder
+
+    assert check_entries_folder(tmp_path) == tmp_path / "entries"
+    assert not (tmp_path / "entries").exists()  # checked, not made
+    (tmp_path / "entries").write_text("")
+    with pytest.raises(UsageError, match="is not a folder"):
+        check_entries_folder(tmp_path)
+
+
+@pytest.mark.parametrize("option, value", [("--seeds", "３"), ("--seeds", "0-３"),
+                                           ("--steps", "５"), ("--workers", "١")])
+def test_only_ascii_digits_are_numbers_on_the_command_line(option, value):
+    args = [a for a in QUICK_EVAL]
+    args[args.index(option) + 1] = value
+    r = bench(*args)
+    one_line_usage_error(r, f"argument {option}", repr(value))
+
+
+def test_an_empty_scenario_file_is_refused(tmp_path):
+    for text in ("", "# only a comment\n", "{}\n"):
+        empty = tmp_path / "empty.yaml"
+        empty.write_text(text)
+        r = bench("evaluate", "--agent", "pid", "--scenario", str(empty), "--steps", "5",
+                  "--seeds", "0", "--workers", "1")
+        one_line_usage_error(r, "empty.yaml: an empty scenario file (no fields)", "load: steady")
+
+
+def test_json_into_missing_folders_makes_them_as_out_does_and_the_help_says_so(tmp_path):
+    """``--json`` and ``--out`` both make missing folders on the way (documented in the help);
+    a path through a file is refused up front by both."""
+    target = tmp_path / "no" / "such" / "dir" / "x.json"
+    r = bench(*QUICK_EVAL, "--json", str(target), "--out", str(tmp_path / "new" / "out"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert target.is_file() and (tmp_path / "new" / "out" / "run.json").is_file()
+    (tmp_path / "file").write_text("")
+    for option in ("--json", "--out"):
+        r = bench(*QUICK_EVAL, option, str(tmp_path / "file" / "x.json"))
+        one_line_usage_error(r, f"argument {option}", "is not a folder")
+    helptext = bench("evaluate", "--help").stdout.replace("\n", " ")
+    assert " ".join(helptext.split()).count("missing folders on the way are made") == 2

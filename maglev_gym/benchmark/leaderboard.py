@@ -29,6 +29,7 @@ from maglev_gym.common import files
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import UserInputError, quote
 from maglev_gym.common.paths import config_dir, resolve_suite_path
+from maglev_gym.common.validate import check_seeds
 from maglev_gym.dynamics.params import MagnetParams
 
 MIN_SEEDS = 5
@@ -125,9 +126,7 @@ class RejectionCurve:
         if not self.scenarios:
             raise ValueError("field 'rejection_curve.scenarios' must name at least one scenario")
         check_distinct("field 'rejection_curve.scenarios'", self.scenarios)
-        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
-            raise ValueError(f"field 'rejection_curve.seeds' must hold distinct seeds, "
-                             f"got {quote(self.seeds)}")
+        check_seeds("field 'rejection_curve.seeds'", self.seeds)
 
 
 @dataclass(frozen=True)
@@ -147,9 +146,7 @@ class Suite:
         if not self.scenarios:
             raise ValueError("field 'scenarios' must name at least one scenario")
         check_distinct("field 'scenarios'", self.scenarios)
-        if len(set(self.seeds)) != len(self.seeds) or len(self.seeds) < MIN_SEEDS:
-            raise ValueError(f"field 'seeds' must hold at least {MIN_SEEDS} distinct seeds, "
-                             f"got {quote(self.seeds)}")
+        check_seeds("field 'seeds'", self.seeds, least=MIN_SEEDS)
         if not self.agents:
             raise ValueError("field 'agents' must name at least one agent (or 'baselines')")
         check_distinct("field 'robustness'", self.robustness)
@@ -308,6 +305,9 @@ class LeaderboardResult:
     """The entry behind each ranked agent, by label (``maglev_gym.benchmark.entries``)."""
     entry_status: dict[str, str] = field(default_factory=dict)
     """Per label, whether its entry was reused, re-run (and why) or is a verified outside one."""
+    fresh: list[str] = field(default_factory=list)
+    """The labels whose entries this run made (in ``stored``), for the caller to store
+    (``fresh_entry_files``); nothing is written while the run is unfinished."""
     verified: list[str] = field(default_factory=list)
     """The labels of the ranked outside entries whose content hash the ledger holds."""
 
@@ -324,6 +324,13 @@ class LeaderboardResult:
                 "scenarios": {s.name: s.as_dict() for s in self.scenarios + self.robustness
                               + self.recovery + self.curve_scenarios},
                 "quick": self.quick, "entries": dict(self.entry_status)}
+
+
+def fresh_entry_files(result: LeaderboardResult) -> dict[str, Any]:
+    """The entries ``result`` made, as ``files.write_outputs`` takes them: ``entries/<label>.json``
+    -> the entry (written into the output folder with the other files, ``run.json`` last)."""
+    return {f"{entries.ENTRIES_DIR}/{entries.entry_filename(label)}": result.stored[label]
+            for label in result.fresh}
 
 
 def agent_specs(suite: Suite, extra: Sequence[str] = (), only: bool = False) -> list[AgentSpec]:
@@ -412,7 +419,8 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
 
     The rows come from stored entries (``maglev_gym.benchmark.entries``): with ``entries_dir``,
     an agent whose entry there still matches (agent, suite, scenarios, env version) is reused,
-    the others (all with ``rerun``) are run and their new entries written there; verified
+    the others (all with ``rerun``) are run; their new entries are returned (``fresh``), not
+    written, so that the caller stores them with its other outputs (``fresh_entry_files``); verified
     outside entries of the same suite found there are ranked too. ``backend`` and ``address``:
     see ``run_episodes``.
     """
@@ -447,9 +455,6 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
     got = entries.collect_entries(specs, parts, block, hashes, stored, rerun=rerun,
                                   workers=workers, progress=progress,
                                   backend=backend, address=address)
-    if entries_dir is not None:
-        for label in got.fresh:
-            entries.write_entry(entries_dir, got.entries[label])
     accepted = ledger.accepted_hashes(Path(entries_dir).parent) if entries_dir is not None \
         else frozenset()
     verified = outside_entries(got, stored, accepted, block, hashes)
@@ -477,4 +482,4 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
         curve_rows=curve_rows,
         curve=rejection_curve(curve_rows, frequencies, suite.score) if swept else None,
         versions=files.versions(), hardware=files.hardware(), stored=got.entries,
-        entry_status=got.status, verified=verified)
+        entry_status=got.status, fresh=list(got.fresh), verified=verified)

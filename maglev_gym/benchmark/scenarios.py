@@ -148,11 +148,17 @@ class _ScenarioFields:
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """A scenario by name (``configs/scenarios/<name>.yaml``) or by path to a YAML file."""
+    """A scenario by name (``configs/scenarios/<name>.yaml``) or by path to a YAML file; an
+    empty file (no fields) is refused rather than run as the env's defaults."""
     text = str(name_or_path)
     path = Path(text)
     if not (text.endswith((".yaml", ".yml")) or path.is_file()):
         path = scenario_dir() / f"{text}.yaml"
         if not path.is_file():
             raise ConfigError(f"unknown scenario {text!r}; available: {available_scenarios()}")
-    return scenario_from_mapping(load_yaml(path), path.stem, str(path))
+    data = load_yaml(path)
+    if not data:
+        raise ConfigError(f"{path}: an empty scenario file (no fields); a scenario names at least "
+                          f"its load or another env option, e.g. 'load: steady' (fields: "
+                          f"{sorted([*_SCENARIO_KEYS, *EnvOptions.names()])})")
+    return scenario_from_mapping(data, path.stem, str(path))

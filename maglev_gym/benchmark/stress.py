@@ -36,6 +36,7 @@ from maglev_gym.common import files
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import UserInputError, quote
 from maglev_gym.common.paths import config_dir
+from maglev_gym.common.validate import check_seeds
 from maglev_gym.dynamics.magnet import magnet_force_n
 from maglev_gym.dynamics.params import MagnetParams
 
@@ -225,10 +226,7 @@ class StressConfig:
         unknown = sorted(set(self.axes) - set(AXES))
         if unknown:
             raise ValueError(f"unknown axis {unknown}; allowed: {sorted(AXES)}")
-        if not 1 <= len(self.seeds) <= MAX_SEEDS or len(set(self.seeds)) != len(self.seeds) \
-                or any(s < 0 for s in self.seeds):
-            raise ValueError(f"field 'seeds' must hold 1 to {MAX_SEEDS} distinct seeds >= 0, "
-                             f"got {quote(self.seeds)}")
+        check_seeds("field 'seeds'", self.seeds, most=MAX_SEEDS)
         if not 1 <= self.steps <= 1_000_000:
             raise ValueError(f"field 'steps' must be from 1 to 1000000, got {self.steps}")
         for name, ax in self.axes.items():

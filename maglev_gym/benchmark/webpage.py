@@ -210,6 +210,8 @@ def _svg_frame(width: int, height: int, title: str, body: list[str], legend: lis
 
 
 def _ticks(lo: float, hi: float, log: bool) -> list[float]:
+    if not hi > lo:  # one value on the axis (a one-sample trace, a single frequency)
+        return [lo]
     if log:
         out = [10.0 ** k * m for k in range(math.floor(math.log10(lo)), math.ceil(math.log10(hi)) + 1)
                for m in (1, 2, 5)]

@@ -13,19 +13,20 @@ from typing import Any
 
 import yaml
 
+from maglev_gym.benchmark.entries import ENTRIES_DIR
 from maglev_gym.benchmark.harness import BACKENDS, EpisodeResult
 from maglev_gym.common import files as io
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.paths import results_dir
+from maglev_gym.common.validate import SEED_LIMIT
 
 
 class UsageError(UserInputError):
     """Bad command-line input that argparse cannot check; one line and exit code 2."""
 
 
-_SEED_ITEM = re.compile(r"^(\d+)(?:-(\d+))?$")
-SEED_LIMIT = 2**32
-"""Seeds are 0 <= seed < 2**32 (what numpy's seeding takes)."""
+_SEED_ITEM = re.compile(r"([0-9]+)(?:-([0-9]+))?")  # ASCII digits only (not '３')
+_ASCII_INT = re.compile(r"[+-]?[0-9]+")
 MAX_SEEDS = 10_000
 MAX_STEPS = 1_000_000
 MAX_WORKERS = 256
@@ -35,13 +36,14 @@ MAX_TIMESTEPS = 1_000_000_000
 
 def parse_seeds(text: str) -> list[int]:
     """``"0-4"`` -> [0..4], ``"0,1,5"``, ``"3"``, or mixed ``"0-2,7"``; no duplicates, at most
-    ``MAX_SEEDS`` seeds, each below ``SEED_LIMIT``."""
+    ``MAX_SEEDS`` seeds, each below ``SEED_LIMIT`` (``maglev_gym.common.validate``); ASCII
+    digits only."""
     seeds: list[int] = []
     for item in str(text).replace(" ", "").split(","):
-        m = _SEED_ITEM.match(item)
+        m = _SEED_ITEM.fullmatch(item)
         if not m:
             raise argparse.ArgumentTypeError(
-                f"bad seed list {text!r}; use e.g. '0-4', '0,1,5' or '3'")
+                f"bad seed list {text!r}; use ASCII digits, e.g. '0-4', '0,1,5' or '3'")
         lo = int(m.group(1))
         hi = int(m.group(2)) if m.group(2) is not None else lo
         if hi < lo:
@@ -58,12 +60,10 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def bounded_int(low: int, high: int) -> Callable[[str], int]:
-    """An argparse type: an integer with ``low <= value <= high`` (the bounds in its error)."""
+    """An argparse type: an integer in ASCII digits with ``low <= value <= high`` (the bounds
+    in its error)."""
     def convert(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            value = low - 1
+        value = int(text) if _ASCII_INT.fullmatch(text.strip()) else low - 1
         if not low <= value <= high:
             raise argparse.ArgumentTypeError(f"expected an integer from {low} to {high}, got "
                                              f"{text!r}")
@@ -75,13 +75,55 @@ seed_int = bounded_int(0, SEED_LIMIT - 1)
 """One seed: 0 <= seed < 2**32."""
 
 
+TEMP_NAME_EXTRA = len("..") + 8 + len(".tmp")
+"""What ``common.files`` adds to an output's name for the temporary file or folder it writes
+beside it first (``.NAME.<8 random characters>.tmp``)."""
+
+
+def _lstat_or_none(path: Path) -> os.stat_result | None:
+    try:
+        return os.lstat(path)
+    except OSError:  # missing, or a name the file system cannot hold (checked by the caller)
+        return None
+
+
+def _check_name_lengths(path: Path, what: str) -> None:
+    """Check that every name on the way to ``path`` fits the name limit of the file system of
+    the nearest existing folder above it, the last name with room for ``TEMP_NAME_EXTRA``."""
+    absolute = Path(os.path.abspath(path))
+    probe = absolute.parent
+    while _lstat_or_none(probe) is None and probe != probe.parent:
+        probe = probe.parent
+    try:
+        name_max = os.pathconf(probe, "PC_NAME_MAX")
+        path_max = os.pathconf(probe, "PC_PATH_MAX")
+    except (OSError, ValueError):
+        name_max, path_max = 255, 4096
+    parts = absolute.relative_to(probe).parts
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        limit = name_max - TEMP_NAME_EXTRA if last else name_max
+        size = len(os.fsencode(part))
+        if size > limit:
+            shown_part = part if len(part) <= 40 else part[:20] + "..." + part[-12:]
+            raise UsageError(f"{what} {path}: the name {shown_part!r} has {size} bytes; at most "
+                             f"{limit} fit (the file system allows {name_max}"
+                             + (f", less {TEMP_NAME_EXTRA} for the temporary file written beside "
+                                "it first)" if last else ")"))
+    if len(os.fsencode(str(absolute))) + TEMP_NAME_EXTRA >= path_max:
+        raise UsageError(f"{what} {path}: the path is longer than the file system allows "
+                         f"({path_max} bytes)")
+
+
 def check_output(path: str | Path, folder: bool) -> Path:
-    """``path`` as an output folder (``folder``) or file, checked before any work: no existing
-    file or folder of the wrong kind on the way, and the nearest existing folder above it (and
-    an existing output folder itself) writable (a temporary file is made and removed there).
-    Nothing is left behind; ``UsageError`` if not."""
+    """``path`` as an output folder (``folder``) or file, checked before any work: names that
+    fit the file system, no existing file or folder of the wrong kind on the way, and the
+    nearest existing folder above it (and an existing output folder itself) writable (a
+    temporary file is made and removed there). Missing folders on the way are not made here;
+    the writer makes them. Nothing is left behind; ``UsageError`` if not."""
     path = Path(path)
     what = "output folder" if folder else "output file"
+    _check_name_lengths(path, what)
     if path.exists() and path.is_dir() != folder:
         raise UsageError(f"{what} {path} is {'not a folder' if folder else 'a folder'}")
     if path.exists() and not folder and not path.is_file():
@@ -100,6 +142,13 @@ def check_output(path: str | Path, folder: bool) -> Path:
             raise UsageError(f"{what} {path}: cannot write in {where} "
                              f"({exc.strerror or exc})") from None
     return path
+
+
+def check_entries_folder(out: str | Path) -> Path:
+    """``<out>/entries`` (``benchmark.entries.ENTRIES_DIR``), where ``leaderboard`` and ``verify
+    --accept`` store entries, checked by ``check_output`` as an output folder: call it before
+    the first episode runs, so an unwritable one is refused before the work, not after."""
+    return check_output(Path(out) / ENTRIES_DIR, folder=True)
 
 
 def _output_type(folder: bool) -> Callable[[str], Path]:
@@ -138,15 +187,22 @@ def shown(path: Path) -> str:
     return os.path.join(".", os.path.relpath(path))
 
 
+MAKES_FOLDERS = "missing folders on the way are made"
+"""What every output option does with missing folders (said in its help): ``check_output``
+checks the nearest existing one, the writer makes the rest."""
+
+
 def add_out_option(parser: argparse.ArgumentParser, kind: str | None) -> None:
     """``--out DIR``, by default ``default_out(kind)``; with ``kind`` None there is no default
     and nothing is written without it."""
     if kind is None:
         parser.add_argument("--out", metavar="DIR", type=output_dir, default=None,
-                            help="also write the results and run.json into this folder")
+                            help="also write the results and run.json into this folder "
+                                 f"({MAKES_FOLDERS})")
     else:  # a str default goes through ``type`` too, so it is checked like a given one
         parser.add_argument("--out", metavar="DIR", type=output_dir, default=str(default_out(kind)),
-                            help=f"output folder (default: {shown(default_out(kind))})")
+                            help=f"output folder (default: {shown(default_out(kind))}; "
+                                 f"{MAKES_FOLDERS})")
 
 
 def add_run_options(parser: argparse.ArgumentParser, kind: str | None) -> None:

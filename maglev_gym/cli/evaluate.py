@@ -11,6 +11,7 @@ from maglev_gym.benchmark.metrics import aggregate
 from maglev_gym.benchmark.report import EVALUATE_FILES, fmt_ci, run_record
 from maglev_gym.benchmark.scenarios import load_scenario
 from maglev_gym.cli._common import (
+    MAKES_FOLDERS,
     MAX_SEEDS,
     ProgressBar,
     add_backend_options,
@@ -46,7 +47,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", dest="overrides", type=parse_assignment, action="append",
                         default=[], metavar="KEY=VALUE", help="agent constructor override")
     parser.add_argument("--json", metavar="FILE", type=output_file,
-                        help="write the results as JSON to FILE")
+                        help=f"write the results as JSON to FILE ({MAKES_FOLDERS})")
     add_run_options(parser, None)
     add_backend_options(parser)
 

@@ -9,29 +9,31 @@ re-run when its agent, suite, scenarios or env version changed (``--rerun``: all
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 from maglev_gym.benchmark import report, webpage
 from maglev_gym.benchmark.entries import ENTRIES_DIR
-from maglev_gym.benchmark.leaderboard import MIN_SEEDS, load_suite, run_leaderboard
+from maglev_gym.benchmark.leaderboard import MIN_SEEDS, fresh_entry_files, load_suite, run_leaderboard
 from maglev_gym.cli._common import (
     ProgressBar,
     UsageError,
     add_backend_options,
     add_run_options,
     backend_options,
+    check_entries_folder,
     check_marked_section,
     output_file,
     parse_seeds,
     update_marked_section,
 )
-from maglev_gym.common.files import write_outputs
+from maglev_gym.common.files import UnsafeFileError, read_json_limited, write_outputs
 
 HELP = "rank every registered baseline (and --agent SPECs) on the leaderboard suite"
 README_MARK = "leaderboard-table"
+MAX_STRESS_BYTES = 64 * 2**20
+"""The largest ``--stress`` report read (64 MiB; the committed stress.json has under 1 MiB)."""
 
 
 def _names(text: str) -> list[str]:
@@ -79,10 +81,10 @@ def load_stress(path: str | None, out: Path) -> dict[str, Any] | None:
         if not candidate.is_file():
             return None
         path = str(candidate)
-    try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise UsageError(f"--stress {path}: not a readable JSON file ({exc})") from None
+    try:  # a regular file within the size limit (a FIFO or /dev/zero is refused unread)
+        data = read_json_limited(path, MAX_STRESS_BYTES, "stress report")
+    except UnsafeFileError as exc:
+        raise UsageError(f"--stress {exc}") from None
     if not (isinstance(data, dict) and isinstance(data.get("axes"), dict)
             and isinstance(data.get("agents"), dict)):
         raise UsageError(f"--stress {path}: not a maglev-bench stress report (stress.json with "
@@ -91,8 +93,10 @@ def load_stress(path: str | None, out: Path) -> dict[str, Any] | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the suite, write the outputs, print the table."""
+    """Run the suite, write the outputs (the new entries with them, ``run.json`` last; nothing
+    before the whole result is rendered), print the table."""
     backend = backend_options(args)
+    check_entries_folder(args.out)
     stress = load_stress(args.stress, Path(args.out))
     if args.update_readme:
         check_marked_section(args.update_readme, README_MARK)
@@ -106,13 +110,14 @@ def run(args: argparse.Namespace) -> int:
     files = report.leaderboard_files(result, report.run_record(result.config), stress)
     if args.screenshot:
         files["screenshot.png"] = webpage.screenshot(files["index.html"])
-    write_outputs(args.out, files, result.config, owned=report.LEADERBOARD_FILES)
+    stored = fresh_entry_files(result)
+    write_outputs(args.out, {**files, **stored}, result.config, owned=report.LEADERBOARD_FILES)
     table = report.leaderboard_table(result.entries)
     if args.update_readme:
         update_marked_section(args.update_readme, README_MARK, table)
     print(table)
     for label, status in result.entry_status.items():
         print(f"entry {label}: {status}")
-    print(f"wrote {args.out}/" + ", ".join([*files, "run.json"]))
+    print(f"wrote {args.out}/" + ", ".join([*files, *stored, "run.json"]))
     sys.stdout.flush()
     return 0

@@ -127,7 +127,8 @@ def write_outputs(out_dir: str | Path, files: dict[str, Any], config: Any,
     the previous outputs as they were. Then ``run.json`` and the ``owned`` files (every name
     the command can write) that this run does not write are removed, and the new files are
     renamed in, ``run.json`` last: a folder without ``run.json`` is an unfinished one. Files the
-    command does not own are kept. ``argv`` is the command line recorded (default: sys.argv).
+    command does not own are kept. A name may lie in a subfolder (``entries/pid.json``).
+    ``argv`` is the command line recorded (default: sys.argv).
     """
     out = Path(out_dir)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -145,6 +146,7 @@ def write_outputs(out_dir: str | Path, files: dict[str, Any], config: Any,
         for name in (RUN_RECORD, *(n for n in owned if n not in files)):
             (out / name).unlink(missing_ok=True)
         for name in (*files, RUN_RECORD):
+            (out / name).parent.mkdir(parents=True, exist_ok=True)  # a name may hold a subfolder
             os.replace(staging / name, out / name)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
