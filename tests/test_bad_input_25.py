@@ -126,6 +126,22 @@ def _wrappers(env):
 
 # -- agent settings ---------------------------------------------------------------------------
 
+def _float_fields():
+    from maglev_gym.agents.lqr import LQRSettings
+    from maglev_gym.agents.pid import PIDSettings
+
+    for cls in (PIDSettings, LQRSettings, MPCSettings):
+        for f in dataclasses.fields(cls):
+            if f.type in ("float", "float | None"):
+                yield cls, f.name
+
+
+@pytest.mark.parametrize("cls, name", list(_float_fields()))
+def test_a_huge_int_for_an_agent_setting_is_a_value_error_naming_the_field(cls, name):
+    with pytest.raises(ValueError, match=rf"field '{name}' must be"):
+        cls(**{name: BIG})
+
+
 @pytest.mark.parametrize("correction", [-0.1, 1.5, 5])
 def test_mpc_correction_outside_zero_one_is_refused(correction):
     with pytest.raises(ValueError, match=r"field 'correction' must be a number in \[0, 1\]"):
