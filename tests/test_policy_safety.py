@@ -5,6 +5,7 @@ running the payload, through ``maglev_gym.agents.make``, an ``AgentSpec`` and ``
 import base64
 import json
 import pickle
+import re
 import shutil
 import zipfile
 from pathlib import Path
@@ -69,7 +70,7 @@ def test_loading_runs_no_payload(evil, path):
     env = gym.make("MaglevEMS-v0", plant="linear", load="steady")
     target = str(folder / path)
     agent = agents.make("sb3", env, path=target)
-    spec_agent = AgentSpec(target)(env)
+    spec_agent = AgentSpec(target).build(env)
     obs, info = env.reset(seed=0)
     a, b = agent.act(obs, info), spec_agent.act(obs, info)
     assert np.isfinite(a).all() and np.array_equal(a, b)
@@ -159,14 +160,17 @@ def test_numpy_actor_matches_sb3_predict(tmp_path, algo, policy_kwargs):
         obs, _, _, _, info = env.step(action)
 
 
-@pytest.mark.parametrize("change", [
-    {"mean": [0.0]},                      # one entry for a four-field observation
-    {"mean": None},
-    {"var": [1.0, 1.0, float("nan"), 1.0]},
-    {"epsilon": "small"},
-    "drop mean",
+NEEDS = "obs_normalization.json: needs finite 'mean'"
+
+
+@pytest.mark.parametrize("change, needle", [
+    ({"mean": [0.0]}, NEEDS),                      # one entry for a four-field observation
+    ({"mean": None}, NEEDS),
+    ({"var": [1.0, 1.0, float("nan"), 1.0]}, "obs_normalization.json: not valid JSON (NaN is not JSON)"),
+    ({"epsilon": "small"}, NEEDS),
+    ("drop mean", NEEDS),
 ])
-def test_broken_normalization_refused_in_one_line(tmp_path, change):
+def test_broken_normalization_refused_in_one_line(tmp_path, change, needle):
     """A mean of the wrong length used to be broadcast silently; a missing one gave KeyError."""
     folder = tmp_path / "policy"
     shutil.copytree(policy_dir() / "ppo-fd", folder)
@@ -177,5 +181,5 @@ def test_broken_normalization_refused_in_one_line(tmp_path, change):
     else:
         norm.update(change)
     path.write_text(json.dumps(norm))
-    with pytest.raises(UserInputError, match="obs_normalization.json: needs finite 'mean'"):
+    with pytest.raises(UserInputError, match=re.escape(needle)):
         agents.make("sb3", gym.make(maglev_gym.ENV_ID, observe_disturbance=True), path=str(folder))

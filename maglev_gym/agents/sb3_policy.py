@@ -16,7 +16,6 @@ env's observation, the gap-error integral is accumulated here exactly as the env
 from __future__ import annotations
 
 import io
-import json
 import pickle
 import zipfile
 from collections.abc import Callable
@@ -28,6 +27,7 @@ import numpy as np
 
 from maglev_gym.agents.base import ObservationGuard, StateReader, control_spec_of, measured_disturbance_n
 from maglev_gym.common.errors import UserInputError
+from maglev_gym.common.files import check_zip, read_json_limited
 from maglev_gym.envs.spec import OBSERVATION_FIELDS
 from maglev_gym.training.pipeline import POLICY_DESCRIPTION, read_policy_description
 
@@ -51,6 +51,16 @@ _PREFIXES = {"ppo": ("mlp_extractor.policy_net", "action_net", False),
 holds hidden and output layers and ends in tanh."""
 
 
+MAX_ZIP_BYTES = 64 * 2**20
+"""The largest ``policy.zip`` read (64 MiB on disk; the committed ones are under 0.3 MB)."""
+MAX_ZIP_UNPACKED = 256 * 2**20
+"""The most its members may declare uncompressed together (checked before anything is read)."""
+MAX_ZIP_MEMBERS = 64
+"""The most members a ``policy.zip`` may hold (SB3 writes 5)."""
+MAX_NORMALIZATION_BYTES = 2**20
+"""The largest ``obs_normalization.json`` read (1 MiB; a real one is some 300 bytes)."""
+
+
 def _policy_files(path: str | Path) -> tuple[Path, Path, Path]:
     p = Path(path)
     folder = p.parent if p.suffix == ".zip" else p
@@ -65,9 +75,12 @@ def _policy_files(path: str | Path) -> tuple[Path, Path, Path]:
 
 
 def _state_dict(model_path: Path) -> dict[str, np.ndarray]:
-    """The tensors of ``policy.pth`` in the SB3 zip, loaded without unpickling code."""
+    """The tensors of ``policy.pth`` in the SB3 zip, loaded without unpickling code; the zip is
+    first checked against its declared sizes and member count (``files.check_zip``)."""
     import torch
 
+    check_zip(model_path, "SB3 model zip", max_bytes=MAX_ZIP_BYTES, max_members=MAX_ZIP_MEMBERS,
+              max_unpacked=MAX_ZIP_UNPACKED, root=model_path.parent)
     try:
         with zipfile.ZipFile(model_path) as z:
             raw = z.read("policy.pth")
@@ -85,11 +98,9 @@ def _state_dict(model_path: Path) -> dict[str, np.ndarray]:
 
 
 def _read_normalization(path: Path) -> dict[str, Any]:
-    """``obs_normalization.json`` as a mapping (one line naming the file if it is not one)."""
-    try:
-        norm = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise UserInputError(f"SB3 policy {path}: not readable JSON ({exc})") from None
+    """``obs_normalization.json`` as a mapping: a regular file inside its policy folder, at most
+    ``MAX_NORMALIZATION_BYTES``, strict JSON (one line naming the file otherwise)."""
+    norm = read_json_limited(path, MAX_NORMALIZATION_BYTES, "obs_normalization.json", path.parent)
     if not isinstance(norm, dict):
         raise UserInputError(f"SB3 policy {path}: expected a JSON object")
     return norm
@@ -140,7 +151,7 @@ class SB3Policy:
 
         model_path, norm_path, description_path = _policy_files(settings.path)
         self.settings = settings
-        self.description = read_policy_description(description_path)
+        self.description = read_policy_description(description_path, description_path.parent)
         norm = _read_normalization(norm_path)
         self.names = tuple(self.description["observation_names"])
         unknown = sorted(set(self.names) - set(OBSERVATION_FIELDS))

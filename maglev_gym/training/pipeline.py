@@ -50,7 +50,14 @@ import yaml
 from maglev_gym import ENV_ID
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import QUOTE_LIMIT, quote
-from maglev_gym.common.files import atomic_write_json, atomic_write_text, versions, write_run_record
+from maglev_gym.common.files import (
+    UnsafeFileError,
+    atomic_write_json,
+    atomic_write_text,
+    read_json_limited,
+    versions,
+    write_run_record,
+)
 from maglev_gym.envs.spec import ObservationLayout
 
 ALGOS = {"ppo": "PPO", "sac": "SAC", "td3": "TD3"}
@@ -314,12 +321,17 @@ def write_policy_description(folder: str | Path) -> Path:
     return atomic_write_json(folder / POLICY_DESCRIPTION, policy_description(record))
 
 
-def read_policy_description(path: Path) -> dict[str, Any]:
-    """A validated ``policy.json``; a bad one raises ``ConfigError`` naming the field."""
+MAX_POLICY_DESCRIPTION_BYTES = 2**20
+"""The largest ``policy.json`` read (1 MiB; a real one is some 200 bytes)."""
+
+
+def read_policy_description(path: Path, root: str | Path | None = None) -> dict[str, Any]:
+    """A validated ``policy.json`` (a regular file inside ``root`` if given, at most
+    ``MAX_POLICY_DESCRIPTION_BYTES``, strict JSON); a bad one raises ``ConfigError``."""
     try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"{path}: cannot read ({exc})") from None
+        data = read_json_limited(path, MAX_POLICY_DESCRIPTION_BYTES, POLICY_DESCRIPTION, root)
+    except UnsafeFileError as exc:
+        raise ConfigError(str(exc)) from None
     checks = {"algo": lambda v: v in ALGOS,
               "observation_names": lambda v: isinstance(v, list) and v and all(isinstance(n, str) for n in v),
               "net_arch": lambda v: isinstance(v, list) and all(
