@@ -43,7 +43,8 @@ START_TIMEOUT_S = 120.0
 GIB = 1 << 30
 LIMITS: dict[str, int] = {
     "RLIMIT_CPU": 3600,          # CPU seconds over the child's life (it is reused across episodes)
-    "RLIMIT_AS": 16 * GIB,       # address space: torch maps ~5 GiB of virtual memory at import
+    "RLIMIT_AS": 4 * GIB,        # address space: the largest agent here (a policy, torch loaded
+                                 # for its weights) peaks at 0.7 GiB of virtual memory
     "RLIMIT_FSIZE": 64 << 20,    # the largest file it may write (its stderr included)
     "RLIMIT_NOFILE": 256,        # open file descriptors
 }

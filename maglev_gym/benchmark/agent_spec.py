@@ -173,6 +173,8 @@ class AgentSpec:
                                  "process (not --in-process)")
         agents = _agents_module()
         control_spec = agents.control_spec_of(env)
+        if self.kind == "entry_point" and os.getcwd() not in sys.path:
+            sys.path.append(os.getcwd())  # as in its own process: the current folder imports
         if self.kind == "sb3":
             if not Path(self.spec).exists():
                 raise AgentSpecError(f"no SB3 model file {self.spec!r}")

@@ -1,0 +1,186 @@
+"""The agent process: the wire format, the agent seed, the SPEC forms, the constructor contract,
+a controller of one's own from its folder, and rows equal to the in-process debug mode."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from maglev_gym.agents.runner import control_spec_from_json
+from maglev_gym.benchmark.agent_process import control_spec_json
+from maglev_gym.benchmark.agent_spec import AgentSpec, AgentSpecError
+from maglev_gym.benchmark.harness import EpisodeTask, agent_seed, check_agent, run_episodes
+from maglev_gym.benchmark.scenarios import load_scenario
+from maglev_gym.common import agent_protocol as wire
+
+BENCH = [sys.executable, "-m", "maglev_gym.cli"]
+ROOT = Path(__file__).resolve().parents[1]
+TIMING = ("compute_median_us", "compute_p99_us", "compute_max_us", "deadline_misses",
+          "compute_cpu_median_us", "deadline_misses_cpu", "isolation")
+
+
+def test_frames_to_the_byte():
+    assert wire.pack(wire.RESET, b"12345678") == b"\x08\x00\x00\x00\x03" + b"12345678"
+    assert wire.pack_seed(2**63 + 5)[5:] == (2**63 + 5).to_bytes(8, "little")
+    frame = wire.pack_action(np.array([0.25]), 1234)
+    assert frame == wire.ACTION_WITH_CPU.pack(16, wire.ACTION, 0.25, 1234)
+    assert wire.unpack_action(frame[5:]) == (np.array([0.25]), 1234)
+    values, cpu = wire.unpack_action(wire.pack_action(np.array([-1.0]))[5:])
+    assert values.tolist() == [-1.0] and cpu == -1
+    with pytest.raises(wire.ProtocolError, match="unknown frame type 9"):
+        wire.unpack_header(b"\x00\x00\x00\x00\x09")
+    with pytest.raises(wire.ProtocolError, match="at most"):
+        wire.unpack_header((wire.MAX_PAYLOAD + 1).to_bytes(4, "little") + b"\x02")
+    with pytest.raises(wire.ProtocolError, match="ACTION payload of 12 bytes"):
+        wire.unpack_action(b"\x00" * 12)
+    with pytest.raises(wire.ProtocolError, match="not an object"):
+        wire.unpack_json(b"[1]")
+
+
+def test_frame_reader_reassembles_split_frames_and_times_out():
+    import os
+
+    r, w = os.pipe()
+    try:
+        reader = wire.FrameReader(r)
+        frames = wire.pack_json(wire.READY, {"information": "none"}) + wire.pack(wire.CLOSE)
+        os.write(w, frames[:3])
+        with pytest.raises(TimeoutError):
+            reader.next(0.05)
+        os.write(w, frames[3:])
+        assert reader.next(1.0) == (wire.READY, b'{"information": "none"}')
+        assert reader.next(1.0) == (wire.CLOSE, b"")
+        os.close(w)
+        w = -1
+        with pytest.raises(EOFError):
+            reader.next(1.0)
+    finally:
+        os.close(r)
+        if w >= 0:
+            os.close(w)
+
+
+def test_the_control_spec_travels_whole():
+    spec = load_scenario("robust-noise-delay").make_env().unwrapped.control_spec
+    start = json.loads(json.dumps(control_spec_json(spec)))
+    assert control_spec_from_json(start) == spec
+    flat = list(start)
+    assert flat.index("dt_s") < flat.index("model")  # flat fields first (strstr finds them)
+
+
+def test_the_agent_seed_is_one_way():
+    a, b = b"a" * 32, b"b" * 32
+    seeds = {agent_seed(a, "nonlinear-step", s) for s in range(100)}
+    assert len(seeds) == 100 and not seeds & set(range(100))
+    assert all(0 <= s < 2**63 for s in seeds)
+    assert agent_seed(a, "nonlinear-step", 1) == agent_seed(a, "nonlinear-step", 1)
+    assert agent_seed(a, "nonlinear-step", 1) != agent_seed(b, "nonlinear-step", 1)
+    assert agent_seed(a, "nonlinear-step", 1) != agent_seed(a, "paper-steady", 1)
+
+
+def test_spec_forms():
+    ppo = AgentSpec("ppo")
+    assert ppo.kind == "sb3" and ppo.label == "ppo" and Path(ppo.spec, "policy.zip").is_file()
+    assert AgentSpec("lqr").kind == "name" and AgentSpec("m:C").kind == "entry_point"
+    assert AgentSpec("exec:./ctrl").kind == "exec" and AgentSpec("exec:./ctrl").label == "ctrl"
+    assert AgentSpec("ppo", label="mine").label == "mine"
+    with pytest.raises(AgentSpecError, match="--set path"):
+        AgentSpec("ppo", {"path": "x"})
+    with pytest.raises(AgentSpecError, match="not an executable"):
+        AgentSpec("exec:/no/such/file").command()
+    with pytest.raises(AgentSpecError, match="in-process"):
+        AgentSpec("exec:/bin/true").build(None)
+
+
+def _run(args, cwd, **kw):
+    return subprocess.run([*BENCH, *args], cwd=cwd, capture_output=True, text=True, timeout=600,
+                          **kw)
+
+
+MY_CTRL = """
+import numpy as np
+
+class MyPD:
+    information = "none"
+
+    def __init__(self, control_spec, kp=7000.0, kd=800.0):
+        self.spec, self.kp, self.kd = control_spec, kp, kd
+
+    def reset(self, seed=None):
+        pass
+
+    def act(self, obs, info):
+        di = self.kp * float(obs[0]) * 1e-3 + self.kd * float(obs[1]) * 1e-2
+        return self.spec.current_to_action(self.spec.operating_current_a + di)
+
+class OldStyle:
+    def __init__(self, kp=0.25):
+        self.kp = kp
+"""
+
+
+def test_my_own_controller_from_its_folder_next_to_an_agents_package(tmp_path):
+    (tmp_path / "my_ctrl.py").write_text(textwrap.dedent(MY_CTRL))
+    (tmp_path / "agents").mkdir()  # a research project's own agents package
+    (tmp_path / "agents" / "__init__.py").write_text("raise ImportError('not this one')\n")
+    out = tmp_path / "ev.json"
+    r = _run(["evaluate", "--agent", "my_ctrl:MyPD", "--scenario", "nonlinear-step", "--seeds",
+              "0", "--steps", "300", "--set", "kp=6000", "--label", "mine", "--json", str(out)],
+             tmp_path)
+    assert r.returncode == 0, r.stderr
+    report = json.loads(out.read_text())
+    assert report["agent"] == "mine" and report["rows"][0]["isolation"] == "process"
+    assert not report["rows"][0]["failed"]
+    r = _run(["evaluate", "--agent", "my_ctrl:OldStyle", "--scenario", "nonlinear-step",
+              "--seeds", "0", "--steps", "10"], tmp_path)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Class(control_spec, **overrides)" in lines[0], r.stderr
+    assert "my_ctrl:OldStyle(kp=0.25) does not fit" in lines[0]
+
+
+def test_committed_policy_by_name_from_any_folder(tmp_path):
+    r = _run(["evaluate", "--agent", "ppo", "--scenario", "nonlinear-step", "--seeds", "0",
+              "--steps", "50"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("ppo on nonlinear-step")
+    r = _run(["evaluate", "--agent", "results/policies/ppo", "--scenario", "nonlinear-step",
+              "--set", "path=elsewhere"], tmp_path)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "--set path=... cannot be given" in r.stderr
+
+
+def test_in_process_mode_says_so_and_marks_its_rows(tmp_path):
+    out = tmp_path / "ev.json"
+    r = _run(["evaluate", "--agent", "pid", "--scenario", "nonlinear-step", "--seeds", "0",
+              "--steps", "50", "--in-process", "--json", str(out)], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "runs inside the harness process" in r.stdout
+    assert json.loads(out.read_text())["rows"][0]["isolation"] == "in-process"
+
+
+@pytest.mark.parametrize("name", ["lqr", "mpc-fd", "mpc-dob", "ppo", "sac"])
+def test_rows_equal_the_in_process_mode_except_compute_times(name):
+    sc = load_scenario("nonlinear-step").with_steps(1500)
+    spec = AgentSpec(name)
+    tasks = [EpisodeTask(name, spec, sc, s, isolation=i) for s in (0, 1)
+             for i in ("process", "in-process")]
+    results = run_episodes(tasks, workers=1, secret=b"x" * 32)
+    rows = [{k: v for k, v in r.row.items() if k not in TIMING} for r in results]
+    assert repr(rows[0]) == repr(rows[1]) and repr(rows[2]) == repr(rows[3])
+    assert results[0].diagnostics == results[1].diagnostics
+    assert [r.row["isolation"] for r in results] == ["process", "in-process"] * 2
+
+
+def test_check_agent_reports_what_the_process_declared():
+    info = check_agent(AgentSpec("pid"), load_scenario("nonlinear-step"))
+    assert info.information == "none" and info.class_name == "maglev_gym.agents.pid:PID"
+    assert info.settings["kp_a_m"] == 7000.0 and info.paper_choices
+    with pytest.raises(AgentSpecError, match="unknown agent 'nope'"):
+        check_agent(AgentSpec("nope"), load_scenario("nonlinear-step"))
