@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from maglev_gym.benchmark import report, webpage
+from maglev_gym.benchmark.agent_spec import SPEC_FORMS
 from maglev_gym.benchmark.entries import ENTRIES_DIR
 from maglev_gym.benchmark.leaderboard import MIN_SEEDS, fresh_entry_files, load_suite, run_leaderboard
 from maglev_gym.cli._common import (
@@ -51,7 +52,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="a maglev-bench stress report whose breaking points the page shows "
                              "(default: stress/stress.json beside the output folder, if there)")
     parser.add_argument("--agent", dest="agents", action="append", default=[], metavar="SPEC",
-                        help="also rank this agent (name, module:Class or SB3 .zip); repeatable")
+                        help=f"also rank this agent ({SPEC_FORMS}); repeatable")
     parser.add_argument("--only", action="store_true",
                         help="rank only the --agent SPECs, not the suite's agents")
     parser.add_argument("--seeds", type=parse_seeds, default=None, metavar="LIST",

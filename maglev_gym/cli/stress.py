@@ -8,6 +8,7 @@ import argparse
 import sys
 
 from maglev_gym.benchmark import report, stress_report
+from maglev_gym.benchmark.agent_spec import SPEC_FORMS
 from maglev_gym.benchmark.stress import AXES, load_config, run_stress
 from maglev_gym.cli._common import (
     ProgressBar,
@@ -37,7 +38,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", metavar="FILE", default=None,
                         help="stress config YAML (default: configs/stress/default.yaml)")
     parser.add_argument("--agent", dest="agents", action="append", default=[], metavar="SPEC",
-                        help="also stress this agent (name, module:Class or SB3 .zip); repeatable")
+                        help=f"also stress this agent ({SPEC_FORMS}); repeatable")
     parser.add_argument("--only", action="store_true",
                         help="stress only the --agent SPECs, not the leaderboard suite's agents")
     parser.add_argument("--seeds", type=parse_seeds, default=None, metavar="LIST",
