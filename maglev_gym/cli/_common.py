@@ -87,6 +87,10 @@ def _lstat_or_none(path: Path) -> os.stat_result | None:
         return None
 
 
+def _elided(name: str) -> str:
+    return name if len(name) <= 40 else f"{name[:20]}...{name[-12:]}"
+
+
 def _check_name_lengths(path: Path, what: str) -> None:
     """Check that every name on the way to ``path`` fits the name limit of the file system of
     the nearest existing folder above it, the last name with room for ``TEMP_NAME_EXTRA``."""
@@ -105,8 +109,8 @@ def _check_name_lengths(path: Path, what: str) -> None:
         limit = name_max - TEMP_NAME_EXTRA if last else name_max
         size = len(os.fsencode(part))
         if size > limit:
-            shown_part = part if len(part) <= 40 else part[:20] + "..." + part[-12:]
-            raise UsageError(f"{what} {path}: the name {shown_part!r} has {size} bytes; at most "
+            where = os.path.join(*map(_elided, path.parts))
+            raise UsageError(f"{what} {where}: the name {_elided(part)!r} has {size} bytes; at most "
                              f"{limit} fit (the file system allows {name_max}"
                              + (f", less {TEMP_NAME_EXTRA} for the temporary file written beside "
                                 "it first)" if last else ")"))
