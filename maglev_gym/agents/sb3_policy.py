@@ -74,13 +74,18 @@ def _policy_files(path: str | Path) -> tuple[Path, Path, Path]:
     return files
 
 
-def _state_dict(model_path: Path) -> dict[str, np.ndarray]:
-    """The tensors of ``policy.pth`` in the SB3 zip, loaded without unpickling code; the zip is
-    first checked against its declared sizes and member count (``files.check_zip``)."""
-    import torch
-
+def _check_model_zip(model_path: Path) -> None:
+    """``files.check_zip`` with the limits of a ``policy.zip`` (inside its folder)."""
     check_zip(model_path, "SB3 model zip", max_bytes=MAX_ZIP_BYTES, max_members=MAX_ZIP_MEMBERS,
               max_unpacked=MAX_ZIP_UNPACKED, root=model_path.parent)
+
+
+def _state_dict(model_path: Path) -> dict[str, np.ndarray]:
+    """The tensors of ``policy.pth`` in the SB3 zip, loaded without unpickling code; the zip is
+    first checked against its declared sizes and member count (``_check_model_zip``)."""
+    import torch
+
+    _check_model_zip(model_path)
     try:
         with zipfile.ZipFile(model_path) as z:
             raw = z.read("policy.pth")
@@ -144,15 +149,15 @@ class SB3Policy:
 
     def __init__(self, env: Any, settings: SB3PolicySettings) -> None:
         """``env``: a MaglevEMS env (wrapped or not) or its ``ControlSpec``."""
-        try:
-            import torch  # noqa: F401
-        except ImportError:
-            raise UserInputError("SB3 policies need torch: pip install 'maglev-gym[rl]'") from None
-
         model_path, norm_path, description_path = _policy_files(settings.path)
         self.settings = settings
         self.description = read_policy_description(description_path, description_path.parent)
         norm = _read_normalization(norm_path)
+        _check_model_zip(model_path)  # every file checked before torch is imported (a second)
+        try:
+            import torch  # noqa: F401
+        except ImportError:
+            raise UserInputError("SB3 policies need torch: pip install 'maglev-gym[rl]'") from None
         self.names = tuple(self.description["observation_names"])
         unknown = sorted(set(self.names) - set(OBSERVATION_FIELDS))
         if unknown:
