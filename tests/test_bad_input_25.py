@@ -177,6 +177,15 @@ def test_a_one_step_leaderboard_writes_a_whole_output_folder(tmp_path):
     assert "entries/pid.json" in r.stdout
 
 
+def test_a_one_value_axis_gets_one_tick_and_a_chart():
+    from maglev_gym.benchmark import webpage
+
+    assert webpage._ticks(10.0, 10.0, log=False) == [10.0]
+    assert webpage._ticks(5.0, 5.0, log=True) == [5.0]
+    svg = webpage._chart([("pid", [0.0], [10.0])], title="t", xlabel="x", ylabel="y", log=False)
+    assert svg.startswith("<svg") and ">0<" in svg
+
+
 def test_a_failure_while_rendering_writes_nothing(tmp_path, cli, monkeypatch):
     """Nothing, not even the new entry, is written before the whole result is rendered."""
     from maglev_gym.benchmark import report

@@ -101,7 +101,7 @@ def _check_name_lengths(path: Path, what: str) -> None:
     try:
         name_max = os.pathconf(probe, "PC_NAME_MAX")
         path_max = os.pathconf(probe, "PC_PATH_MAX")
-    except (OSError, ValueError):
+    except (AttributeError, OSError, ValueError):  # no pathconf (Windows) or no answer
         name_max, path_max = 255, 4096
     parts = absolute.relative_to(probe).parts
     for i, part in enumerate(parts):
