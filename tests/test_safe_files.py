@@ -84,9 +84,10 @@ def test_a_link_that_leaves_the_folder_is_refused(tmp_path):
 
 def test_json_is_strict_and_its_depth_is_checked_before_parsing():
     assert files.json_depth(b'{"a": "[[[{{{", "b": [[1]], "c": "\\"["}') == 3
-    assert files.parse_json(b'{"a": [1.5, -2e3]}', "x") == {"a": [1.5, -2000.0]}
+    assert files.parse_json(b'{"a": [1.5, -2e3, 4294967295]}', "x") == {"a": [1.5, -2000.0, 2**32 - 1]}
     for text, needle in ((b"[NaN]", "NaN is not JSON"), (b"[Infinity]", "Infinity is not JSON"),
-                         (b"[1e999]", "out of range"), (b"[" * 10**6 + b"]" * 10**6, "nested 1000000")):
+                         (b"[1e999]", "out of range"), (b"[1" + b"0" * 400 + b"]", "out of range"),
+                         (b"[" * 10**6 + b"]" * 10**6, "nested 1000000")):
         with pytest.raises(files.UnsafeFileError, match=needle):
             files.parse_json(text, "x")
 

@@ -27,11 +27,14 @@ agent, ``entries.agent_hash``). Then:
    or (b).
 
 Why ten private seeds: the interval's half-width is t_{0.975,n-1} s / sqrt(n); with 10 seeds it
-is about 1.5 times that of the suite's 20 public seeds (t 2.26 against 2.09, sqrt(2)), tight
-enough that a shift of the size that separates lqr (0.83 mm in issue 21) from lqr-fd (0.21 mm)
-is far outside it, while the cost stays at three agents x 10 seeds x the main scenarios (150
-episodes on the full suite, less than the 206 of the public re-run). More seeds (``private``)
-tighten (a) as 1/sqrt(n).
+is about 1.5 times that of the suite's 20 public seeds (t 2.26 against 2.09, and sqrt(2)). On
+the committed entries that is +-0.03 mm (20 seeds) and +-0.04-0.05 mm (10) for lqr at 0.48 mm,
++-0.013 and +-0.02 mm for lqr-fd at 0.10 mm, so rule (a) allows lqr about 0.08 mm between its
+public and private scores, while a table cheater that scores as lqr-fd on the public seeds
+and as lqr elsewhere is 0.38 mm apart. The cost stays below the public re-run's 206 episodes:
+three agents x 10 seeds x the 5 main scenarios, 150 episodes, plus the references' 200 public
+episodes only when the maintainer's store holds no fresh entry of them. More seeds
+(``private``) tighten (a) as 1/sqrt(n).
 """
 
 from __future__ import annotations

@@ -252,16 +252,28 @@ def _finite_float(text: str) -> float:
     return value
 
 
+MAX_JSON_INT = 2**63
+"""The largest magnitude of a JSON integer read (a bigger one would overflow a float later)."""
+
+
+def _bounded_int(text: str) -> int:
+    if len(text.lstrip("-")) > 19 or abs(value := int(text)) > MAX_JSON_INT:
+        raise ValueError(f"integer {text[:40]} is out of range (more than 2**63)")
+    return value
+
+
 def parse_json(raw: bytes | str, source: str, max_depth: int = MAX_JSON_DEPTH) -> Any:
     """Strict JSON: nesting at most ``max_depth`` (checked before parsing), no NaN or Infinity,
-    every number finite; ``UnsafeFileError`` naming ``source`` otherwise."""
+    every number finite and every integer within ``MAX_JSON_INT``; ``UnsafeFileError`` naming
+    ``source`` otherwise."""
     data = raw.encode() if isinstance(raw, str) else raw
     depth = json_depth(data)
     if depth > max_depth:
         raise UnsafeFileError(f"{source}: JSON nested {depth} levels deep, more than the limit "
                               f"of {max_depth}")
     try:
-        return json.loads(data, parse_constant=_refuse_constant, parse_float=_finite_float)
+        return json.loads(data, parse_constant=_refuse_constant, parse_float=_finite_float,
+                          parse_int=_bounded_int)
     except RecursionError:  # pragma: no cover - json_depth bounds the nesting first
         raise UnsafeFileError(f"{source}: JSON nested too deeply") from None
     except ValueError as exc:
