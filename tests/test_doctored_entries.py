@@ -237,3 +237,39 @@ def test_the_private_rule_on_given_scores():
     assert "at least 2" in verification.private_check({0: 1.0}, same, {}, {})[1][0]
     seeds = verification.draw_private_seeds(50, range(10))
     assert len(set(seeds)) == 50 and all(10 <= s < 2**32 for s in seeds)
+
+
+def test_the_ledger_appends_lines_and_refuses_a_bad_one(tmp_path):
+    assert ledger.accepted_hashes(tmp_path) == frozenset() and ledger.read_lines(tmp_path) == []
+    ledger.append(tmp_path, {"content_hash": "sha256:" + "1" * 64, "label": "a"})
+    first = ledger.ledger_path(tmp_path).read_bytes()
+    ledger.append(tmp_path, {"content_hash": "sha256:" + "2" * 64, "label": "b"})
+    raw = ledger.ledger_path(tmp_path).read_bytes()
+    assert raw.startswith(first) and raw.count(b"\n") == 2  # append-only
+    assert ledger.accepted_hashes(tmp_path) == {"sha256:" + "1" * 64, "sha256:" + "2" * 64}
+    assert not list(tmp_path.glob(f".{ledger.LEDGER_FILE}.*.tmp"))
+    with pytest.raises(ValueError, match="content_hash"):
+        ledger.append(tmp_path, {"label": "c"})
+    with ledger.ledger_path(tmp_path).open("a") as fh:
+        fh.write('{"label": "no hash"}\n')
+    with pytest.raises(ledger.LedgerError, match="line 3: expected a JSON object with a 'content_hash'"):
+        ledger.read_lines(tmp_path)
+
+
+def test_the_content_hash_follows_every_byte_of_the_content(board):
+    entry = json.loads((board / "pid.json").read_text())
+    h = entries.content_hash(entry)
+    assert entries.content_hash(json.loads(json.dumps(entry, indent=4))) == h  # layout is not content
+    entry["rows"]["main"][0]["rms_current_a"] += 1e-6
+    assert entries.content_hash(entry) != h
+
+
+def test_accept_checks_the_store_and_the_label_before_any_episode(board, tmp_path, cli):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    r = cli("verify", str(board / "pid.json"), "--accept", "--label", "mine", "--out",
+            str(blocker / "store"), *PRIVATE)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "is not a folder" in r.stderr and "| main |" not in r.stdout  # nothing ran
+    r = cli("verify", str(board / "pid.json"), "--label", "x" * 300, *PRIVATE)
+    assert r.returncode == 2 and "field 'label'" in r.stderr, r.stderr
