@@ -233,6 +233,18 @@ def test_the_suite_and_stress_seeds_go_through_the_one_seed_check(tmp_path, seed
         load_config(stress)
 
 
+def test_the_library_refuses_bad_override_seeds_before_any_episode(monkeypatch):
+    from maglev_gym.benchmark import entries, stress
+    from maglev_gym.benchmark.leaderboard import load_suite, run_leaderboard
+
+    monkeypatch.setattr(entries, "collect_entries", lambda *a, **k: pytest.fail("episodes ran"))
+    with pytest.raises(ValueError, match=r"seeds\[0\] must be an integer from 0 to 4294967295"):
+        run_leaderboard(load_suite(), agents=["pid"], only=True, seeds=[-1], steps=5)
+    monkeypatch.setattr(stress, "run_episodes", lambda *a, **k: pytest.fail("episodes ran"))
+    with pytest.raises(ValueError, match="seeds must hold distinct seeds"):
+        stress.run_stress(stress.load_config(), agents=["pid"], only=True, seeds=[0, 0], steps=5)
+
+
 def test_a_file_name_too_long_for_the_file_system_is_refused_up_front(tmp_path):
     name = "x" * 250 + ".json"  # 255 bytes: the name fits, its temporary sibling would not
     r = bench(*QUICK_EVAL, "--json", str(tmp_path / name))

@@ -440,6 +440,7 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
     run_seeds = list(suite.seeds if seeds is None else seeds)
     if not run_seeds:
         raise UserInputError("the leaderboard needs at least one seed")
+    check_seeds("seeds", run_seeds)  # before any work: each 0 <= seed < 2**32, distinct
     if seeds is not None:
         curve_seeds = run_seeds[:1]
     else:

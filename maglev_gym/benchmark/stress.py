@@ -474,6 +474,7 @@ def run_stress(config: StressConfig, *, agents: Sequence[str] = (), only: bool =
     run_seeds = list(config.seeds if seeds is None else seeds)
     if not run_seeds:
         raise UserInputError("the stress run needs at least one seed")
+    check_seeds("seeds", run_seeds)  # before any work: each 0 <= seed < 2**32, distinct
     specs = agent_specs(load_suite(), agents, only)
     probe = settings[0].scenario(settings[0].config.range[0])
     info = {s.label: information_tier(check_agent(s, probe)) for s in specs}
