@@ -378,11 +378,15 @@ def outside_entries(got: entries.Collected, stored: Mapping[str, Mapping[str, An
     """Add to ``got`` the outside entries (stored, not of this run's agents) that are verified --
     the ledger (``accepted``) holds their content hash -- and made on this very suite without
     in-process rows; give every outside entry its status. One that claims verification in its own
-    ``verification`` field without a ledger line is shown unverified, never ranked. The labels
-    ranked are returned."""
+    ``verification`` field without a ledger line is shown unverified, never ranked. The stored
+    entries of the suite's own agents (``verification.reserved_labels``) not run this time are
+    no outside entries and are left alone. The labels ranked are returned."""
+    from maglev_gym.benchmark.verification import reserved_labels
+
+    own = reserved_labels()
     ranked = []
     for label, entry in stored.items():
-        if label in got.entries:
+        if label in got.entries or label in own:
             continue
         if not entries.is_verified(entry, accepted):
             got.status[label] = ("unverified outside entry, not included (it claims verification "
