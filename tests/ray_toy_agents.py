@@ -1,17 +1,19 @@
-"""Toy agents whose worker dies (``os._exit``) mid-episode, for the Ray backend's retry tests
-(importable as ``ray_toy_agents:DiesOnce`` with ``tests/`` on the path)."""
+"""Toy agents whose worker dies mid-episode, for the Ray backend's retry tests (importable as
+``ray_toy_agents:DiesOnce`` with ``tests/`` on the path). The agent runs in its own process, a
+child of the worker: it kills its parent (the worker) with SIGKILL, and dies with it."""
 
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 from toy_agents import PID
 
 
 class _DiesAtStep10(PID):
-    """The toy PID, except that at step 10 of an episode it kills its worker process when
-    ``dies()`` says so (``marker``: a file that records it)."""
+    """The toy PID, except that at step 10 of an episode it kills its worker process (its
+    parent) when ``dies()`` says so (``marker``: a file that records it)."""
 
     def __init__(self, spec, marker: str, **kwargs) -> None:
         super().__init__(spec, **kwargs)
@@ -27,7 +29,7 @@ class _DiesAtStep10(PID):
     def act(self, obs, info):
         self.steps += 1
         if self.steps == 10 and self.dies():
-            os._exit(1)
+            os.kill(os.getppid(), signal.SIGKILL)
         return super().act(obs, info)
 
 

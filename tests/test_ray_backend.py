@@ -17,7 +17,6 @@ from maglev_gym.benchmark import ray_backend
 from maglev_gym.benchmark.agent_spec import AgentSpec
 from maglev_gym.benchmark.harness import EpisodeTask, run_episodes
 from maglev_gym.benchmark.scenarios import load_scenario
-from maglev_gym.common.config import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -97,11 +96,14 @@ def test_episode_that_keeps_dying_is_a_failed_row(ray_local, tmp_path, monkeypat
     assert not results[1].row["failed"]
 
 
-def test_episode_error_propagates_like_local(ray_local):
+def test_episode_failure_is_reported_like_local(ray_local):
     tasks = _tasks(AgentSpec("toy_agents:PID", {"no_such_gain": 1.0}), seeds=(0,))
-    with pytest.raises(ConfigError, match=r"^toy_agents:PID: bad overrides \['no_such_gain'\]"):
-        run_episodes(tasks, 2, backend="ray")
-    nan = _tasks(AgentSpec("toy_agents:NaNAt50OnSeed1"), seeds=(1,))   # not an error: a failure
+    [bad] = run_episodes(tasks, 2, backend="ray")  # the agent process cannot start: a failure
+    assert bad.row["failed"] and bad.row["failure"].startswith(
+        "agent process failed to start: toy_agents:PID: bad overrides ['no_such_gain']")
+    [local] = run_episodes(tasks, 1)
+    assert local.row["failure"] == bad.row["failure"]
+    nan = _tasks(AgentSpec("toy_agents:NaNAt50OnSeed"), seeds=(1,))   # not an error: a failure
     [result] = run_episodes(nan, 2, backend="ray")
     assert result.row["failed"] and "non-finite action" in result.row["failure"]
 
