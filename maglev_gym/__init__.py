@@ -22,7 +22,7 @@ if ENV_ID not in registry:
     register(
         id=ENV_ID,
         entry_point="maglev_gym:MaglevEMSEnv",
-        vector_entry_point="maglev_gym:MaglevEMSVectorEnv",
+        vector_entry_point="maglev_gym.envs:make_vector_env",  # backend="numpy" | "jax"
         max_episode_steps=MAX_EPISODE_STEPS,
     )
 

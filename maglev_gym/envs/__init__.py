@@ -10,3 +10,25 @@ draws, sample buffers, autoreset and info masks; ``sb3_vec`` (Stable-Baselines3 
 May import: ``maglev_gym.dynamics``, ``maglev_gym.common``, gymnasium, numpy; never
 ``maglev_gym.benchmark``, ``maglev_gym.training``, ``maglev_gym.cli`` or ``agents``.
 """
+
+from typing import Any
+
+BACKENDS = ("numpy", "jax")
+"""``backend=`` of ``gym.make_vec(..., vectorization_mode="vector_entry_point")``."""
+
+
+def make_vector_env(num_envs: int = 1, backend: str = "numpy", **kwargs: Any) -> Any:
+    """The vector entry point of ``MaglevEMS-v0``: ``MaglevEMSVectorEnv`` (numpy, the default)
+    or, with ``backend="jax"``, ``maglev_gym.jax.vector.MaglevJaxVectorEnv`` (the jax extra)."""
+    if backend == "numpy":
+        from maglev_gym.envs.vector import MaglevEMSVectorEnv
+
+        return MaglevEMSVectorEnv(num_envs, **kwargs)
+    if backend == "jax":
+        try:
+            from maglev_gym.jax.vector import MaglevJaxVectorEnv
+        except ImportError as exc:
+            raise ValueError(f"backend='jax' needs JAX: pip install 'maglev-gym[jax]' ({exc})"
+                             ) from None
+        return MaglevJaxVectorEnv(num_envs, **kwargs)
+    raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")

@@ -17,6 +17,7 @@ would, so trajectories equal SB3's ``DummyVecEnv`` over single envs with the sam
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -46,9 +47,12 @@ class MaglevSB3VecEnv(VecEnv):
     def __init__(self, venv: MaglevEMSVectorEnv | MaglevEMSMixtureVecEnv,
                  info_keys: Iterable[str] = ()) -> None:
         venv = getattr(venv, "unwrapped", venv)
-        if not isinstance(venv, (MaglevEMSVectorEnv, MaglevEMSMixtureVecEnv)):
-            raise ValueError(f"venv must be a MaglevEMSVectorEnv or MaglevEMSMixtureVecEnv, "
-                             f"got {type(venv).__name__}")
+        jax_bridge = sys.modules.get("maglev_gym.jax.vector")  # imported if one was built
+        allowed = (MaglevEMSVectorEnv, MaglevEMSMixtureVecEnv) + (
+            () if jax_bridge is None else (jax_bridge.MaglevJaxVectorEnv,))
+        if not isinstance(venv, allowed):
+            raise ValueError(f"venv must be a MaglevEMSVectorEnv, MaglevEMSMixtureVecEnv or "
+                             f"MaglevJaxVectorEnv, got {type(venv).__name__}")
         self.venv = venv
         self.info_keys = tuple(info_keys)
         unknown = sorted(set(self.info_keys) - set(self._info_key_names()))
@@ -142,14 +146,20 @@ class MaglevSB3VecEnv(VecEnv):
 
 def make_sb3_vec_env(num_envs: int, seed: int | None = None, info_keys: Iterable[str] = (),
                      monitor: bool = True, variants: list[dict[str, Any]] | None = None,
-                     weights: list[float] | None = None, **env_kwargs: Any) -> VecEnv:
+                     weights: list[float] | None = None, backend: str = "numpy",
+                     **env_kwargs: Any) -> VecEnv:
     """``MaglevSB3VecEnv`` over ``MaglevEMSVectorEnv(num_envs, **env_kwargs)`` (or, with
-    ``variants``, over ``MaglevEMSMixtureVecEnv(variants, num_envs, weights, **env_kwargs)``), in
-    SB3's ``VecMonitor`` (episode returns and lengths in ``infos[j]["episode"]``) unless
-    ``monitor`` is False; with ``seed`` the first reset seeds sub-env j with ``seed + j``."""
-    env: MaglevEMSVectorEnv | MaglevEMSMixtureVecEnv = (
-        MaglevEMSMixtureVecEnv(variants, num_envs, weights, **env_kwargs) if variants
-        else MaglevEMSVectorEnv(num_envs=num_envs, **env_kwargs))
+    ``variants``, over ``MaglevEMSMixtureVecEnv(variants, num_envs, weights, **env_kwargs)``;
+    with ``backend="jax"``, over ``maglev_gym.jax.vector.MaglevJaxVectorEnv``), in SB3's
+    ``VecMonitor`` (episode returns and lengths in ``infos[j]["episode"]``) unless ``monitor``
+    is False; with ``seed`` the first reset seeds sub-env j with ``seed + j``."""
+    from maglev_gym.envs import make_vector_env
+
+    if variants and backend != "numpy":
+        raise ValueError(f"variants (a mixture of env options) run on backend='numpy' only, "
+                         f"got backend={backend!r}")
+    env: Any = (MaglevEMSMixtureVecEnv(variants, num_envs, weights, **env_kwargs) if variants
+                else make_vector_env(num_envs, backend, **env_kwargs))
     venv: VecEnv = MaglevSB3VecEnv(env, info_keys)
     if monitor:
         venv = VecMonitor(venv)

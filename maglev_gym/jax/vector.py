@@ -1,0 +1,253 @@
+"""A Gymnasium ``VectorEnv`` over the JAX step: numpy in, numpy out, one jitted call per step.
+
+``gym.make_vec("MaglevEMS-v0", num_envs=N, vectorization_mode="vector_entry_point",
+backend="jax")`` builds ``MaglevJaxVectorEnv``; it has the numpy ``MaglevEMSVectorEnv``'s
+arguments, spaces, autoreset modes (``NEXT_STEP``, ``SAME_STEP``, ``DISABLED``), ``reset``
+options (``reset_mask``, ``gap_m``, ``velocity_m_s``) and ``info`` (the single env's keys as
+(N,) arrays with their ``"_key"`` masks), plus ``dtype`` (``"float64"`` default, or
+``"float32"``). Seeding: ``reset(seed=s)`` gives sub-env j the JAX key ``PRNGKey(s + j)``; the
+episodes are drawn from ``jax.random`` (the same distributions as numpy's, not the same
+numbers). Each sub-env's key is split at every step (noise, reset draws).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from maglev_gym.common.validate import check_keys
+from maglev_gym.envs.core import checked_actions
+from maglev_gym.envs.options import MAX_EPISODE_STEPS, RESET_OPTIONS, EnvOptions
+from maglev_gym.envs.render import check_render_mode, control_rate_hz, draw_magnet
+from maglev_gym.jax.env import MaglevJaxEnv
+
+
+def _where(mask: Any, a: Any, b: Any) -> Any:
+    """Per sub-env: ``a`` where ``mask`` else ``b`` (pytrees of (N, ...) arrays)."""
+    def pick(x: Any, y: Any) -> Any:
+        m = mask.reshape(mask.shape + (1,) * (x.ndim - 1))
+        return jnp.where(m, x, y)
+    return jax.tree_util.tree_map(pick, a, b)
+
+
+class MaglevJaxVectorEnv(VectorEnv):
+    """N magnets on the JAX backend behind Gymnasium's ``VectorEnv`` API (module docstring)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1000,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = MAX_EPISODE_STEPS,
+                 render_mode: str | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 dtype: str = "float64", **options: Any) -> None:
+        """Validate the arguments as ``MaglevEMSVectorEnv`` does and compile nothing yet."""
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if max_episode_steps is not None and (
+                isinstance(max_episode_steps, bool)
+                or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be None or an integer >= 1, "
+                             f"got {max_episode_steps!r}")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]} "
+                             f"(or an AutoresetMode), got {autoreset_mode!r}") from None
+        self.options = EnvOptions.from_kwargs(options)
+        # (the functional env never truncates: the bridge does, as the numpy batched env)
+        self.env = env = MaglevJaxEnv(self.options, 2**31 - 2, dtype)
+        self.core = env.core
+        check_render_mode(render_mode, self.metadata["render_modes"])
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": control_rate_hz(env.core.dt_s),
+                         "autoreset_mode": self.autoreset_mode}
+        self.num_envs = n = int(num_envs)
+        self.max_episode_steps = max_episode_steps
+        self.params = env.core.params
+        self.dt_s = env.core.dt_s
+        self.control_spec = env.control_spec
+        self.single_observation_space = env.observation_space
+        self.single_action_space = env.action_space
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+        self.env_params = env.default_params()
+        self._keys: Any = None
+        self._state: Any = None
+        self._ended = np.zeros(n, dtype=bool)
+        self._masks = {"_" + k: np.ones(n, dtype=bool) for k in env.info_keys}
+        self._reset_fn = jax.jit(self._device_reset)
+        self._step_fn = jax.jit(self._device_step, static_argnums=(4,))
+
+    # -- device functions (vmapped over the sub-envs) ----------------------------------------
+    def _fresh(self, keys: Any, gap: Any, vel: Any) -> tuple[Any, Any, Any, dict]:
+        env, p = self.env, self.env_params
+
+        def one(key: Any, g: Any, v: Any) -> tuple:
+            k_next, k_draw = jax.random.split(key)
+            draw = env.draw_episode(k_draw, p)
+            obs, state = env.start(draw, p, None if gap is None else g,
+                                   None if vel is None else v)
+            return k_next, obs, state, env.reset_info(state, p)
+
+        n = self.num_envs
+        g = jnp.zeros(n) if gap is None else gap
+        v = jnp.zeros(n) if vel is None else vel
+        return jax.vmap(one)(keys, g, v)
+
+    def _device_reset(self, keys: Any, state: Any, mask: Any, gap: Any, vel: Any) -> tuple:
+        keys2, obs, fresh, info = self._fresh(keys, gap, vel)
+        if state is None:
+            return keys2, obs, fresh, info
+        return _where(mask, keys2, keys), obs, _where(mask, fresh, state), info
+
+    def _device_step(self, keys: Any, state: Any, actions: Any, restart: Any,
+                     mode: str) -> tuple:
+        env, p = self.env, self.env_params
+
+        def one(key: Any, s: Any, a: Any) -> tuple:
+            k_next, k_noise = jax.random.split(key)
+            noise = jax.random.normal(k_noise, (), env.dtype) if env._noisy else None
+            obs, s, r, term, info = env.transition(s, a, noise, p)
+            return k_next, obs, s, r, term, info
+
+        keys, obs, new, reward, term, info = jax.vmap(one)(keys, state, actions)
+        if mode == "next":  # the restarting sub-envs begin their new episodes instead
+            keys0, obs0, fresh, info0 = self._fresh(keys, None, None)
+            return (_where(restart, keys0, keys), _where(restart, obs0, obs),
+                    _where(restart, fresh, new), jnp.where(restart, 0.0, reward),
+                    jnp.where(restart, False, term), _where(restart, info0, info), None)
+        if mode == "same":  # computed for all; used where an episode ends
+            keys0, obs0, fresh, info0 = self._fresh(keys, None, None)
+            return keys, obs, new, reward, term, info, (keys0, obs0, fresh, info0)
+        return keys, obs, new, reward, term, info, None
+
+    # -- the API -----------------------------------------------------------------------------
+    def _seed_keys(self, seed: int | list | None) -> Any:
+        n = self.num_envs
+        if seed is None:
+            seed = int(np.random.SeedSequence().entropy) % (2**31)  # type: ignore[arg-type]
+        seeds = [seed + j for j in range(n)] if isinstance(seed, (int, np.integer)) \
+            else list(seed)
+        if len(seeds) != n or not all(isinstance(s, (int, np.integer)) for s in seeds):
+            raise ValueError(f"seed must be None, an int or a list of {n} ints, got {seed!r}")
+        return jax.vmap(jax.random.PRNGKey)(jnp.asarray(seeds, dtype=jnp.uint32))
+
+    def _scope(self) -> Any:
+        return jax.enable_x64(True) if self.env.x64 else _Nothing()
+
+    def reset(self, *, seed: int | list[int] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every sub-env (or those of ``options["reset_mask"]``), as the numpy env."""
+        n = self.num_envs
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        check_keys("reset option", options, [*RESET_OPTIONS, "reset_mask"])
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != (n,) or mask.dtype != np.bool_:
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
+            if self._state is None:
+                raise ValueError("the first reset must reset every sub-env (no reset_mask)")
+        values = {}
+        for k, v in options.items():
+            if np.ndim(v) not in (0, 1) or (np.ndim(v) == 1 and len(v) != n):
+                raise ValueError(f"options[{k!r}] must be a number or an array of shape ({n},)")
+            values[k] = np.broadcast_to(np.asarray(v, dtype=float), (n,))
+        gap, vel = values.get("gap_m"), values.get("velocity_m_s")
+        p = self.params
+        if gap is not None and not ((p.gap_min_m < gap) & (gap < p.gap_max_m)).all():
+            raise ValueError(f"options['gap_m'] must lie in ({p.gap_min_m}, {p.gap_max_m}) m")
+        if vel is not None and not (np.abs(vel) <= 10.0).all():
+            raise ValueError("options['velocity_m_s'] must lie in [-10, 10] m/s")
+        with self._scope():
+            if seed is not None or self._keys is None:
+                keys = self._seed_keys(seed)
+                if mask is not None and self._keys is not None:
+                    keys = jnp.where(jnp.asarray(mask)[:, None], keys, self._keys)
+                self._keys = keys
+            m = jnp.ones(n, bool) if mask is None else jnp.asarray(mask)
+            self._keys, obs, self._state, info = self._reset_fn(
+                self._keys, self._state, m, None if gap is None else jnp.asarray(gap),
+                None if vel is None else jnp.asarray(vel))
+        idx = np.ones(n, bool) if mask is None else mask
+        self._ended = np.where(idx, False, self._ended)
+        masks = self._masks if mask is None else dict.fromkeys(self._masks, mask.copy())
+        return self._obs(obs), {**self._info(info), **masks}
+
+    def step(self, actions: Any) -> tuple:
+        """One period of every sub-env with the autoreset of ``autoreset_mode``."""
+        a = checked_actions(actions, (self.num_envs, 1))
+        if not math.isfinite(np.add.reduce(a[:, 0])) and not np.isfinite(a).all():
+            raise ValueError("actions must be finite")
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        mode = {AutoresetMode.NEXT_STEP: "next", AutoresetMode.SAME_STEP: "same"}.get(
+            self.autoreset_mode, "disabled")
+        if mode == "disabled" and self._ended.any():
+            raise RuntimeError(
+                f"sub-envs {np.flatnonzero(self._ended).tolist()} have ended; with "
+                f"autoreset_mode=DISABLED reset them (reset(options={{'reset_mask': ...}})) "
+                f"before the next step")
+        with self._scope():
+            keys, obs, state, reward, term, info, fresh = self._step_fn(
+                self._keys, self._state, jnp.asarray(a), jnp.asarray(self._ended), mode)
+        terminated = np.asarray(term)
+        steps = np.asarray(state.steps)
+        truncated = np.zeros(self.num_envs, bool) if self.max_episode_steps is None \
+            else steps >= self.max_episode_steps
+        ended = terminated | truncated
+        out_obs = self._obs(obs)
+        out_info: dict[str, Any] = {**self._info(info), **self._masks}
+        if mode == "same" and ended.any():
+            keys0, obs0, state0, info0 = fresh
+            m = jnp.asarray(ended)
+            with self._scope():
+                keys, state = _where(m, keys0, keys), _where(m, state0, state)
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for j in np.flatnonzero(ended).tolist():
+                final_obs[j] = out_obs[j]
+            final_info: dict[str, Any] = {}
+            for key in self.env.info_keys:
+                final_info[key] = np.where(ended, out_info[key], np.zeros((), out_info[key].dtype))
+                final_info["_" + key] = ended
+            new_obs, new_info = self._obs(obs0), self._info(info0)
+            out_obs = np.where(ended[:, None], new_obs, out_obs)
+            out_info = {k: np.where(ended, new_info[k], out_info[k]) for k in self.env.info_keys}
+            out_info.update(self._masks, final_obs=final_obs, _final_obs=ended,
+                            final_info=final_info, _final_info=ended.copy())
+        elif mode != "same":
+            self._ended = ended
+        self._keys, self._state = keys, state
+        return out_obs, np.asarray(reward, dtype=np.float64), terminated, truncated, out_info
+
+    def _obs(self, obs: Any) -> np.ndarray:
+        return np.asarray(obs, dtype=np.float32)
+
+    def _info(self, info: dict[str, Any]) -> dict[str, np.ndarray]:
+        return {k: np.asarray(info[k]) if info[k].dtype == jnp.bool_
+                else np.asarray(info[k], dtype=np.float64) for k in self.env.info_keys}
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """One RGB frame per sub-env with ``render_mode="rgb_array"``, else None."""
+        if self.render_mode != "rgb_array" or self._state is None:
+            return None
+        p = self.params
+        gaps, forces = np.asarray(self._state.gap_m), np.asarray(self._state.disturbance_n)
+        return tuple(draw_magnet(float(g), p.nominal_gap_m, p.gap_max_m, p.gap_band_m, float(d))
+                     for g, d in zip(gaps, forces))
+
+
+class _Nothing:
+    """A context manager that does nothing (a float32 bridge runs in the caller's mode)."""
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: Any) -> None:
+        return None
