@@ -77,3 +77,17 @@ def test_grad_matches_finite_differences(plant: str) -> None:
     for analytic, numeric in checks:
         assert analytic != 0.0
         assert abs(analytic - numeric) <= RTOL * abs(numeric), (analytic, numeric)
+
+
+def test_worked_example_tunes_the_pid_and_the_harness_agrees() -> None:
+    """docs/jax.md's example, small: gradient steps lower the surrogate, and the harness (numpy
+    env, the PID agent in its own process) scores the tuned gains better than the paper's."""
+    from maglev_gym.jax.tune_pid import PAPER_GAINS, harness_score, tune
+
+    names, steps = ["nonlinear-step"], 2500
+    gains, history = tune(4, 1, learning_rate=0.1, log=lambda _: None, names=names, steps=steps)
+    assert history[-1] < history[0]
+    assert all(gains[k] != v for k, v in PAPER_GAINS.items())
+    tuned = harness_score(gains, [0], names, steps)["main"]
+    paper = harness_score(PAPER_GAINS, [0], names, steps)["main"]
+    assert tuned < paper

@@ -35,14 +35,20 @@ def ranked_scenarios() -> list[str]:
     return list(load_yaml(config_dir() / "leaderboard.yaml")["scenarios"])
 
 
-def surrogate_fn(names: list[str], episodes: int) -> Any:
-    """The jitted (surrogate, gradient) of the log gains over the scenarios ``names``."""
+def surrogate_fn(names: list[str], episodes: int, steps: int | None = None) -> Any:
+    """The jitted (surrogate, gradient) of the log gains over the scenarios ``names`` (each
+    episode ``steps`` long; None: the scenario's length)."""
     import jax
     import jax.numpy as jnp
 
     import maglev_gym.jax as mj
+    from maglev_gym.benchmark.scenarios import load_scenario
 
-    envs = [mj.from_scenario(name) for name in names]
+    def build(name: str) -> tuple:
+        scenario = load_scenario(name)
+        return mj.make(max_episode_steps=steps or scenario.steps, **scenario.env_kwargs())
+
+    envs = [build(name) for name in names]
 
     def soft_peak_mm(env: Any, params: Any, log_gains: Any, key: Any) -> Any:
         spec = env.control_spec
@@ -76,16 +82,17 @@ def surrogate_fn(names: list[str], episodes: int) -> Any:
     return jax.jit(jax.value_and_grad(surrogate))
 
 
-def tune(iterations: int, episodes: int, learning_rate: float = 0.05,
-         log: Any = print) -> tuple[dict[str, float], list[float]]:
-    """(the tuned gains, the surrogate at each iteration) from the paper's gains."""
+def tune(iterations: int, episodes: int, learning_rate: float = 0.05, log: Any = print,
+         names: list[str] | None = None, steps: int | None = None
+         ) -> tuple[dict[str, float], list[float]]:
+    """(the tuned gains, the surrogate at each iteration) from the paper's gains, on the ranked
+    scenarios (or ``names``), episodes of ``steps`` periods (None: the scenarios')."""
     import jax.numpy as jnp
 
     import maglev_gym.jax as mj
 
-    names = ranked_scenarios()
     with mj.x64():
-        fn = surrogate_fn(names, episodes)
+        fn = surrogate_fn(names or ranked_scenarios(), episodes, steps)
         x = jnp.log(jnp.array(list(PAPER_GAINS.values())))
         m = v = jnp.zeros(3)
         history = []
@@ -100,17 +107,20 @@ def tune(iterations: int, episodes: int, learning_rate: float = 0.05,
         return dict(zip(PAPER_GAINS, (float(g) for g in np.exp(np.asarray(x))))), history
 
 
-def harness_score(gains: dict[str, float], seeds: list[int]) -> dict[str, float]:
+def harness_score(gains: dict[str, float], seeds: list[int], names: list[str] | None = None,
+                  steps: int | None = None) -> dict[str, float]:
     """The PID with ``gains`` through the harness: mean peak gap deviation [mm] per ranked
-    scenario (a failed episode scores 10 mm, as the leaderboard's rule) and their mean."""
+    scenario (or ``names``; a failed episode scores 10 mm, as the leaderboard's rule) and
+    their mean (``"main"``)."""
     from maglev_gym.benchmark.agent_spec import AgentSpec
     from maglev_gym.benchmark.harness import evaluate
     from maglev_gym.benchmark.scenarios import load_scenario
 
     out = {}
-    for name in ranked_scenarios():
+    for name in names or ranked_scenarios():
+        scenario = load_scenario(name)
         rows, _ = evaluate(AgentSpec("maglev_gym.agents.pid:PID", overrides=gains),
-                           load_scenario(name), seeds)
+                           scenario.with_steps(steps) if steps else scenario, seeds)
         out[name] = float(np.mean([10.0 if r["failed"] else r["peak_gap_deviation_mm"]
                                    for r in rows]))
     out["main"] = float(np.mean(list(out.values())))
