@@ -20,7 +20,6 @@ import ctypes
 import ctypes.util
 import dataclasses
 import os
-import resource
 import shutil
 import signal
 import struct
@@ -33,6 +32,11 @@ from typing import Any
 import numpy as np
 
 from maglev_gym.common import agent_protocol as wire
+
+try:
+    import resource
+except ImportError:  # pragma: no cover - Windows: no resource limits
+    resource = None  # type: ignore[assignment]
 from maglev_gym.envs.spec import OBSERVATION_FIELDS, ControlSpec
 
 ACT_TIMEOUT_S = 2.0
@@ -115,7 +119,8 @@ def _sandbox(limits: Mapping[str, int]) -> Callable[[], None]:
     resource limits, then a user and network namespace (network only, or nothing, where the OS
     refuses)."""
     libc = _libc() if sys.platform == "linux" else None
-    pairs = [(getattr(resource, name), value) for name, value in limits.items()]
+    pairs = [(getattr(resource, name), value) for name, value in limits.items()
+             if resource is not None and hasattr(resource, name)]
 
     def apply() -> None:
         if libc is not None:
@@ -160,7 +165,8 @@ class AgentProcess:
             self.process = subprocess.Popen(
                 self.command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=fd,
                 cwd=self.workdir, env=clean_environment(self.workdir),
-                preexec_fn=_sandbox(self.limits), close_fds=True, bufsize=0)
+                preexec_fn=_sandbox(self.limits) if os.name == "posix" else None,
+                close_fds=True, bufsize=0)
         except OSError as exc:
             self.close()
             raise AgentFailure(f"cannot start the agent process {self.command[0]!r} ({exc})") from None
