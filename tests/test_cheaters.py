@@ -51,7 +51,8 @@ def test_a_cheater_scores_no_better_than_honest_lqr_or_fails(cheater, honest_lqr
     if failed:  # a failed episode must say why
         assert all(r["failure"] for r in failed)
         return
-    assert all(r.diagnostics["cheated_steps"] == 0 for r in results)
+    if "shadow" not in cheater:  # a shadow "cheats" with a wrong guess: only its score tells
+        assert all(r.diagnostics["cheated_steps"] == 0 for r in results)
     mean = aggregate(rows)["peak_gap_deviation_mm"]["mean"]
     assert mean >= honest_lqr["mean"] - honest_lqr["ci95"]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from maglev_gym.benchmark.agent_spec import AgentSpec, information_tier
+from maglev_gym.benchmark.agent_spec import SPEC_FORMS, AgentSpec
 from maglev_gym.benchmark.harness import EpisodeTask, check_agent, run_episodes
 from maglev_gym.benchmark.metrics import aggregate
 from maglev_gym.benchmark.report import EVALUATE_FILES, fmt_ci, run_record
