@@ -1,8 +1,11 @@
 """``maglev-bench bench``: speed of the env, the batched env, the agents and the reproduction.
 
 Writes ``benchmarks.json`` (every figure, with hardware and versions), ``benchmarks.md`` (the
-tables and the targets) and ``run.json`` into ``--out``. Timings on a shared machine are noisy:
-run it on a quiet machine and compare figures of one run only.
+tables and the targets) and ``run.json`` into ``--out``. ``--backend jax`` measures the JAX
+backend instead (``maglev_gym.jax.bench``: the jitted scan at N = 4096 against Gymnasium's
+``CartPoleVectorEnv`` and gymnax's CartPole-v1, and the VectorEnv bridge) and writes
+``jax_benchmarks.json`` / ``jax_benchmarks.md`` (``--device gpu`` runs it on a GPU). Timings on a
+shared machine are noisy: run it on a quiet machine and compare figures of one run only.
 """
 
 from __future__ import annotations
@@ -46,6 +49,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-agents", action="store_true", help="skip the agent timings")
     parser.add_argument("--no-reproduce", action="store_true",
                         help="skip timing `maglev-bench reproduce` (always skipped with --quick)")
+    parser.add_argument("--backend", choices=("numpy", "jax"), default="numpy",
+                        help="numpy (default): the envs and agents; jax: the JAX backend "
+                             "(jax_benchmarks.json/md; needs the jax extra)")
+    parser.add_argument("--device", choices=("cpu", "gpu"), default="cpu",
+                        help="with --backend jax: the JAX device (default: cpu)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -55,6 +63,13 @@ def run(args: argparse.Namespace) -> int:
     from maglev_gym.benchmark import speed as bench
     from maglev_gym.benchmark.report import BENCH_FILES
     from maglev_gym.common import files as io
+
+    if args.backend == "jax":
+        return _run_jax(args)
+    if args.device != "cpu":
+        print("error: --device gpu needs --backend jax (the numpy envs run on the CPU)",
+              file=sys.stderr)
+        return 2
 
     settings = bench.BenchSettings.quick() if args.quick else bench.BenchSettings()
     if args.repeats is not None:
@@ -90,5 +105,42 @@ def run(args: argparse.Namespace) -> int:
     markdown = bench.format_markdown(record)
     io.write_outputs(out, {"benchmarks.json": record, "benchmarks.md": markdown}, asdict(settings),
                      owned=BENCH_FILES, argv=argv)
+    print(markdown)
+    return 0
+
+
+def _run_jax(args: argparse.Namespace) -> int:
+    """``--backend jax``: measure, write jax_benchmarks.json and .md (run.json untouched: it is
+    the numpy benchmark's record), print the table."""
+    try:
+        from maglev_gym.jax import bench
+    except ImportError as exc:
+        print(f"error: --backend jax needs JAX: pip install 'maglev-gym[jax]' ({exc})",
+              file=sys.stderr)
+        return 2
+    from maglev_gym.common import files as io
+
+    settings = bench.JaxBenchSettings.quick() if args.quick else bench.JaxBenchSettings()
+    settings = replace(settings, device=args.device)
+    if args.repeats is not None:
+        settings = replace(settings, repeats=args.repeats)
+    if args.sizes is not None:
+        settings = replace(settings, num_envs=args.sizes[-1])
+    if args.plants != "both":
+        settings = replace(settings, plants=(args.plants,))
+    try:
+        bench.device_scope(settings.device)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    results = bench.collect(settings, lambda label: print(label, file=sys.stderr))
+    argv = ["maglev-bench", "bench", *sys.argv[2:]] if sys.argv[1:2] == ["bench"] else sys.argv
+    record = {"command": argv, "settings": asdict(settings), "hardware": io.hardware(),
+              "versions": io.versions(), "targets": bench.TARGETS, "results": results}
+    markdown = bench.format_markdown(record)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    io.atomic_write_json(out / "jax_benchmarks.json", io.json_safe(record))
+    io.atomic_write_text(out / "jax_benchmarks.md", markdown)
     print(markdown)
     return 0
