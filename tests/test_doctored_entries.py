@@ -273,3 +273,26 @@ def test_accept_checks_the_store_and_the_label_before_any_episode(board, tmp_pat
     assert "is not a folder" in r.stderr and "| main |" not in r.stdout  # nothing ran
     r = cli("verify", str(board / "pid.json"), "--label", "x" * 300, *PRIVATE)
     assert r.returncode == 2 and "field 'label'" in r.stderr, r.stderr
+
+
+def test_in_process_rows_are_never_ranked(board, tmp_path, cli):
+    """The debug mode's rows (``isolation: in-process``): an outside entry with them is listed,
+    not ranked, even with a ledger line; a suite agent's stored entry with them is re-run."""
+    store = tmp_path / "maintainer"
+    debug = verification.relabel(json.loads((board / "pid.json").read_text()), "debug")
+    for r in rows(debug):
+        r["isolation"] = "in-process"
+    entries.write_entry(store / "entries", debug)
+    ledger.append(store, {"content_hash": entries.content_hash(entries.load_entry(
+        store / "entries" / "debug.json"))})
+    own = json.loads((board / "lqr.json").read_text())
+    own["rows"]["main"][0]["isolation"] = "in-process"
+    entries.write_entry(store / "entries", own)
+    r = cli("leaderboard", "--out", str(store), "--only", "--agent", "lqr", *SUITE)
+    assert r.returncode == 0, r.stderr
+    board_json = json.loads((store / "leaderboard.json").read_text())
+    assert [e["agent"] for e in board_json["entries"]] == ["lqr"]
+    assert board_json["entry_status"]["debug"] == (
+        "verified outside entry, not included (in-process rows (the debug mode is never ranked))")
+    assert board_json["entry_status"]["lqr"].startswith("re-run (in-process rows")
+    assert all(r.get("isolation") == "process" for r in board_json["rows"])
