@@ -3,6 +3,7 @@ and the scenarios (``EnvOptions``), and the env's fixed constants."""
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, fields
 from typing import Any, Literal, get_args
 
@@ -36,6 +37,25 @@ voltage, or the current through an inner current loop of finite bandwidth."""
 
 Range = float | tuple[float, float]
 
+GYMNASIUM_KEYWORDS: dict[str, str] = {
+    "frameskip": "each step is one 1 ms control period; repeat the action in a wrapper instead "
+                 "(TorchRL's GymEnv(..., frame_skip=N) does, as it does for any env without it)",
+    "repeat_action_probability": "actions are never repeated at random (no sticky actions)",
+    "full_action_space": "the action space is one coil current command",
+    "obs_type": "the observation is the state vector (render_mode='rgb_array' gives frames)",
+    "continuous": "the action space is always continuous",
+}
+"""Keywords other envs take that wrapper libraries may pass, and why MaglevEMS-v0 refuses each
+(``render_mode`` is honoured; ``max_episode_steps``, ``autoreset`` and
+``disable_env_checker`` are ``gym.make``'s own and never reach the env)."""
+
+
+class UnknownOptionError(ValueError, TypeError):
+    """An option ``MaglevEMS-v0`` does not have: a ``ValueError`` (the project's bad input) and a
+    ``TypeError`` whose text holds Python's ``got an unexpected keyword argument 'NAME'``, as a
+    function without that keyword would raise (what TorchRL's ``GymEnv`` catches to leave its
+    ``frameskip`` to its own wrapper)."""
+
 
 @dataclass(frozen=True)
 class EnvOptions:
@@ -68,11 +88,20 @@ class EnvOptions:
 
     @classmethod
     def from_kwargs(cls, kwargs: dict[str, Any]) -> EnvOptions:
-        """Options from keyword arguments; an unknown name raises ``ValueError`` listing them."""
+        """Options from keyword arguments; an unknown name raises ``UnknownOptionError`` (a
+        ``ValueError`` and a ``TypeError``) naming it and listing the allowed ones."""
         unknown = sorted(set(kwargs) - set(cls.names()))
         if unknown:
-            raise ValueError(f"unknown MaglevEMS-v0 option(s) {unknown}; allowed: {cls.names()}")
+            why = "".join(f"; {k}: {GYMNASIUM_KEYWORDS[k]}" for k in unknown if k in GYMNASIUM_KEYWORDS)
+            raise UnknownOptionError(f"unknown MaglevEMS-v0 option(s) {unknown} (got an unexpected "
+                                     f"keyword argument {unknown[0]!r}{why}); allowed: {cls.names()}")
         return cls(**kwargs)
+
+    @classmethod
+    def parameters(cls) -> list[inspect.Parameter]:
+        """Every option as a keyword-only parameter with its default (the envs' signatures)."""
+        return [inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=f.default,
+                                  annotation=f.type) for f in fields(cls)]
 
     def changed(self) -> dict[str, Any]:
         """The options that differ from their defaults (what a scenario passes to ``gym.make``)."""

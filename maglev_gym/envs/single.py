@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import inspect
 from typing import Any
 
 import gymnasium as gym
@@ -89,7 +90,7 @@ class MaglevEMSEnv(gym.Env):
       training), ``"none"``, or a ``Load``; ``load_kwargs`` sets its parameters, each a number
       or a ``(low, high)`` range drawn per episode.
     * ``params``: a ``MagnetParams`` or a dict of overrides (``{"mass_kg": 300.0}``).
-    * Realism (all off by default; see the README's "Robustness" section): ``actuator``
+    * Realism (all off by default; see the docs' "Robustness" section): ``actuator``
       (``"current"``, ``"voltage"``: the action is the coil voltage, ``"voltage_loop"``: the
       current command through a PI current loop of ``current_loop_bandwidth_hz``), ``sensor``
       (``gap_noise_std_m``, ``gap_quantization_m``, ``delay_steps``, ``rate_filter_hz``),
@@ -102,12 +103,30 @@ class MaglevEMSEnv(gym.Env):
     ``touchdown`` and ``levitation_lost``; and what the gap sensor gives: ``measured_gap_m``,
     ``measured_rate_m_s`` (the truth without a sensor; what the harness shows agents).
 
+    Keywords that other envs take and wrapper libraries may pass: ``render_mode`` is honoured
+    (``None`` or ``"rgb_array"``); ``frameskip`` (TorchRL's ``GymEnv`` passes it),
+    ``repeat_action_probability``, ``full_action_space``, ``obs_type``, ``continuous`` and any
+    other unknown name are refused with one line, an ``UnknownOptionError`` that is both a
+    ``ValueError`` and a ``TypeError`` holding Python's "got an unexpected keyword argument"
+    (so TorchRL does its action repeat itself); ``max_episode_steps``, ``autoreset`` and
+    ``disable_env_checker`` are ``gym.make``'s own.
+
     >>> import gymnasium as gym, maglev_gym
     >>> env = gym.make("MaglevEMS-v0", plant="linear", load="harmonic")
     >>> obs, info = env.reset(seed=0)
 
     ## Version History
-    * v0: initial release.
+    The id's version (``-v0``) is bumped when the same options, seed and actions can give
+    another trajectory, observation, reward, termination or ``info`` value, or when an option's
+    default or meaning changes; adding an option whose default leaves every episode as it was,
+    a new ``info`` key, speed-ups that are bit for bit the same and documentation do not bump
+    it. (``maglev_gym.benchmark.entries.ENV_VERSION``, which also follows the metrics, is the
+    stored leaderboard entries' finer version.)
+
+    * v0: initial release: the linear (Eq. 9) and nonlinear (Eq. 1, 4) plants, the steady,
+      harmonic, step, mixed and no loads, the realism options (``actuator``, ``sensor``,
+      ``mismatch``, ``track``), ``measured_gap_m``/``measured_rate_m_s`` in ``info``;
+      unknown keywords such as ``frameskip`` refused as ``UnknownOptionError``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1000}
@@ -223,3 +242,11 @@ class MaglevEMSEnv(gym.Env):
         p = self.params
         return draw_magnet(self.state.gap_m, p.nominal_gap_m, p.gap_max_m, p.gap_band_m,
                            self.state.disturbance_n)
+
+
+# the real keyword signature (help(), inspect and IDEs show the options, not **options)
+MaglevEMSEnv.__init__.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
+    [inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD),
+     inspect.Parameter("render_mode", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=None,
+                       annotation="str | None"),
+     *EnvOptions.parameters()], return_annotation=None)
