@@ -146,3 +146,32 @@ def test_malformed_entries_are_refused_naming_the_field(genuine, doctor, field):
         entries.check_entry(entry, "x.json")
     message = str(err.value)
     assert "\n" not in message and message.startswith("x.json: ") and field in message, message
+
+
+def test_a_registered_agent_hashes_the_agent_modules_it_imports():
+    from maglev_gym.benchmark.entries import agents_module_files
+
+    names = {p.name for p in agents_module_files("maglev_gym.agents.mpc_dob")}
+    # the module, what it imports (transitively) and the package's __init__; not other agents
+    assert {"mpc_dob.py", "mpc.py", "observer.py", "qp.py", "prediction.py", "base.py",
+            "__init__.py"} <= names
+    assert not names & {"pid.py", "lqr.py", "sb3_policy.py", "runner.py"}
+    assert "mpc_dob.py" not in {p.name for p in agents_module_files("maglev_gym.agents.pid")}
+
+
+def test_a_registered_agent_hash_follows_its_imported_modules(tmp_path, monkeypatch):
+    import shutil
+
+    import maglev_gym.agents as package
+    from maglev_gym.benchmark import entries
+
+    folder = Path(package.__file__).resolve().parent
+    copy = tmp_path / "agents"
+    shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(entries, "_agents_folder", lambda: copy)
+    h = entries.agent_hash(AgentSpec("pid"))
+    (copy / "mpc.py").write_text((copy / "mpc.py").read_text() + "\n# edited\n")
+    (copy / "brand_new_agent.py").write_text("X = 1\n")
+    assert entries.agent_hash(AgentSpec("pid")) == h  # other agents' files do not count
+    (copy / "base.py").write_text((copy / "base.py").read_text() + "\n# edited\n")
+    assert entries.agent_hash(AgentSpec("pid")) != h  # a module pid imports does

@@ -193,27 +193,72 @@ def _module_files(module: str) -> list[bytes]:
 
 
 def _config_parts(spec: str) -> list[bytes]:
-    """A registered name or agent YAML: the YAML's bytes, every file of ``maglev_gym.agents``
-    and, for an entry point outside it, every file of that module's package."""
+    """A registered name or agent YAML: the YAML's bytes, the files of ``maglev_gym.agents`` that
+    its entry point's module imports (``agents_module_files``) and, for an entry point outside
+    the package, every file of that module's package."""
     from maglev_gym.agents import registry  # the project's own registry (a name is resolved there)
 
     config, source = registry.resolve(spec)
     parts = [config.entry_point.encode()]
     if Path(source).is_file():
         parts.append(files.read_limited(source, MAX_YAML_BYTES, "agent YAML"))
-    parts += _agents_package_parts()
     module = config.entry_point.partition(":")[0]
-    if not module.startswith("maglev_gym.agents"):
+    if module.startswith(AGENTS_PACKAGE + "."):
+        folder = _agents_folder()
+        parts += [AGENTS_PACKAGE.encode(), *_files_parts(folder, agents_module_files(module))]
+    else:
         parts += _module_files(module)
     return parts
 
 
-def _agents_package_parts() -> list[bytes]:
-    """Every file of the ``maglev_gym.agents`` package (the project's agents and their helpers)."""
+AGENTS_PACKAGE = "maglev_gym.agents"
+"""The package of the project's own agents."""
+
+
+def _agents_folder() -> Path:
     import maglev_gym.agents as package
 
-    folder = Path(package.__file__).resolve().parent
-    return [b"maglev_gym.agents", *_files_parts(folder, _folder_files(folder))]
+    return Path(package.__file__).resolve().parent
+
+
+def _agents_imports(path: Path) -> set[str]:
+    """The ``maglev_gym.agents`` submodules the module at ``path`` imports (absolute imports,
+    ``from maglev_gym.agents import name`` and relative imports), read from its syntax tree."""
+    import ast
+
+    tree = ast.parse(files.read_limited(path, MAX_AGENT_BYTES, "agent module"), str(path))
+    prefix = AGENTS_PACKAGE + "."
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found |= {a.name.removeprefix(prefix).split(".")[0] for a in node.names
+                      if a.name.startswith(prefix)}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # relative: inside the package (maglev_gym/agents has no subpackages)
+                base = f"{AGENTS_PACKAGE}.{base}" if base else AGENTS_PACKAGE
+            if base == AGENTS_PACKAGE:
+                found |= {a.name for a in node.names}
+            elif base.startswith(prefix):
+                found.add(base.removeprefix(prefix).split(".")[0])
+    return found
+
+
+def agents_module_files(module: str) -> list[Path]:
+    """The files of ``maglev_gym.agents`` an agent module runs: the package's ``__init__.py``,
+    the module and, transitively, every module of the package it imports (sorted). Another
+    agent's module, or a new one, does not change this agent's hash."""
+    folder = _agents_folder()
+    todo = [module.removeprefix(AGENTS_PACKAGE + ".").split(".")[0], "__init__"]
+    seen: set[str] = set()
+    while todo:
+        name = todo.pop()
+        path = folder / f"{name}.py"
+        if name in seen or not path.is_file():
+            continue
+        seen.add(name)
+        todo += sorted(_agents_imports(path) - seen)
+    return sorted(folder / f"{n}.py" for n in seen)
 
 
 POLICY_FILES = ("policy.json", "obs_normalization.json")
@@ -224,7 +269,7 @@ def _policy_parts(spec: str) -> list[bytes]:
     """A policy folder: every file of it; a ``.zip``: it and the ``POLICY_FILES`` beside it."""
     path = Path(spec)
     if path.suffix != ".zip":
-        if not (path / "policy.zip").is_file():
+        if not ((path / "policy.zip").is_file() or (path / "policy.npz").is_file()):
             raise UserInputError(f"no SB3 model file {str(path / 'policy.zip')!r} to hash")
         return [b"folder", *_files_parts(path, _folder_files(path))]
     if not path.is_file():
@@ -235,9 +280,10 @@ def _policy_parts(spec: str) -> list[bytes]:
 
 def agent_hash(spec: AgentSpec) -> str:
     """sha256 of the whole agent and its overrides: a registered name or agent YAML, the YAML and
-    every file of the ``maglev_gym.agents`` package (and of the entry point's package if it lies
-    elsewhere); an entry point ``module:Class``, every file of its top-level package folder (a
-    single-file module: every ``.py`` file of its folder); ``exec:PATH``, the executable's bytes;
+    the files of ``maglev_gym.agents`` its module imports (``agents_module_files``; the entry
+    point's package if it lies elsewhere); an entry point ``module:Class``, every file of its
+    top-level package folder (a single-file module: every ``.py`` file of its folder);
+    ``exec:PATH``, the executable's bytes;
     a policy folder, every file of it (a ``.zip``: it and the ``POLICY_FILES`` beside it), with
     the ``sb3`` agent's YAML and source. Caches (``__pycache__``) are left out; an agent of more
     than ``MAX_AGENT_FILES`` files or ``MAX_AGENT_BYTES`` is refused. Nothing is imported."""
