@@ -64,22 +64,49 @@ class EnvOptions:
     validates them (a ``ValueError`` naming the option and what is allowed)."""
 
     plant: PlantName = "nonlinear"
+    """The plant: "linear", the paper's numerical model (Eq. 9) at (20 A, 10 mm); "nonlinear": Eq. 1 with the
+    magnet force of Eq. 4, at the current that balances m g at 10 mm (21.75 A)."""
     load: str | Load = "steady"
+    """The disturbance load: "steady" (0 -> 8 kN over 0-5 s, then held), "harmonic" (3 kN at 1 Hz),
+    "step" (4 kN at 1 s), "mixed" (ramp-and-hold plus harmonic, ranged: for training), "none", or a
+    ``Load``."""
     load_kwargs: dict[str, Range] | None = None
+    """The load's parameters (``magnitude_n``, ``time_s``, ``frequency_hz``, ...), each a number or
+    a ``(low, high)`` range drawn per episode."""
     observe_disturbance: bool = False
+    """Append the measured disturbance force [kN] to the observation (privileged information)."""
     observe_integral: bool = False
+    """Append the integral of the gap error [mm s] to the observation."""
     params: dict[str, float] | MagnetParams | None = None
+    """A ``MagnetParams`` or a dict of overrides of Table 1 (``{"mass_kg": 300.0}``)."""
     dt_s: float = CONTROL_PERIOD_S
+    """The control period [s] (the paper's T = 1 ms)."""
     substeps: int = 2
+    """RK4 substeps per period of the nonlinear plant."""
     initial_gap_offset_m: Range = 0.0005
+    """The start gap's offset from 10 mm [m]: a half-width or a ``(low, high)`` range, drawn per
+    episode."""
     reward_gap_scale_m: float = 0.002
+    """The gap error [m] at which the reward's gap term saturates."""
     reward_effort_weight: float = 0.1
+    """The weight of the reward's effort term (the gap term's is 1 minus it)."""
     actuator: Actuator = "current"
+    """"current" (the action commands the current, the paper's assumption), "voltage" (the coil
+    voltage, through the coil's dynamics of Eq. 2) or "voltage_loop" (the current command through a
+    PI current loop)."""
     current_loop_bandwidth_hz: float = 200.0
+    """The current loop's bandwidth [Hz] with ``actuator="voltage_loop"``."""
     voltage_max_v: float = 440.0
+    """The chopper's voltage limit [V] of the voltage actuators."""
     sensor: dict[str, int | float] | SensorOptions | None = None
+    """A gap sensor: ``gap_noise_std_m``, ``gap_quantization_m``, ``delay_steps``,
+    ``rate_filter_hz`` (None: the truth)."""
     mismatch: dict[str, Range] | Mismatch | None = None
+    """The plant's ``mass_factor``, ``pole_area_factor``, ``turns_factor``, ``load_share`` against
+    the nominal model, each fixed or a range drawn per episode."""
     track: dict[str, str | int | float] | TrackIrregularity | None = None
+    """A guideway irregularity drawn from the German vertical track spectrum (``speed_m_s``,
+    ``amplitude_scale``, ...)."""
 
     @classmethod
     def names(cls) -> list[str]:
