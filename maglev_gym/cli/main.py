@@ -39,10 +39,19 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
+def version_line() -> str:
+    """What ``--version`` prints: the package's version and the env id it registers."""
+    from maglev_gym import ENV_ID, __version__
+
+    return f"maglev-bench (maglev-gym) {__version__}, env {ENV_ID}"
+
+
 def build_parser() -> tuple[argparse.ArgumentParser, dict[str, ModuleType]]:
     """The ``maglev-bench`` parser and the module of each subcommand."""
     parser = OneLineParser(
         prog="maglev-bench", description="The maglev-gym benchmark suite for MaglevEMS-v0.")
+    parser.add_argument("--version", action="version", version=version_line(),
+                        help="print the maglev-gym version and exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
                                 parser_class=OneLineParser)
     modules = {}
