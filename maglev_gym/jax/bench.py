@@ -50,7 +50,7 @@ class JaxBenchSettings:
     """Sizes of the runs; ``quick()`` for smoke tests (the numbers mean nothing)."""
 
     num_envs: int = 4096
-    scan_steps: int = 500
+    scan_steps: int = 200
     bridge_steps: int = 200
     numpy_env_steps: int = 2_000_000
     repeats: int = 3

@@ -259,24 +259,26 @@ class MaglevJaxEnv:
     def draw_episode(self, key: Any, params: EnvParams) -> dict[str, Any]:
         """One reset's draws from ``key``: the initial-gap uniform, the load's parameters, the
         mismatch factors and the guideway's frequencies and phases (each uniform on its range,
-        as the numpy env's ``rng.uniform``)."""
-        k_gap, k_load, k_mis, k_omega, k_phase = jax.random.split(key, 5)
+        as the numpy env's ``rng.uniform``), all from one call of ``jax.random.uniform`` (the
+        cheapest on the CPU: one pass of the key's generator)."""
+        k = 0 if self._track_edges is None else len(self._track_edges) - 1
+        n_load, n_mis = len(params.load_low), len(params.mismatch_low)
+        u = jax.random.uniform(key, (1 + n_load + n_mis + 2 * k,), self.dtype)
 
-        def uniforms(k: Any, low: dict, high: dict) -> dict[str, Any]:
-            u = jax.random.uniform(k, (len(low),), self.dtype)
-            return {name: low[name] + (high[name] - low[name]) * u[j]
+        def scaled(first: int, low: dict, high: dict) -> dict[str, Any]:
+            return {name: low[name] + (high[name] - low[name]) * u[first + j]
                     for j, name in enumerate(low)}
 
         track: tuple = ()
-        if self._track_edges is not None:
+        if k:
             edges = self._f(self._track_edges)
-            k = len(edges) - 1
-            omega = jax.random.uniform(k_omega, (k,), self.dtype, edges[:-1], edges[1:])
-            phase = jax.random.uniform(k_phase, (k,), self.dtype, 0.0, 2.0 * math.pi)
+            rest = u[1 + n_load + n_mis:]
+            omega = edges[:-1] + (edges[1:] - edges[:-1]) * rest[:k]
+            phase = 2.0 * math.pi * rest[k:]
             track = (omega, phase)
-        return {"gap_uniform": jax.random.uniform(k_gap, (), self.dtype),
-                "load_params": uniforms(k_load, params.load_low, params.load_high),
-                "factors": uniforms(k_mis, params.mismatch_low, params.mismatch_high),
+        return {"gap_uniform": u[0],
+                "load_params": scaled(1, params.load_low, params.load_high),
+                "factors": scaled(1 + n_load, params.mismatch_low, params.mismatch_high),
                 "track": track}
 
     @staticmethod
@@ -304,7 +306,7 @@ class MaglevJaxEnv:
         return self._start(draw, params, gap_m, velocity_m_s)
 
     def _start(self, draw: dict[str, Any], params: EnvParams, gap_m: Any,
-               velocity_m_s: Any) -> tuple[Any, EnvState]:
+               velocity_m_s: Any, linear: tuple | None = None) -> tuple[Any, EnvState]:
         core = self.core
         f = self._f
         draw = jax.tree_util.tree_map(f, draw)
@@ -312,13 +314,13 @@ class MaglevJaxEnv:
         gap = f(gap if gap_m is None else gap_m)
         vel = f(0.0 if velocity_m_s is None else velocity_m_s)
         factors = draw["factors"] if core.mismatch is not None else {}
-        linear: tuple = ()
-        if self._linear:
+        if linear is None and self._linear:
             lp = with_params(core.plant, self._magnet(params, factors))
             assert isinstance(lp, LinearPlant)
             m = lp.model
             linear = (f(m.mass_kg), f(m.ki_n_a), f(m.kz_n_m),
                       *(f(x) for name in _ZOH_FIELDS for x in getattr(lp.coeffs, name)))
+        linear = linear or ()
         rest = {name: f(0.0) for name in _STATE_FLOATS}
         rest["integrator_v"], rest["voltage_v"] = f(core.integrator0_v), f(core.voltage0_v)
         pre = EnvState(**rest, steps=jnp.zeros((), jnp.int32), load_params=draw["load_params"],
@@ -361,12 +363,17 @@ class MaglevJaxEnv:
              params: EnvParams | None = None) -> tuple[Any, EnvState, Any, Any, dict]:
         """One control period, the sensor noise drawn from ``key``, auto-reset (class doc)."""
         params = self.default_params() if params is None else params
-        k_noise, k_reset = jax.random.split(key)
-        noise = jax.random.normal(k_noise, (), self.dtype) if self._noisy else None
+        noise, k_reset = None, key
+        if self._noisy:
+            k_noise, k_reset = jax.random.split(key)
+            noise = jax.random.normal(k_noise, (), self.dtype)
         obs, new, reward, terminated, info = self.transition(state, action, noise, params)
         truncated = new.steps >= self.max_episode_steps
         done = jnp.logical_or(terminated, truncated)
-        obs0, state0 = self.reset(k_reset, params)
+        draw = self.draw_episode(k_reset, params)
+        # (the linear plant's step coefficients change only with the mismatch: reused)
+        same_plant = self._linear and self.core.mismatch is None
+        obs0, state0 = self._start(draw, params, None, None, state.linear if same_plant else None)
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), state0, new)
         info = {**info, "terminated": terminated, "truncated": truncated,
                 "final_observation": obs}
