@@ -184,3 +184,15 @@ def test_check_agent_reports_what_the_process_declared():
     assert info.settings["kp_a_m"] == 7000.0 and info.paper_choices
     with pytest.raises(AgentSpecError, match="unknown agent 'nope'"):
         check_agent(AgentSpec("nope"), load_scenario("nonlinear-step"))
+
+
+def test_a_worker_keeps_at_most_max_children(monkeypatch):
+    import maglev_gym.benchmark.harness as harness
+
+    monkeypatch.setattr(harness, "MAX_CHILDREN", 1)
+    sc = load_scenario("nonlinear-step").with_steps(20)
+    tasks = [EpisodeTask(n, AgentSpec(n), sc, 0) for n in ("pid", "lqr", "pid")]
+    seen = []
+    results = run_episodes(tasks, workers=1, progress=lambda r: seen.append(len(harness._children)))
+    assert seen == [1, 1, 1] and not harness._children  # stopped at the end of the run
+    assert not any(r.row["failed"] for r in results)

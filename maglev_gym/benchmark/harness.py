@@ -174,7 +174,10 @@ class _Child:
 
 
 _children: dict[tuple[tuple[str, ...], str], AgentProcess] = {}
-"""This process's agent children, by (command, START payload): reused across episodes."""
+"""This process's agent children, by (command, START payload), least recently used first:
+reused across episodes."""
+MAX_CHILDREN = 4
+"""The most agent children a process keeps (the least recently used is stopped first)."""
 
 
 def agent_process(spec: AgentSpec, control_spec: Any) -> AgentProcess:
@@ -182,11 +185,14 @@ def agent_process(spec: AgentSpec, control_spec: Any) -> AgentProcess:
     command = spec.command()
     start = start_message(control_spec, spec.overrides)
     key = (tuple(command), json.dumps(start, sort_keys=True, default=str))
-    child = _children.get(key)
+    child = _children.pop(key, None)
     if child is not None and child.alive:
+        _children[key] = child
         return child
     if child is not None:
         child.close()
+    while len(_children) >= MAX_CHILDREN:
+        _children.pop(next(iter(_children))).close()
     child = AgentProcess(command, start, spec.label)
     _children[key] = child
     child.start()
