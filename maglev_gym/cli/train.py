@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from maglev_gym.cli._common import (
     MAX_TIMESTEPS,
@@ -17,7 +18,7 @@ from maglev_gym.cli._common import (
     seed_int,
     shown,
 )
-from maglev_gym.common.paths import config_dir
+from maglev_gym.common.paths import claim_run_folder, config_dir
 
 HELP = "train a learned controller (PPO, SAC or TD3) with Stable-Baselines3"
 OUT_KIND = "train"
@@ -41,12 +42,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "folder's checkpoint files (code runs), so use it only on runs "
                              "this tool wrote for you")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.add_argument("--force", action="store_true",
+                        help="replace an existing run folder (one this tool wrote, holding "
+                             "run.json); without it or --resume an existing --out is refused")
 
 
 def run(args: argparse.Namespace) -> int:
     """Train, export the policy into the run folder, print the training record's summary."""
     from maglev_gym.training.pipeline import ALGOS, load_train_config, train
 
+    if args.resume and args.force:
+        raise UsageError("--resume continues a run folder, --force replaces it: give one")
     if args.algo is None and args.config is None:
         raise UsageError(f"give --algo ({', '.join(sorted(ALGOS))}) or --config FILE")
     if args.algo is not None and args.algo not in ALGOS:
@@ -54,9 +60,19 @@ def run(args: argparse.Namespace) -> int:
     path = args.config or config_dir() / "train" / f"{args.algo}.yaml"
     config = load_train_config(path, args.algo, {"seed": args.seed, "n_timesteps": args.timesteps})
     out = args.out or check_output(default_out(OUT_KIND) / config.algo, folder=True)
+    if not args.resume:
+        claim_run_folder(out, args.force)
     record = train(config, out, resume=args.resume, progress=not args.no_progress,
-                   argv=["maglev-bench", *sys.argv[1:]])
+                   argv=["maglev-bench", *sys.argv[1:]], on_validation=print_validation)
     print(json.dumps({k: record[k] for k in ("algo", "timesteps", "wall_time_s", "env_steps_per_s",
                                              "exported_model", "best_validation_score")}))
     print(f"policy written to {out / 'policy.zip'}")
     return 0
+
+
+def print_validation(result: dict[str, Any]) -> None:
+    """One stderr line per validation as it is measured (above the progress bar)."""
+    from tqdm.auto import tqdm
+
+    tqdm.write(f"validation at {result['timesteps']} steps: score {result['score']:.3g} mm "
+               f"(mean peak gap deviation), {result['failures']} failed episodes", file=sys.stderr)

@@ -5,13 +5,17 @@ the installed package (``maglev_gym/_configs`` in a wheel); the repository's ``c
 clone or an editable install). ``policy_dir()`` is likewise the committed trained policies
 (``results/policies/`` of the repository, shipped as ``maglev_gym/_policies``).
 ``results_dir()`` is ``./results`` of the current directory: commands never write inside the
-installed package.
+installed package. ``claim_run_folder`` is the rule for training run folders: an existing one is
+never written over unless asked (``--resume`` continues it, ``--force`` replaces it).
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
+
+from maglev_gym.common.errors import UserInputError
 
 CONFIG_DIR_ENV = "MAGLEV_GYM_CONFIGS"
 """Environment variable that overrides where configs are read from."""
@@ -58,3 +62,23 @@ def resolve_suite_path(entry: str) -> str:
 def results_dir() -> Path:
     """The default output root: ``./results`` of the current working directory."""
     return Path.cwd() / "results"
+
+
+RUN_RECORD = "run.json"
+"""The file every command's output folder holds; it marks a folder this tool wrote."""
+
+
+def claim_run_folder(out: Path, force: bool) -> None:
+    """Make ``out`` free for a new training run: a missing folder is fine; an existing one is
+    refused (``UserInputError``) unless ``force``, which deletes it if this tool wrote it (it
+    holds ``run.json``) or it is empty, and refuses any other folder or file."""
+    if not out.exists() and not out.is_symlink():
+        return
+    if not force:
+        raise UserInputError(f"run folder {out} exists: give --resume to continue it, --force to "
+                             "replace it, or another --out")
+    if out.is_symlink() or not out.is_dir() or (any(out.iterdir())
+                                                 and not (out / RUN_RECORD).is_file()):
+        raise UserInputError(f"--force: {out} is not a run folder of maglev-bench (no {RUN_RECORD}); "
+                             "refusing to delete it")
+    shutil.rmtree(out)

@@ -442,6 +442,17 @@ def _normalization(venv: Any) -> dict[str, Any] | None:
     return None
 
 
+def projected_total(n_timesteps: int, done_before: int, done_now: int, cpu_used_s: float,
+                    max_cpu_s: float | None) -> int:
+    """The step count a run ends at, for the progress bar: ``n_timesteps``, or fewer where the
+    CPU budget ``max_cpu_s`` stops it first (this run's steps so far at their CPU-time rate)."""
+    steps = done_now - done_before
+    if max_cpu_s is None or cpu_used_s <= 0 or steps <= 0:
+        return n_timesteps
+    reached = done_before + int(steps / cpu_used_s * max_cpu_s)
+    return max(done_now, min(n_timesteps, reached))
+
+
 def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
           progress: bool = True, argv: list[str] | None = None,
           on_validation: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
@@ -535,6 +546,11 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
                             desc=f"train {config.algo}", disable=not progress, mininterval=1.0)
 
         def _on_step(self) -> bool:
+            total = projected_total(config.n_timesteps, done_before, int(self.model.num_timesteps),
+                                    time.process_time() - cpu0, config.max_cpu_s)
+            if total != self.bar.total:  # the budget's end, not n_timesteps, sets total and ETA
+                self.bar.total = total
+                self.bar.refresh()
             self.bar.update(self.model.num_timesteps - self.bar.n)
             return True
 
