@@ -189,6 +189,7 @@ def test_check_agent_reports_what_the_process_declared():
 def test_a_worker_keeps_at_most_max_children(monkeypatch):
     import maglev_gym.benchmark.harness as harness
 
+    harness.close_agent_processes()  # those an earlier check_agent of this process kept
     monkeypatch.setattr(harness, "MAX_CHILDREN", 1)
     sc = load_scenario("nonlinear-step").with_steps(20)
     tasks = [EpisodeTask(n, AgentSpec(n), sc, 0) for n in ("pid", "lqr", "pid")]
