@@ -20,7 +20,7 @@ from maglev_gym.benchmark.leaderboard import (
 from maglev_gym.benchmark.metrics import iqm, iqm_ci95, metric_names, paired_difference_ci95
 from maglev_gym.benchmark.scenarios import load_scenario
 from maglev_gym.envs.options import EnvOptions
-from maglev_gym.training.pipeline import load_train_config
+from maglev_gym.training.jax_config import load_any_train_config
 from maglev_gym.training.validation import validation_envs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -161,9 +161,10 @@ def test_no_validation_env_is_a_leaderboard_scenario():
     board = {n: _dynamics(load_scenario(n).options) for n in names}
     configs = sorted((ROOT / "configs" / "train").rglob("*.yaml"))  # tried/ included
     assert len(configs) >= 8
+    assert any(p.name == "ppo-jax.yaml" for p in configs)  # the JAX backend's configs too
     checked = 0
     for path in configs:
-        config = load_train_config(path)
+        config = load_any_train_config(path)  # SB3's or the JAX backend's (backend: jax)
         for kwargs in validation_envs(config):  # what the pipeline validates on
             val = _dynamics(EnvOptions.from_kwargs(_scalars(kwargs)))
             same = [n for n, opts in board.items() if opts == val]

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from maglev_gym.agents.base import ObservationGuard, StateReader, control_spec_of, measured_disturbance_n
+from maglev_gym.agents.npz_policy import WEIGHTS_FILE, has_npz_weights, read_actor_weights
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.files import check_zip, read_json_limited
 from maglev_gym.envs.spec import OBSERVATION_FIELDS
@@ -34,7 +35,8 @@ from maglev_gym.training.pipeline import POLICY_DESCRIPTION, read_policy_descrip
 
 @dataclass(frozen=True)
 class SB3PolicySettings:
-    """``path``: a policy folder written by ``maglev-bench train`` or its ``policy.zip``."""
+    """``path``: a policy folder written by ``maglev-bench train`` (``policy.zip``, or
+    ``policy.npz`` from ``--backend jax``: ``agents.npz_policy``) or its ``policy.zip``."""
 
     path: str
 
@@ -65,6 +67,8 @@ def _policy_files(path: str | Path) -> tuple[Path, Path, Path]:
     p = Path(path)
     folder = p.parent if p.suffix == ".zip" else p
     model = p if p.suffix == ".zip" else folder / "policy.zip"
+    if p.suffix != ".zip" and has_npz_weights(folder):  # the JAX trainer's export (npz_policy)
+        model = folder / WEIGHTS_FILE
     files = (model, folder / "obs_normalization.json", folder / POLICY_DESCRIPTION)
     for f in files:
         if not f.exists():
@@ -83,6 +87,8 @@ def _check_model_zip(model_path: Path) -> None:
 def _state_dict(model_path: Path) -> dict[str, np.ndarray]:
     """The tensors of ``policy.pth`` in the SB3 zip, loaded without unpickling code; the zip is
     first checked against its declared sizes and member count (``_check_model_zip``)."""
+    if model_path.suffix == ".npz":
+        return read_actor_weights(model_path)
     import torch
 
     _check_model_zip(model_path)
@@ -155,7 +161,8 @@ class SB3Policy:
         norm = _read_normalization(norm_path)
         _check_model_zip(model_path)  # every file checked before torch is imported (a second)
         try:
-            import torch  # noqa: F401
+            if model_path.suffix != ".npz":
+                import torch  # noqa: F401
         except ImportError:
             raise UserInputError("SB3 policies need torch: pip install 'maglev-gym[rl]'") from None
         self.names = tuple(self.description["observation_names"])

@@ -84,14 +84,19 @@ SPEC_FORMS = ("a registered name (pid, lqr, lqr-fd, mpc, mpc-fd, mpc-dob), a com
 def committed_policy_names() -> list[str]:
     """The committed trained policies addressable by name (``ppo``, ``ppo-fd``, ...)."""
     root = policy_dir()
-    return sorted(p.name for p in root.iterdir() if (p / "policy.zip").is_file()) \
+    return sorted(p.name for p in root.iterdir() if _policy_folder(p)) \
         if root.is_dir() else []
+
+
+def _policy_folder(path: Path) -> bool:
+    """A policy folder: ``policy.zip`` (SB3) or ``policy.npz`` (the JAX trainer's) inside."""
+    return (path / "policy.zip").is_file() or (path / "policy.npz").is_file()
 
 
 def _kind(spec: str) -> str:
     if spec.startswith(EXEC_PREFIX):
         return "exec"
-    if spec.endswith(".zip") or (Path(spec) / "policy.zip").is_file():
+    if spec.endswith(".zip") or _policy_folder(Path(spec)):
         return "sb3"
     if ":" in spec:
         return "entry_point"

@@ -42,6 +42,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "folder's checkpoint files (code runs), so use it only on runs "
                              "this tool wrote for you")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.add_argument("--backend", choices=["jax"], default=None,
+                        help="jax: PPO with env and learner in one jit (the 'jax' extra; "
+                             "configs/train/ppo-jax.yaml; docs/jax-training.md)")
+    parser.add_argument("--seeds", type=bounded_int(1, 1024), default=1, metavar="K",
+                        help="with --backend jax: train seeds seed..seed+K-1 together (vmap)")
     parser.add_argument("--force", action="store_true",
                         help="replace an existing run folder (one this tool wrote, holding "
                              "run.json); without it or --resume an existing --out is refused")
@@ -51,8 +56,14 @@ def run(args: argparse.Namespace) -> int:
     """Train, export the policy into the run folder, print the training record's summary."""
     from maglev_gym.training.pipeline import ALGOS, load_train_config, train
 
+    if args.backend == "jax":
+        return _run_jax(args)
+    if args.seeds != 1:
+        raise UsageError("--seeds goes with --backend jax")
     if args.resume and args.force:
         raise UsageError("--resume continues a run folder, --force replaces it: give one")
+    if args.config is not None and _is_jax_config(args.config):
+        raise UsageError(f"{args.config} is a 'backend: jax' config: add --backend jax")
     if args.algo is None and args.config is None:
         raise UsageError(f"give --algo ({', '.join(sorted(ALGOS))}) or --config FILE")
     if args.algo is not None and args.algo not in ALGOS:
@@ -76,3 +87,35 @@ def print_validation(result: dict[str, Any]) -> None:
 
     tqdm.write(f"validation at {result['timesteps']} steps: score {result['score']:.3g} mm "
                f"(mean peak gap deviation), {result['failures']} failed episodes", file=sys.stderr)
+
+
+def _is_jax_config(path: Path) -> bool:
+    from maglev_gym.training.jax_config import is_jax_config
+
+    return is_jax_config(path)
+
+
+def _run_jax(args: argparse.Namespace) -> int:
+    """``--backend jax``: ``training.jax_train`` on a ``backend: jax`` config."""
+    if args.config is None:
+        raise UsageError("--backend jax needs --config FILE (e.g. configs/train/ppo-jax.yaml)")
+    if args.algo not in (None, "ppo"):
+        raise UsageError(f"--backend jax trains ppo only, got --algo {args.algo}")
+    from maglev_gym.training.jax_config import is_jax_config, load_jax_train_config
+
+    if not is_jax_config(args.config):
+        raise UsageError(f"{args.config} is not a 'backend: jax' config")
+    try:
+        import jax  # noqa: F401
+        import optax  # noqa: F401
+    except ImportError:
+        raise UsageError("--backend jax needs jax and optax: pip install 'maglev-gym[jax]'") from None
+    from maglev_gym.training.jax_train import main_summary, train_jax
+
+    config = load_jax_train_config(args.config, {"seed": args.seed, "n_timesteps": args.timesteps})
+    out = args.out or check_output(default_out(OUT_KIND) / "ppo-jax", folder=True)
+    record = train_jax(config, out, n_seeds=args.seeds, resume=args.resume, force=args.force,
+                       progress=not args.no_progress, argv=["maglev-bench", *sys.argv[1:]])
+    print(main_summary(record))
+    print(f"policies written to {', '.join(record['policies'])}")
+    return 0
