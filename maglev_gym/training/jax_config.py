@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from maglev_gym.common.config import ConfigError, from_dict, load_yaml
+from maglev_gym.common.config import from_dict, load_yaml
 from maglev_gym.envs.spec import ObservationLayout
 
 BACKEND = "jax"
