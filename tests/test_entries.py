@@ -153,9 +153,9 @@ def test_a_registered_agent_hashes_the_agent_modules_it_imports():
 
     names = {p.name for p in agents_module_files("maglev_gym.agents.mpc_dob")}
     # the module, what it imports (transitively) and the package's __init__; not other agents
-    assert {"mpc_dob.py", "mpc.py", "observer.py", "qp.py", "prediction.py", "base.py",
-            "__init__.py"} <= names
-    assert not names & {"pid.py", "lqr.py", "sb3_policy.py", "runner.py"}
+    assert {"mpc_dob.py", "mpc.py", "observer.py", "qp.py", "prediction.py", "base.py"} <= names
+    assert not names & {"pid.py", "lqr.py", "sb3_policy.py", "runner.py", "__init__.py",
+                        "registry.py"}
     assert "mpc_dob.py" not in {p.name for p in agents_module_files("maglev_gym.agents.pid")}
 
 

@@ -245,11 +245,13 @@ def _agents_imports(path: Path) -> set[str]:
 
 
 def agents_module_files(module: str) -> list[Path]:
-    """The files of ``maglev_gym.agents`` an agent module runs: the package's ``__init__.py``,
-    the module and, transitively, every module of the package it imports (sorted). Another
-    agent's module, or a new one, does not change this agent's hash."""
+    """The files of ``maglev_gym.agents`` an agent module runs: the module and, transitively,
+    every module of the package it imports (sorted). The package's ``__init__.py`` only
+    re-exports names and is left out, as are the registry and runner (they load an agent, they
+    are not part of it): another agent's module, or a new one, does not change this agent's
+    hash."""
     folder = _agents_folder()
-    todo = [module.removeprefix(AGENTS_PACKAGE + ".").split(".")[0], "__init__"]
+    todo = [module.removeprefix(AGENTS_PACKAGE + ".").split(".")[0]]
     seen: set[str] = set()
     while todo:
         name = todo.pop()
