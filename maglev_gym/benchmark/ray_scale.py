@@ -213,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
     from maglev_gym.benchmark.ray_backend import import_ray
     from maglev_gym.benchmark.report import run_record
-    from maglev_gym.cli._common import bounded_int, output_dir
+    from maglev_gym.common.arguments import bounded_int, output_dir
     from maglev_gym.common.files import hardware
 
     parser = argparse.ArgumentParser(prog="python -m maglev_gym.benchmark.ray_scale",

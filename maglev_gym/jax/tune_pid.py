@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
         print("error: --iterations must be in [1, 10000] and --episodes in [1, 1024]",
               file=sys.stderr)
         return 2
-    from maglev_gym.cli._common import parse_seeds
+    from maglev_gym.common.arguments import parse_seeds
 
     try:
         seeds = parse_seeds(args.seeds)

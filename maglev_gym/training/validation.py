@@ -121,7 +121,7 @@ def policy_folder_act(folder: str | Path, config: Any) -> Callable[[np.ndarray],
 def main(argv: list[str] | None = None) -> int:
     """``python -m maglev_gym.training.validation --config CFG --policy DIR ...``: the
     validation score of exported policies on a config's validation envs, as JSON."""
-    from maglev_gym.cli._common import bounded_int
+    from maglev_gym.common.arguments import bounded_int
     from maglev_gym.common.errors import UserInputError
     from maglev_gym.training.pipeline import load_train_config
 
