@@ -1,17 +1,15 @@
 # PPO on the JAX backend WITH the measured disturbance force (privileged; compare with LQR-fd, ppo-fd).
 # maglev-bench train --backend jax --config configs/train/ppo-jax-fd.yaml [--seeds 16] --out DIR
-# Env and learner in one jit (maglev_gym.training.jax_ppo); each env_variant is one group of
-# the n_envs envs (its structural options are compiled in: each variant adds compile time, so
-# the 60-s recipe keeps few), ranged options drawn per episode. Chosen on the validation envs
-# below only (the SB3 ppo-fd recipe's, configs/train/ppo-fd.yaml); configs/train/tried/ holds the rest.
+# configs/train/ppo-jax.yaml's recipe with observe_disturbance and the SB3 ppo-fd recipe's
+# validation envs (configs/train/ppo-fd.yaml); not tuned on its own (no time was left to).
 backend: jax
 algo: ppo
-n_timesteps: 6000000
+n_timesteps: 2621440      # 160 updates
 n_envs: 512
-n_steps: 64                # 512 x 64 = 32768 steps per update
+n_steps: 32                # 512 x 32 = 16384 steps per update
 n_minibatches: 4
 n_epochs: 4
-learning_rate: 3.0e-4
+learning_rate: 5.0e-4
 gamma: 0.99
 gae_lambda: 0.95
 clip_range: 0.2
@@ -31,7 +29,6 @@ env_kwargs:
 env_variants:
   - {plant: linear}
   - {plant: nonlinear, mismatch: {mass_factor: [0.85, 1.15], pole_area_factor: [0.9, 1.1], turns_factor: [0.95, 1.05], load_share: [0.8, 1.2]}}
-  - {plant: nonlinear, actuator: voltage_loop, current_loop_bandwidth_hz: 150.0, sensor: {gap_noise_std_m: 1.0e-5, gap_quantization_m: 5.0e-6, delay_steps: 2}}
 max_episode_steps: 10000
 validation:
   - {plant: nonlinear, load: steady, load_kwargs: {magnitude_n: [5000.0, 9500.0], ramp_time_s: [0.5, 2.0]}, initial_gap_offset_m: 0.0}
@@ -45,5 +42,5 @@ eval_max_episode_steps: 3000
 n_eval_episodes: 2
 eval_seed: 700000
 updates_per_chunk: 20
-eval_every_chunks: 3
+eval_every_chunks: 8
 seed: 0

@@ -2,16 +2,18 @@
 # maglev-bench train --backend jax --config configs/train/ppo-jax.yaml [--seeds 16] --out DIR
 # Env and learner in one jit (maglev_gym.training.jax_ppo); each env_variant is one group of
 # the n_envs envs (its structural options are compiled in: each variant adds compile time, so
-# the 60-s recipe keeps few), ranged options drawn per episode. Chosen on the validation envs
-# below only (the SB3 ppo recipe's, configs/train/ppo.yaml); configs/train/tried/ holds the rest.
+# the 60-s recipe keeps two), ranged options drawn per episode. Chosen on the validation envs
+# below only (the SB3 ppo recipe's, configs/train/ppo.yaml): tried/ppo-jax-r2-2var-lr5e-4.yaml
+# scored 0.776 mm after 80 updates, 0.292 after 160, 2.27 after 240 (LQR: 0.572 on the same
+# episodes), so this recipe stops at 160 updates and validates once, at the end.
 backend: jax
 algo: ppo
-n_timesteps: 6000000
+n_timesteps: 2621440      # 160 updates
 n_envs: 512
-n_steps: 64                # 512 x 64 = 32768 steps per update
+n_steps: 32                # 512 x 32 = 16384 steps per update
 n_minibatches: 4
 n_epochs: 4
-learning_rate: 3.0e-4
+learning_rate: 5.0e-4
 gamma: 0.99
 gae_lambda: 0.95
 clip_range: 0.2
@@ -31,7 +33,6 @@ env_kwargs:
 env_variants:
   - {plant: linear}
   - {plant: nonlinear, mismatch: {mass_factor: [0.85, 1.15], pole_area_factor: [0.9, 1.1], turns_factor: [0.95, 1.05], load_share: [0.8, 1.2]}}
-  - {plant: nonlinear, actuator: voltage_loop, current_loop_bandwidth_hz: 150.0, sensor: {gap_noise_std_m: 1.0e-5, gap_quantization_m: 5.0e-6, delay_steps: 2}}
 max_episode_steps: 10000
 validation:
   - {plant: nonlinear, load: steady, load_kwargs: {magnitude_n: [5000.0, 9500.0], ramp_time_s: [0.5, 2.0]}, initial_gap_offset_m: 0.0}
@@ -48,5 +49,5 @@ eval_max_episode_steps: 8000
 n_eval_episodes: 2
 eval_seed: 700000
 updates_per_chunk: 20
-eval_every_chunks: 3
+eval_every_chunks: 8
 seed: 0

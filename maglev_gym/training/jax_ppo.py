@@ -283,9 +283,14 @@ def chunk(state: TrainState, config: JaxTrainConfig, envs: Envs) -> tuple[TrainS
     return jax.lax.scan(body, state, None, config.updates_per_chunk)
 
 
+def jitted_init(config: JaxTrainConfig, envs: Envs) -> Any:
+    """The jitted ``seeds (uint32 array) ->`` their stacked fresh states (axis 0: the seed)."""
+    return jax.jit(jax.vmap(lambda s: init_state(s, config, envs)))
+
+
 def compiled_init(config: JaxTrainConfig, envs: Envs) -> Callable[[list[int]], TrainState]:
-    """``seeds -> `` their stacked fresh states (leading axis: the seed), jitted."""
-    init = jax.jit(jax.vmap(lambda s: init_state(s, config, envs)))
+    """``seeds ->`` their stacked fresh states (leading axis: the seed), jitted."""
+    init = jitted_init(config, envs)
 
     def run(seeds: list[int]) -> TrainState:
         with envs.scope():

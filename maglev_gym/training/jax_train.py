@@ -60,6 +60,44 @@ def programs(config: JaxTrainConfig) -> tuple[Any, Any, Any]:
     return _PROGRAMS[key]
 
 
+_INITS: dict[str, Any] = {}
+"""The jitted init per config."""
+_STARTED: dict[tuple[str, int], Any] = {}
+"""The compiled chunk per (config, seed count)."""
+
+
+def start_training(config: JaxTrainConfig, seeds: list[int]) -> tuple[Any, Any, Any]:
+    """(envs, the seeds' fresh states, the compiled chunk): the init program and the chunk
+    program compile at the same time (the chunk in a thread, from the states' shapes), so the
+    reset's compilation does not add to the chunk's."""
+    import concurrent.futures
+
+    import jax
+    import jax.numpy as jnp
+
+    from maglev_gym.training import jax_ppo
+
+    envs, _, step = programs(config)
+    name = json.dumps(dataclasses.asdict(config), sort_keys=True)
+    init = _INITS.setdefault(name, jax_ppo.jitted_init(config, envs))
+    keys = jnp.asarray(seeds, jnp.uint32)
+    key = (name, len(seeds))
+    with envs.scope():
+        shapes = jax.eval_shape(init, keys)
+
+    def compile_chunk() -> Any:
+        with envs.scope():
+            return step.lower(shapes).compile()
+
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        future = pool.submit(compile_chunk) if key not in _STARTED else None
+        with envs.scope():
+            states = init(keys)
+        if future is not None:
+            _STARTED[key] = future.result()
+    return envs, states, _STARTED[key]
+
+
 def seed_folder(out: Path, seeds: list[int], seed: int) -> Path:
     """Where seed ``seed``'s policy is exported: the run folder (one seed) or ``seed-<s>/``."""
     return out if len(seeds) == 1 else out / f"seed-{seed}"
@@ -194,10 +232,10 @@ def train_jax(config: JaxTrainConfig, out: str | Path, n_seeds: int = 1, resume:
         write_run_record(out, {**config_dict, "n_seeds": n_seeds}, argv)
         atomic_write_text(out / "config.yaml", yaml.safe_dump(config_dict, sort_keys=False))
     start = time.perf_counter()
-    envs, init_states, step_chunk = programs(config)
+    envs, states, step_chunk = start_training(config, seeds)
+    setup_s = time.perf_counter() - start
     n_chunks = -(-config.n_updates // config.updates_per_chunk)
     with envs.scope():
-        states = init_states(seeds)
         meta: dict[str, Any] = {"chunks": 0, "wall_s": 0.0, "best": {}, "history": []}
         if resume:
             states, meta = load_checkpoint(out, states)
@@ -252,7 +290,8 @@ def train_jax(config: JaxTrainConfig, out: str | Path, n_seeds: int = 1, resume:
     record = {"backend": "jax", "algo": "ppo", "seeds": seeds, "config": config_dict,
               "chunks": done, "complete": done >= n_chunks,
               "timesteps_per_seed": done * config.updates_per_chunk * config.batch_steps,
-              "wall_time_s": wall, "validation_s": val_s, "train_wall_s": wall - val_s,
+              "wall_time_s": wall, "setup_and_compile_s_this_call": setup_s,
+              "validation_s": val_s, "train_wall_s": wall - val_s,
               "loop_time_s_this_call": loop_s,
               "env_steps_per_s": (ran * config.updates_per_chunk * config.batch_steps * n_seeds
                                   / loop_s) if loop_s else None,
