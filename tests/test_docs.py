@@ -27,6 +27,7 @@ NOT_RUN = {
     ". .venv/bin/activate": "the quickstart: .ci/run runs it",
     "pip install": "installation: .ci/run and .ci/wheel_check.sh install the package",
     "python -m pytest": "the test suite itself",
+    "export ": "sets an environment variable for the commands that follow",
     "ray start": "starts a Ray cluster's head; tests/test_ray_backend.py starts Ray itself",
     "maglev-bench reproduce": "the quickstart's main job: .ci/run runs it in full",
     "maglev-bench leaderboard": "a leaderboard run (the default one is the quickstart's, run by .ci/run; "
@@ -39,10 +40,8 @@ NOT_RUN = {
     "maglev-bench evaluate --agent runs/": "needs a policy you trained (the line above it)",
     "maglev-bench evaluate --agent mpc --scenario nonlinear-step --seeds 0-19 --backend ray":
         "starts Ray: tests/test_ray_backend.py runs --backend ray",
-    "python -m maglev_gym.training.speed": "a speed benchmark (minutes); its module is checked to exist",
-    "python -m maglev_gym.training.validation": "scores a policy on the validation envs (a minute); "
-                                                "its module is checked to exist",
-    "python -m maglev_gym.training.curves": "needs run folders; its module is checked to exist",
+    "python -m maglev_gym.": "a script of the package (speed benchmarks, validation scores, curves from "
+                             "run folders: minutes, or needs your runs); its module is checked to exist",
 }
 # what the commands that run get appended: a few steps per episode
 TINY = ["--steps", "20"]
@@ -122,7 +121,8 @@ def test_every_doc_page_is_in_the_site():
     index = (DOCS / "index.md").read_text()
     for page in DOCS.glob("*.md"):
         if page.stem != "index":
-            assert re.search(rf"^{re.escape(page.stem)}$", index, re.M), f"{page.name} is in no toctree"
+            assert re.search(rf"^{re.escape(page.stem)}$", index, re.M), \
+                f"{page.name} is in no toctree: add it to docs/index.md"
 
 
 # -- the examples --------------------------------------------------------------------------------
