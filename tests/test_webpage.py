@@ -3,6 +3,7 @@ entries, and rendered by a real headless Chromium (rows equal the JSON, a click 
 sorts, no console errors, a screenshot beside the page)."""
 
 import json
+import math
 import re
 import shutil
 from pathlib import Path
@@ -168,6 +169,7 @@ def test_the_page_renders_in_headless_chromium(board, tmp_path):
         margins = [float(v) for v in _column(driver, "stress", "sensor_delay")]
         assert margins == sorted(r["sensor_delay"]["sort"] for r in stress["rows"])
 
+        _check_reader_points(driver, data, ranking)
         driver.save_screenshot(str(board / "screenshot.png"))
         errors = [e for e in driver.get_log("browser") if e["level"] in ("SEVERE", "ERROR")]
         assert errors == []
@@ -188,3 +190,102 @@ def test_leaderboard_screenshot_option_writes_the_png(board, tmp_path, cli):
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
     r = cli("leaderboard", "--out", str(out), *QUICK)  # a page without a new screenshot: removed
     assert r.returncode == 0 and not (out / "screenshot.png").exists()
+
+
+def _lab(color: str) -> tuple[float, float, float]:
+    """CIE L*a*b* (D65) of an sRGB ``#rrggbb``, computed here from the standard formulas."""
+    def linear(c: float) -> float:
+        return ((c + 0.055) / 1.055) ** 2.4 if c > 0.04045 else c / 12.92
+    r, g, b = (linear(int(color[i:i + 2], 16) / 255) for i in (1, 3, 5))
+    xyz = ((0.4124 * r + 0.3576 * g + 0.1805 * b) / 0.95047, 0.2126 * r + 0.7152 * g + 0.0722 * b,
+           (0.0193 * r + 0.1192 * g + 0.9505 * b) / 1.08883)
+    fx, fy, fz = (v ** (1 / 3) if v > 0.008856 else 7.787 * v + 16 / 116 for v in xyz)
+    return 116 * fy - 16, 500 * (fx - fy), 200 * (fy - fz)
+
+
+def test_twelve_agents_get_twelve_distinct_colours():
+    labels = [f"agent-{i}" for i in range(12)]
+    colors = webpage.agent_colors(labels)
+    assert list(colors) == labels and len(set(colors.values())) == 12
+    lab = [_lab(colors[a]) for a in labels]
+    closest = min(math.dist(lab[i], lab[j]) for i in range(12) for j in range(i + 1, 12))
+    assert closest > 20  # CIE76 distance: no two are mistaken for each other
+    assert all(_lab(c)[0] < 75 for c in colors.values())  # none too pale on the white page
+
+
+def test_the_css_and_js_are_package_data_inlined_into_the_page(board):
+    page = (board / "index.html").read_text()
+    folder = Path(webpage.__file__).parent / webpage.TEMPLATES
+    for name in ("page.css", "page.js"):
+        assert (folder / name).read_text() in page
+    assert not hasattr(webpage, "CSS") and not hasattr(webpage, "JS")  # no page text in Python
+
+
+def test_the_ranking_rule_shows_no_raw_markup():
+    assert webpage.inline_markup("rule (``ScoreRule``) & <b>") == \
+        "rule (<code>ScoreRule</code>) &amp; &lt;b&gt;"
+
+
+def _significant_digits(token: str) -> int:
+    digits = token.lstrip("+-").replace(".", "").lstrip("0")
+    if "." not in token:
+        digits = digits.rstrip("0")  # 10900: three significant digits
+    return len(digits)
+
+
+def _check_reader_points(driver, data, ranking):
+    """Issue 24 item 7 in the browser at 1400 px: the main table fits, no repeated column, no
+    raw markup, visible CI bars, 3 significant digits, the headline chart, columns a click away."""
+    from selenium.webdriver.common.by import By
+
+    js = driver.execute_script
+    assert js("return window.innerWidth") <= 1400
+    fits = js("var t=document.querySelector('table[data-table=\"main\"]');"
+              "return [t.getBoundingClientRect().right, window.innerWidth, "
+              "t.parentNode.scrollWidth <= t.parentNode.clientWidth];")
+    assert fits[0] <= fits[1] and fits[2], fits
+    columns = data["tables"]["main"]["columns"]
+    keys = [c["key"] for c in columns]
+    assert "metrics.peak_gap_deviation_mm" not in keys and "metrics.rms_gap_error_mm" not in keys
+    heads = {c["key"]: c["head"] for c in columns}
+    assert heads["score"] == "score: peak gap deviation mm"
+    assert len(set(heads.values())) == len(heads)
+    values = [json.dumps([r.get(k) for r in data["tables"]["main"]["rows"]]) for k in keys]
+    assert len(set(values)) == len(values)  # no two columns show the same values
+    text = driver.find_element(By.TAG_NAME, "body").text
+    assert "``" not in text and "ScoreRule" in text
+    # the chosen columns are shown; the rest after a click on the button, and back
+    hidden = [c["key"] for c in columns if not c["main"]]
+    assert hidden and set(webpage.MAIN_COLUMNS) & set(keys) == {c["key"] for c in columns if c["main"]}
+    head = driver.find_element(By.CSS_SELECTOR, f'table[data-table="main"] th[data-key="{hidden[0]}"]')
+    assert not head.is_displayed()
+    driver.find_element(By.CSS_SELECTOR, 'button.more-columns[data-table="main"]').click()
+    assert head.is_displayed()
+    driver.find_element(By.CSS_SELECTOR, 'button.more-columns[data-table="main"]').click()
+    assert not head.is_displayed()
+    # CI bars: a bar for every interval around a non-zero mean, at least 2 px wide, the widest of
+    # each column filling its bar (52 of 56 px)
+    barred = 0
+    for table in ("main", "robustness"):
+        for c in data["tables"][table]["columns"]:
+            if c["kind"] != "ci":
+                continue
+            want = [bool(v and v.get("mean") and (v.get("ci95") or v.get("high", v["mean"]) != v["mean"]))
+                    for v in (r.get(c["key"]) for r in data["tables"][table]["rows"])]
+            widths = [float(r.get_attribute("width")) for r in driver.find_elements(
+                By.CSS_SELECTOR, f'table[data-table="{table}"] td[data-key="{c["key"]}"] svg.bar rect.ci')]
+            assert len(widths) == sum(want), (table, c["key"], widths, want)
+            if widths:
+                assert min(widths) >= 2 and max(widths) >= 50, (table, c["key"], widths)
+                barred += 1
+    assert barred >= 3
+    # numbers to 3 significant digits (a half-width to 2)
+    for cell in driver.find_elements(By.CSS_SELECTOR, 'table[data-table="main"] td span.num'):
+        shown = cell.get_attribute("textContent")  # hidden columns too
+        tokens = re.findall(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", shown)
+        assert (tokens or shown == "n/a") and all(_significant_digits(t) <= 3 for t in tokens), shown
+    # the headline chart: each ranked agent's score and interval, in rank order, in its colour
+    marks = driver.find_elements(By.CSS_SELECTOR, "svg.headline g.score")
+    assert [m.get_attribute("data-agent") for m in marks] == [e["agent"] for e in ranking]
+    assert [m.get_attribute("stroke") for m in marks] == [data["colors"][e["agent"]] for e in ranking]
+    assert all(len(m.find_elements(By.TAG_NAME, "line")) == 3 for m in marks)

@@ -15,10 +15,12 @@ from __future__ import annotations
 import html
 import json
 import math
+import re
 import shutil
 import subprocess
 import tempfile
 from collections.abc import Mapping, Sequence
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -32,14 +34,43 @@ FIRST_COLUMNS = ("rank", "agent", "information")
 SKIPPED = ("per_scenario", "privileged")
 """Summary keys that are no column (``per_scenario`` has its own table; ``privileged`` is the
 ``information`` badge)."""
+MAIN_COLUMNS = ("rank", "agent", "information", "score", "score_iqm", "tie_break",
+                "metrics.rms_current_a", "failures", "compute_us.p99", "vs_above")
+"""The main table's chosen columns (it fits a 1400-px window); the others are one click away
+(the "show all columns" button)."""
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2",
-           "#17becf", "#7f7f7f", "#bcbd22")
+           "#17becf", "#7f7f7f", "#bcbd22", "#000000", "#7b0043", "#1a237e", "#a6761d")
+"""One colour per agent (Tableau 10, then black, wine, navy and ochre); past 14 agents the
+colours repeat with a dashed line."""
+TEMPLATES = "templates"
+"""The page's CSS and JavaScript: package data beside this module (``page.css``, ``page.js``)."""
 CHROMIUM = ("chromium", "chromium-browser", "google-chrome")
 """Browser executables ``screenshot`` looks for on the PATH."""
 CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                   "--no-first-run", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync", "--hide-scrollbars")
 """Flags of a headless Chromium on a closed network (without the network ones it hangs)."""
+
+
+def template(name: str) -> str:
+    """The text of one of the page's package-data templates (``page.css``, ``page.js``)."""
+    return (resources.files("maglev_gym.benchmark") / TEMPLATES / name).read_text(encoding="utf-8")
+
+
+def agent_colors(labels: Sequence[str]) -> dict[str, str]:
+    """Each agent's colour, by its place in ``labels`` (the ranking order), the same in every
+    chart and table of the page."""
+    return {label: PALETTE[i % len(PALETTE)] for i, label in enumerate(labels)}
+
+
+def _dash(color_index: int) -> str:
+    return "" if color_index < len(PALETTE) else ' stroke-dasharray="5 3"'
+
+
+def inline_markup(text: str) -> str:
+    """``text`` as HTML: escaped, with reStructuredText literals (````ScoreRule````) as
+    ``<code>``, so a docstring-style text shows no raw markup."""
+    return re.sub(r"``(.+?)``", r"<code>\1</code>", html.escape(text))
 
 
 def _is_ci(value: Any) -> bool:
@@ -85,11 +116,20 @@ def _label(key: str) -> str:
     return key.removeprefix("metrics.").replace("_", " ").replace(".", " ")
 
 
-def table_columns(flat_rows: Sequence[Mapping[str, Any]]) -> list[dict[str, str]]:
-    """The columns of a table of flattened entries: key, head and kind (``ci``, ``number``,
-    ``bool`` or ``text``), ``FIRST_COLUMNS`` first."""
+def table_columns(flat_rows: Sequence[Mapping[str, Any]], chosen: Sequence[str] | None = None,
+                  aliases: Mapping[str, str] | None = None) -> list[dict[str, Any]]:
+    """The columns of a table of flattened entries: key, head, kind (``ci``, ``number``,
+    ``bool`` or ``text``) and ``main`` (shown before a click on "show all columns": every column,
+    or those in ``chosen``), ``FIRST_COLUMNS`` first. ``aliases`` (key -> the key of the same
+    values, e.g. ``score`` -> ``metrics.peak_gap_deviation_mm``): the second is no column where
+    the two agree in every row, and the first's head names it (``score: peak gap deviation mm``)."""
     keys = list(dict.fromkeys(k for r in flat_rows for k in r))
     keys = [k for k in FIRST_COLUMNS if k in keys] + [k for k in keys if k not in FIRST_COLUMNS]
+    heads = {k: _label(k) for k in keys}
+    for key, alias in (aliases or {}).items():
+        if key in heads and alias in heads and all(r.get(key) == r.get(alias) for r in flat_rows):
+            heads[key] += f": {heads[alias]}"
+            keys.remove(alias)
     columns = []
     for k in keys:
         values = [r[k] for r in flat_rows if r.get(k) is not None]
@@ -101,12 +141,14 @@ def table_columns(flat_rows: Sequence[Mapping[str, Any]]) -> list[dict[str, str]
             kind = "number"
         else:
             kind = "text"
-        columns.append({"key": k, "head": _label(k), "kind": kind})
+        columns.append({"key": k, "head": heads[k], "kind": kind,
+                        "main": chosen is None or k in chosen})
     return columns
 
 
 def _table(summaries: Sequence[Mapping[str, Any]], result: LeaderboardResult,
-           extra: Mapping[str, Sequence[Mapping[str, Any]]] | None = None) -> dict[str, Any]:
+           extra: Mapping[str, Sequence[Mapping[str, Any]]] | None = None,
+           chosen: Sequence[str] | None = None) -> dict[str, Any]:
     rows = []
     for i, e in enumerate(summaries):
         flat = flatten(e)
@@ -114,7 +156,11 @@ def _table(summaries: Sequence[Mapping[str, Any]], result: LeaderboardResult,
             flat[key] = values[i]
         rows.append(flat)
     verified = [e["agent"] in result.verified for e in summaries]  # the ledger's, not the file's
-    return {"columns": table_columns(rows), "rows": rows, "verified": verified}
+    if chosen is not None:
+        chosen = [*chosen, *(extra or {})]
+    rule = result.suite.score
+    aliases = {"score": f"metrics.{rule.metric}", "tie_break": f"metrics.{rule.tie_break}"}
+    return {"columns": table_columns(rows, chosen, aliases), "rows": rows, "verified": verified}
 
 
 def _per_scenario(summaries: Sequence[Mapping[str, Any]], names: Sequence[str],
@@ -141,6 +187,14 @@ def stress_table(stress: Mapping[str, Any]) -> dict[str, Any]:
         rows.append(row)
     return {"columns": columns, "rows": rows, "verified": [False] * len(rows),
             "seeds": stress.get("seeds"), "created": (stress.get("run") or {}).get("created")}
+
+
+def page_colors(result: LeaderboardResult) -> dict[str, str]:
+    """Every agent's colour on the page: the ranked ones in rank order, then the rest."""
+    labels = [e["agent"] for e in result.entries]
+    labels += [e["agent"] for e in result.robustness_entries if e["agent"] not in labels]
+    labels += [a for a in result.stored if a not in labels]
+    return agent_colors(labels)
 
 
 def page_data(result: LeaderboardResult, stress: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -170,12 +224,14 @@ def page_data(result: LeaderboardResult, stress: Mapping[str, Any] | None = None
                   "hash": any_entry["suite"]["hash"] if any_entry else None,
                   "scenario_hashes": any_entry["scenario_hashes"] if any_entry else {}},
         "ranking_rule": RANKING_RULE,
+        "colors": page_colors(result),
         "tables": {
-            "main": _table(result.entries, result),
+            "main": _table(result.entries, result, chosen=MAIN_COLUMNS),
             "per_scenario": _table(per_scenario, result,
                                    _per_scenario(result.entries, names, metric)),
             "robustness": _table(result.robustness_entries, result,
-                                 _per_scenario(result.robustness_entries, robust_names, metric)),
+                                 _per_scenario(result.robustness_entries, robust_names, metric),
+                                 chosen=MAIN_COLUMNS),
             "recovery": _table(result.recovery_entries, result),
             "stress": stress_table(stress) if stress else {"columns": [], "rows": []},
         },
@@ -224,10 +280,15 @@ def _ticks(lo: float, hi: float, log: bool) -> list[float]:
     return [round(k * step, 10) for k in range(math.ceil(lo / step), math.floor(hi / step) + 1)]
 
 
-def _chart(series: Sequence[tuple[str, Sequence[float], Sequence[float | None]]], *, title: str,
+Series = tuple[str, str, Sequence[float], Sequence[float | None]]
+"""A chart's line: agent label, legend name, x values, y values (None: no point)."""
+
+
+def _chart(series: Sequence[Series], colors: Mapping[str, str], *, title: str,
            xlabel: str, ylabel: str, log: bool, width: int = 640, height: int = 280) -> str:
-    """A line chart of ``(name, x, y)`` series (None values skipped) as an SVG string."""
-    pts = [(x, y) for _, xs, ys in series for x, y in zip(xs, ys)
+    """A line chart of ``(agent, name, x, y)`` series (None values skipped) as an SVG string,
+    each agent in its colour of ``colors``."""
+    pts = [(x, y) for _, _, xs, ys in series for x, y in zip(xs, ys)
            if y is not None and math.isfinite(y) and (not log or (x > 0 and y > 0))]
     if not pts:
         return "<p>(no data)</p>"
@@ -249,139 +310,96 @@ def _chart(series: Sequence[tuple[str, Sequence[float], Sequence[float | None]]]
                     f'stroke="#eee"/><text x="{left - 4}" y="{fy(t) + 3:.1f}" font-size="10" '
                     f'text-anchor="end">{t:g}</text>')
     legend = []
-    for i, (name, xs, ys) in enumerate(series):
-        color = PALETTE[i % len(PALETTE)]
+    order = list(colors)
+    for agent, name, xs, ys in series:
+        color = colors.get(agent, "#999")
+        dash = _dash(order.index(agent)) if agent in colors else ""
         legend.append((name, color))
         path = " ".join(f"{fx(x):.1f},{fy(y):.1f}" for x, y in zip(xs, ys)
                         if y is not None and math.isfinite(y) and (not log or (x > 0 and y > 0)))
-        body.append(f'<polyline fill="none" stroke="{color}" stroke-width="1.5" points="{path}">'
+        body.append(f'<polyline fill="none" stroke="{color}" stroke-width="1.5"{dash} points="{path}">'
                     f'<title>{html.escape(name)}</title></polyline>')
     return _svg_frame(width, height, title, body, legend, xlabel, ylabel)
 
 
-def curve_svg(curve: Mapping[str, Any]) -> str:
+def curve_svg(curve: Mapping[str, Any], colors: Mapping[str, str]) -> str:
     """The rejection curve (peak gap deviation against load frequency, log-log) as SVG."""
     f = curve["frequency_hz"]
-    series = [(f"{a} ({c['information']})", f, c["peak_gap_deviation_mm"])
+    series = [(a, f"{a} ({c['information']})", f, c["peak_gap_deviation_mm"])
               for a, c in curve["agents"].items()]
-    return _chart(series, title="Disturbance-rejection curve", xlabel="load frequency (Hz)",
+    return _chart(series, colors, title="Disturbance-rejection curve", xlabel="load frequency (Hz)",
                   ylabel="peak gap deviation (mm)", log=True)
 
 
-def trace_svgs(result: LeaderboardResult) -> dict[str, str]:
+def headline_svg(entries: Sequence[Mapping[str, Any]], colors: Mapping[str, str], metric: str,
+                 width: int = 900) -> str:
+    """The headline chart: each ranked agent's score (dot: the mean over seeds; whisker: its
+    95 % CI; pale band: the IQM's bootstrap interval where there is one), in rank order, on a
+    log axis where the scores span over a factor 20."""
+    rows = [(e, e["score"]["mean"], e["score"].get("ci95") or 0.0) for e in entries
+            if isinstance(e.get("score"), Mapping) and isinstance(e["score"].get("mean"), (int, float))
+            and math.isfinite(e["score"]["mean"])]
+    if not rows:
+        return "<p>(no scores)</p>"
+    lows = [m - c for _, m, c in rows] + [e["score_iqm"]["low"] for e, _, _ in rows
+                                          if _is_interval(e.get("score_iqm"))]
+    highs = [m + c for _, m, c in rows] + [e["score_iqm"]["high"] for e, _, _ in rows
+                                           if _is_interval(e.get("score_iqm"))]
+    lo, hi = min(lows), max(highs)
+    log = lo > 0 and hi / lo > 20
+    if not log:
+        pad = 0.05 * ((hi - lo) or 1.0)
+        lo, hi = max(0.0, lo - pad), hi + pad
+    else:
+        lo, hi = lo / 1.15, hi * 1.15
+    left, right, top, row_h = 190, width - 20, 10, 22
+    bottom = top + row_h * len(rows)
+    height = bottom + 40
+    fx = _scale(lo, hi, left, right, log)
+    clip = lambda v: fx(min(max(v, lo), hi)) if not log or v > 0 else fx(lo)  # noqa: E731
+    body = [f'<rect x="{left}" y="{top}" width="{right - left}" height="{bottom - top}" '
+            'fill="none" stroke="#999"/>']
+    for t in _ticks(lo, hi, log):
+        body.append(f'<line x1="{fx(t):.1f}" x2="{fx(t):.1f}" y1="{top}" y2="{bottom}" '
+                    f'stroke="#eee"/><text x="{fx(t):.1f}" y="{bottom + 14}" font-size="10" '
+                    f'text-anchor="middle">{t:g}</text>')
+    for i, (e, mean, ci) in enumerate(rows):
+        y = top + row_h * (i + 0.5)
+        color = colors.get(e["agent"], "#999")
+        name = html.escape(f"#{e.get('rank', i + 1)} {e['agent']} ({e.get('information', '?')})")
+        body.append(f'<text x="{left - 6}" y="{y + 4:.1f}" font-size="12" text-anchor="end">'
+                    f'{name}</text>')
+        iqm = e.get("score_iqm")
+        if iqm is not None and _is_interval(iqm):
+            x0, x1 = clip(iqm["low"]), clip(iqm["high"])
+            body.append(f'<rect class="iqm" x="{x0:.1f}" y="{y - 7:.1f}" width="{max(2.0, x1 - x0):.1f}" '
+                        f'height="14" fill="{color}" fill-opacity="0.18"/>')
+        a, b = clip(mean - ci), clip(mean + ci)
+        body.append(f'<g class="score" data-agent="{html.escape(e["agent"])}" stroke="{color}" '
+                    f'stroke-width="2"><line x1="{a:.1f}" x2="{b:.1f}" y1="{y:.1f}" y2="{y:.1f}"/>'
+                    f'<line x1="{a:.1f}" x2="{a:.1f}" y1="{y - 5:.1f}" y2="{y + 5:.1f}"/>'
+                    f'<line x1="{b:.1f}" x2="{b:.1f}" y1="{y - 5:.1f}" y2="{y + 5:.1f}"/>'
+                    f'<circle cx="{fx(mean):.1f}" cy="{y:.1f}" r="4" fill="{color}"/>'
+                    f'<title>{name}: {mean:.3g} \u00b1 {ci:.2g}</title></g>')
+    label = f"score: {_label(metric)}{' (log axis)' if log else ''}; lower is better"
+    return (f'<svg xmlns="http://www.w3.org/2000/svg" class="headline" viewBox="0 0 {width} {height}" '
+            f'role="img" aria-label="The main scores with their intervals"><title>The main scores '
+            f'with their intervals</title><text x="{(left + right) / 2:.0f}" y="{height - 8}" '
+            f'font-size="12" text-anchor="middle">{html.escape(label)}</text>' + "".join(body)
+            + "</svg>")
+
+
+def trace_svgs(result: LeaderboardResult, colors: Mapping[str, str]) -> dict[str, str]:
     """Per paper scenario of the run, the gap of every agent over time as SVG."""
     out = {}
     for name in [s.name for s in result.scenarios if s.name in stored.TRACE_SCENARIOS]:
-        series = [(label, e["traces"][name]["time_s"], e["traces"][name]["gap_mm"])
-                  for label, e in result.stored.items() if name in e.get("traces", {})]
+        series: list[Series] = [
+            (label, label, e["traces"][name]["time_s"], e["traces"][name]["gap_mm"])
+            for label, e in result.stored.items() if name in e.get("traces", {})]
         if series:
-            out[name] = _chart(series, title=f"gap on {name}", xlabel="time (s)",
+            out[name] = _chart(series, colors, title=f"gap on {name}", xlabel="time (s)",
                                ylabel="gap (mm)", log=False)
     return out
-
-
-CSS = """
-body{font:14px/1.45 system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:24px;color:#222;
-max-width:1400px}
-h1{font-size:22px;margin:0 0 4px}h2{font-size:17px;margin:28px 0 8px;border-bottom:1px solid #ddd}
-.note{color:#555;max-width:1100px}.quick{background:#fff3cd;padding:6px 10px;border-radius:4px}
-.wrap{overflow-x:auto}table{border-collapse:collapse;font-size:12.5px;white-space:nowrap}
-th,td{border-bottom:1px solid #e5e5e5;padding:4px 8px;text-align:right}
-th{cursor:pointer;background:#f6f6f6;position:sticky;top:0;user-select:none}
-th[aria-sort=ascending]::after{content:" \\25B2"}th[aria-sort=descending]::after{content:" \\25BC"}
-td.text,th.text{text-align:left}
-.badge{display:inline-block;padding:0 6px;border-radius:9px;font-size:11px;color:#fff}
-.tier-none{background:#2e7d32}.tier-estimated{background:#1565c0}.tier-measured{background:#c62828}
-.tier-unknown{background:#757575}.verified{background:#6a1b9a;margin-left:4px}
-svg.bar{vertical-align:middle;margin-left:6px}svg.chart{width:640px;max-width:100%;height:auto}
-.charts{display:flex;flex-wrap:wrap;gap:8px 24px}.charts h3{font-size:14px;margin:4px 0}
-code{font-size:12px}.prov td{text-align:left}
-"""
-
-JS = """
-(function(){
-'use strict';
-var data=JSON.parse(document.getElementById('leaderboard-data').textContent);
-function fmt(v){if(v===null||v===undefined)return 'n/a';if(typeof v==='number'){
- if(!isFinite(v))return 'n/a';var a=Math.abs(v);if(Number.isInteger(v))return String(v);
- if(a<1e-12)return '0';
- return a>=1000?v.toFixed(0):a>=100?v.toFixed(1):a>=1?v.toFixed(2):v.toPrecision(3);}
- return String(v);}
-function sortValue(col,v){if(v===null||v===undefined)return null;
- if(col.kind==='ci')return (typeof v.mean==='number')?v.mean:null;
- if(col.kind==='keyed')return (typeof v.sort==='number')?v.sort:null;
- if(col.kind==='bool')return v?1:0;return v;}
-function el(tag,cls,text){var e=document.createElement(tag);if(cls)e.className=cls;
- if(text!==undefined)e.textContent=text;return e;}
-var SVGNS='http://www.w3.org/2000/svg';
-function bar(mean,ci,max,dot){var s=document.createElementNS(SVGNS,'svg');s.setAttribute('class','bar');
- s.setAttribute('width','60');s.setAttribute('height','10');
- if(typeof mean!=='number'||!(max>0))return s;var w=60/max,c=(typeof ci==='number')?ci:0;
- var r=document.createElementNS(SVGNS,'rect');r.setAttribute('x',Math.max(0,(mean-c)*w));
- r.setAttribute('width',Math.max(1,2*c*w));r.setAttribute('y','3');r.setAttribute('height','4');
- r.setAttribute('fill','#90caf9');s.appendChild(r);var d=document.createElementNS(SVGNS,'circle');
- d.setAttribute('cx',Math.min(60,(typeof dot==='number'?dot:mean)*w));
- d.setAttribute('cy','5');d.setAttribute('r','2.5');
- d.setAttribute('fill','#0d47a1');s.appendChild(d);return s;}
-function cell(col,row,verified,max){var v=row[col.key],td=el('td',col.kind==='text'?'text':'');
- var sv=sortValue(col,v);td.setAttribute('data-key',col.key);
- td.setAttribute('data-sort',sv===null?'':String(sv));
- if(col.key==='information'){td.appendChild(el('span','badge tier-'+v,String(v)));return td;}
- if(col.kind==='ci'&&v&&typeof v.low==='number'){
-  td.appendChild(document.createTextNode(fmt(v.mean)+' ['+fmt(v.low)+', '+fmt(v.high)+']'));
-  td.appendChild(bar((v.low+v.high)/2,(v.high-v.low)/2,max,v.mean));return td;}
- if(col.kind==='ci'){td.appendChild(document.createTextNode(fmt(v&&v.mean)+
-  ((v&&typeof v.ci95==='number')?' \\u00b1 '+fmt(v.ci95):'')));
-  td.appendChild(bar(v&&v.mean,v&&v.ci95,max));return td;}
- if(col.kind==='keyed'){td.textContent=v?String(v.text):'n/a';return td;}
- td.textContent=col.kind==='bool'?(v?'yes':'no'):fmt(v);
- if(col.key==='agent'&&verified){td.appendChild(el('span','badge verified','verified'));}
- return td;}
-function render(id,table){var root=document.getElementById(id);if(!root)return;
- var tbl=el('table'),thead=el('thead'),tr=el('tr'),tbody=el('tbody');
- tbl.setAttribute('data-table',id);
- var order=table.rows.map(function(_,i){return i;}),state={key:null,dir:1};
- var maxes={};table.columns.forEach(function(c){if(c.kind!=='ci')return;var m=0;
-  table.rows.forEach(function(r){var v=r[c.key];if(v&&typeof v.mean==='number'){
-   m=Math.max(m,v.mean+(typeof v.ci95==='number'?v.ci95:0),
-    typeof v.high==='number'?v.high:0);}});maxes[c.key]=m;});
- function body(){tbody.textContent='';order.forEach(function(i){var r=el('tr');
-  r.setAttribute('data-index',String(i));table.columns.forEach(function(c){
-   r.appendChild(cell(c,table.rows[i],table.verified[i],maxes[c.key]));});tbody.appendChild(r);});}
- table.columns.forEach(function(c){var th=el('th',c.kind==='text'?'text':'',c.head);
-  th.setAttribute('data-key',c.key);th.title='sort by '+c.head;
-  th.addEventListener('click',function(){state.dir=(state.key===c.key)?-state.dir:1;
-   state.key=c.key;order.sort(function(a,b){var x=sortValue(c,table.rows[a][c.key]),
-    y=sortValue(c,table.rows[b][c.key]);if(x===null&&y===null)return a-b;
-    if(x===null)return 1;if(y===null)return -1;
-    var d=(typeof x==='number'&&typeof y==='number')?x-y:String(x).localeCompare(String(y));
-    return d===0?a-b:state.dir*d;});
-   Array.prototype.forEach.call(thead.querySelectorAll('th'),function(h){h.removeAttribute('aria-sort');});
-   th.setAttribute('aria-sort',state.dir>0?'ascending':'descending');body();});
-  tr.appendChild(th);});
- thead.appendChild(tr);tbl.appendChild(thead);tbl.appendChild(tbody);body();
- var wrap=el('div','wrap');wrap.appendChild(tbl);root.appendChild(wrap);}
-render('main',data.tables.main);render('per_scenario',data.tables.per_scenario);
-render('robustness',data.tables.robustness);render('recovery',data.tables.recovery);
-render('stress',data.tables.stress);
-var prov=document.getElementById('provenance');
-if(prov){var t=el('table','prov'),h=el('tr');
- ['agent','status','tier','spec','agent hash','created','commit','env version','hardware','seeds']
- .forEach(function(k){h.appendChild(el('th','text',k));});t.appendChild(h);
- data.provenance.forEach(function(p){var r=el('tr');
-  var a=el('td','text',p.agent);if(p.verified)a.appendChild(el('span','badge verified','verified'));
-  r.appendChild(a);r.appendChild(el('td','text',p.status));
-  var tier=el('td','text');tier.appendChild(el('span','badge tier-'+p.information,p.information));
-  r.appendChild(tier);r.appendChild(el('td','text',p.spec+' ('+p.kind+')'));
-  r.appendChild(el('td','text',p.agent_hash.slice(0,19)));r.appendChild(el('td','text',p.created));
-  r.appendChild(el('td','text',p.commit?p.commit.slice(0,10):'n/a'));
-  r.appendChild(el('td','text','maglev-gym '+p.env_version.maglev_gym+', env '+p.env_version.env));
-  r.appendChild(el('td','text',(p.hardware.cpu||'?')+' ('+p.hardware.cores+' cores)'));
-  r.appendChild(el('td','text',p.seeds.join(',')));t.appendChild(r);});
- var w=el('div','wrap');w.appendChild(t);prov.appendChild(w);}
-document.body.setAttribute('data-ready','1');
-})();
-"""
 
 
 def page_html(result: LeaderboardResult, stress: Mapping[str, Any] | None = None) -> str:
@@ -395,13 +413,16 @@ def page_html(result: LeaderboardResult, stress: Mapping[str, Any] | None = None
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
         "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
         f"<title>{esc(data['title'])}</title><link rel=\"icon\" href=\"data:,\">"
-        f"<style>{CSS}</style></head><body>",
+        f"<style>{template('page.css')}</style></head><body>",
         f"<h1>{esc(data['title'])}</h1>",
         f"<p class=\"note\">Suite: {esc(', '.join(s['scenarios']))}; seeds {esc(str(s['seeds']))}; "
         f"{s['steps']} steps per episode. Generated by <code>maglev-bench leaderboard</code> from "
         "the stored entries (<code>entries/</code>), never edited by hand. Click a column head to "
-        "sort. Values: mean over seeds &plusmn; 95 % CI half-width (the bar: the interval, the dot: "
-        "the mean). Tiers: <span class=\"badge tier-none\">none</span> "
+        "sort; the main table shows chosen columns, a button shows the rest. Values (3 significant "
+        "digits): mean over seeds &plusmn; 95 % CI half-width, or [low, high] of a bootstrap "
+        "interval; the bar beside a value draws its interval (with end caps) around the mean (the "
+        "dot), relative to the mean and on one relative scale down a column (the widest fills "
+        "the bar). Tiers: <span class=\"badge tier-none\">none</span> "
         "<span class=\"badge tier-estimated\">estimated</span> "
         "<span class=\"badge tier-measured\">measured</span> (privileged); "
         "<span class=\"badge verified\">verified</span>: an outside entry checked by "
@@ -410,8 +431,11 @@ def page_html(result: LeaderboardResult, stress: Mapping[str, Any] | None = None
     if data["quick"]:
         parts.append("<p class=\"quick\">Quick run: not the full suite (fewer seeds, scenarios "
                      "or steps).</p>")
-    parts += ["<h2>Main table</h2><div id=\"main\"></div>",
-              f"<p class=\"note\">{esc(data['ranking_rule'])}</p>",
+    colors = data["colors"]
+    parts += ["<h2>Main scores</h2>",
+              headline_svg(result.entries, colors, s["score_metric"]),
+              "<h2>Main table</h2><div id=\"main\"></div>",
+              f"<p class=\"note ranking-rule\">{inline_markup(data['ranking_rule'])}</p>",
               f"<h2>{esc(s['score_metric'])} per scenario</h2><div id=\"per_scenario\"></div>"]
     if data["tables"]["robustness"]["rows"]:
         parts.append("<h2>Robustness (beyond the paper)</h2>"
@@ -430,8 +454,8 @@ def page_html(result: LeaderboardResult, stress: Mapping[str, Any] | None = None
                      "over the whole range. Curves: <code>results/stress/stress_&lt;axis&gt;.png"
                      "</code>.</p><div id=\"stress\"></div>")
     if result.curve is not None:
-        parts.append("<h2>Disturbance-rejection curve</h2>" + curve_svg(result.curve))
-    traces = trace_svgs(result)
+        parts.append("<h2>Disturbance-rejection curve</h2>" + curve_svg(result.curve, colors))
+    traces = trace_svgs(result, colors)
     if traces:
         parts.append("<h2>Gap traces on the paper scenarios</h2><p class=\"note\">Seed "
                      f"{result.seeds[0]}, every {stored.TRACE_EVERY_S * 1e3:g} ms.</p><div class=\"charts\">"
@@ -446,7 +470,7 @@ def page_html(result: LeaderboardResult, stress: Mapping[str, Any] | None = None
                                               for k, v in s["scenario_hashes"].items()) + ".</p>",
               "<div id=\"provenance\"></div>",
               f"<script id=\"leaderboard-data\" type=\"application/json\">{blob}</script>",
-              f"<script>{JS}</script></body></html>\n"]
+              f"<script>{template('page.js')}</script></body></html>\n"]
     return "".join(parts)
 
 
