@@ -192,3 +192,26 @@ def test_jax_configs_load_and_bad_fields_are_one_line(tmp_path):
     with pytest.raises(ConfigError, match="env_variants"):
         load_any_train_config(bad)
     assert dataclasses.asdict(tiny())["backend"] == "jax"
+
+
+@pytest.mark.parametrize("name", ["ppo-jax", "ppo-jax-fd"])
+def test_committed_jax_policy_comes_from_its_recipe(name):
+    """results/policies/NAME/training.json holds the resolved config of configs/train/NAME.yaml
+    (seed 0), and the folder runs as an agent."""
+    from maglev_gym.common.paths import config_dir, policy_dir
+
+    folder = policy_dir() / name
+    record = json.loads((folder / "training.json").read_text())
+    recipe = dataclasses.asdict(load_any_train_config(config_dir() / "train" / f"{name}.yaml"))
+    assert record["seed"] == 0 and record["config"] == json.loads(json.dumps(recipe))
+    import gymnasium as gym
+
+    from maglev_gym import ENV_ID
+    from maglev_gym.benchmark.agent_spec import AgentSpec
+
+    spec = AgentSpec(name)  # a committed policy by name
+    assert spec.kind == "sb3"
+    env = gym.make(ENV_ID, observe_integral=True)
+    agent = spec.build(env)
+    assert agent.information == ("measured" if name.endswith("-fd") else "none")
+    env.close()

@@ -58,7 +58,8 @@ def _fmt(entry_metric: dict[str, Any], digits: int, scale: float = 1.0) -> str:
                   digits)
 
 
-def _table(head: list[str], rows: list[list[str]]) -> str:
+def markdown_table(head: list[str], rows: list[list[str]]) -> str:
+    """A Markdown table of ``head`` and the rows of cells (already formatted)."""
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     lines += ["| " + " | ".join(cells) + " |" for cells in rows]
     return "\n".join(lines) + "\n"
@@ -110,11 +111,11 @@ def leaderboard_table(entries: list[dict[str, Any]]) -> str:
                   f"{e['compute_us']['median']:.0f} / {e['compute_us']['p99']:.0f}",
                   f"{e['deadline_misses']} / {e['deadline_misses_cpu']}"]
         rows.append(cells)
-    return _table(head, rows)
+    return markdown_table(head, rows)
 
 
 def _scenario_table(entries: list[dict[str, Any]], scenarios: list[str]) -> str:
-    return _table(["agent"] + scenarios, [
+    return markdown_table(["agent"] + scenarios, [
         [f"`{e['agent']}`"] + [_fmt(e["per_scenario"][s]["peak_gap_deviation_mm"], 2)
                                for s in scenarios] for e in entries])
 
@@ -122,7 +123,7 @@ def _scenario_table(entries: list[dict[str, Any]], scenarios: list[str]) -> str:
 def _robustness_table(entries: list[dict[str, Any]], scenarios: list[str]) -> str:
     head = ["rank", "agent", "information", "robustness score (mm)", "IQM [95 % bootstrap]",
             "vs rank above"] + scenarios + ["failures"]
-    return _table(head, [
+    return markdown_table(head, [
         [str(e["rank"]), f"`{e['agent']}`", e["information"], _fmt(e["score"], 3),
          fmt_interval(e["score_iqm"]["value"], e["score_iqm"]["low"], e["score_iqm"]["high"]),
          vs_above(e)]
@@ -134,7 +135,7 @@ def recovery_table(entries: list[dict[str, Any]]) -> str:
     """Recovery from a start offset (not ranked): overshoot, settling time, IAE, failures."""
     head = ["agent", "information", "overshoot past 10 mm (mm)", "settling time (s)",
             "IAE (mm s)", "unsettled", "failures"]
-    return _table(head, [
+    return markdown_table(head, [
         [f"`{e['agent']}`", e["information"], _fmt(e["metrics"]["overshoot_mm"], 3),
          _fmt(e["metrics"]["settling_time_s"], 3), _fmt(e["metrics"]["iae_gap_error_mm_s"], 3),
          f"{e['unsettled']}/{e['episodes']}", f"{e['failures']}/{e['episodes']}"]
@@ -143,14 +144,15 @@ def recovery_table(entries: list[dict[str, Any]]) -> str:
 
 def _curve_table(curve: dict[str, Any]) -> str:
     head = ["agent", "information"] + [f"{f:g} Hz" for f in curve["frequency_hz"]]
-    return _table(head, [
+    return markdown_table(head, [
         [f"`{agent}`", c["information"]] + [f"{v:.2f}" + (" (failed)" if failed else "")
                                             for v, failed in zip(c["peak_gap_deviation_mm"],
                                                                  c["failed"])]
         for agent, c in curve["agents"].items()])
 
 
-def _png(fig: Any, **savefig: Any) -> bytes:
+def png_bytes(fig: Any, **savefig: Any) -> bytes:
+    """A matplotlib figure as PNG bytes (``savefig``'s keywords passed on); the figure is closed."""
     import matplotlib.pyplot as plt
 
     buf = io.BytesIO()
@@ -159,7 +161,8 @@ def _png(fig: Any, **savefig: Any) -> bytes:
     return buf.getvalue()
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on the non-interactive Agg backend."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -170,7 +173,7 @@ def _pyplot() -> Any:
 
 def curve_png(curve: dict[str, Any]) -> bytes:
     """Peak gap deviation against load frequency, one line per agent (log-log)."""
-    plt = _pyplot()
+    plt = pyplot()
     styles = {"none": "-", "estimated": "--", "measured": ":"}
     fig, ax = plt.subplots(figsize=(7.0, 4.5), dpi=120)
     f = curve["frequency_hz"]
@@ -189,10 +192,11 @@ def curve_png(curve: dict[str, Any]) -> bytes:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
-def _provenance(versions: dict[str, str], hardware: dict[str, Any]) -> str:
+def provenance(versions: dict[str, str], hardware: dict[str, Any]) -> str:
+    """The provenance line of a report: the env, the package versions and the hardware."""
     env = env_info()
     pkgs = ", ".join(f"{k} {v}" for k, v in versions.items() if v != "not installed")
     return (f"Env {env['id']} (maglev-gym {env['maglev_gym']}); {pkgs}. Hardware: "
@@ -250,7 +254,7 @@ def leaderboard_markdown(result: LeaderboardResult) -> str:
                f"({', '.join(result.curve['scenarios'])}; seeds {result.curve_seeds}; "
                f"{result.curve_scenarios[0].steps} steps). "
                "![rejection curve](rejection_curve.png)\n\n" + _curve_table(result.curve))
-    return md + "\n## Provenance\n\n" + _provenance(result.versions, result.hardware) + "\n"
+    return md + "\n## Provenance\n\n" + provenance(result.versions, result.hardware) + "\n"
 
 
 LEADERBOARD_FILES = ("leaderboard.md", "leaderboard.json", "rejection_curve.json",
@@ -337,7 +341,7 @@ def _choices_markdown(ch: dict[str, Any]) -> str:
 
 def paper_figure(result: Reproduction, load: str) -> bytes:
     """The gap of the three controllers and the load over time (analogue of Fig. 4 or 5)."""
-    plt = _pyplot()
+    plt = pyplot()
     trace = result.traces[load]
     fig, (ax, axf) = plt.subplots(2, 1, figsize=(8.0, 4.8), sharex=True,
                                   gridspec_kw={"height_ratios": [3, 1]})
@@ -354,7 +358,7 @@ def paper_figure(result: Reproduction, load: str) -> bytes:
     axf.set_xlabel("time (s)")
     axf.grid(alpha=0.3)
     fig.tight_layout()
-    return _png(fig, dpi=110)
+    return png_bytes(fig, dpi=110)
 
 
 def reproduction_markdown(result: Reproduction) -> str:
