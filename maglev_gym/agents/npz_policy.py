@@ -78,7 +78,7 @@ def write_policy_folder(folder: str | Path, layers: list[tuple[Any, Any]],
                         record: dict[str, Any]) -> Path:
     """Export a policy: ``policy.npz``, ``obs_normalization.json``, ``training.json``, then
     ``policy.json`` last (a kill leaves the previous complete policy or none)."""
-    from maglev_gym.training.pipeline import POLICY_DESCRIPTION
+    from maglev_gym.agents.policy_format import POLICY_DESCRIPTION
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

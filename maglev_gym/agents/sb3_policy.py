@@ -27,10 +27,10 @@ import numpy as np
 
 from maglev_gym.agents.base import ObservationGuard, StateReader, control_spec_of, measured_disturbance_n
 from maglev_gym.agents.npz_policy import WEIGHTS_FILE, has_npz_weights, read_actor_weights
+from maglev_gym.agents.policy_format import POLICY_DESCRIPTION, read_policy_description
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.files import check_zip, read_json_limited
 from maglev_gym.envs.spec import OBSERVATION_FIELDS
-from maglev_gym.training.pipeline import POLICY_DESCRIPTION, read_policy_description
 
 
 @dataclass(frozen=True)

@@ -329,7 +329,49 @@ def _stop(pool: ProcessPoolExecutor) -> None:
         process.kill()
 
 
-BACKENDS = ("local", "ray")
+def failed_episode(task: EpisodeTask, reason: str) -> EpisodeResult:
+    """The row of an episode that never finished (its worker kept dying): the scenario's
+    initial state, no steps, ``failed`` with ``failure`` = ``reason``; built in the driver (a
+    remote backend calls it), so the row has the same columns as a finished one."""
+    information = check_agent(cast(AgentSpec, task.agent), task.scenario, task.isolation).information
+    env = task.scenario.make_env()
+    try:
+        _, info = env.reset(seed=task.seed)
+        core = cast(MaglevEMSEnv, env.unwrapped)
+        one = {k: np.asarray([info[k]]) for k in ("time_s", "gap_m", "current_a",
+                                                   "acceleration_m_s2", "disturbance_n",
+                                                   "gap_constraint_violated", "current_saturated")}
+        arrays = EpisodeArrays(**one, compute_time_s=np.zeros(0), compute_cpu_time_s=np.zeros(0),
+                               touchdown=False, levitation_lost=False, agent_failure=reason)
+        spec = core.control_spec
+        metrics = episode_metrics(arrays, reference_gap_m=spec.reference_gap_m,
+                                  settling_band_m=task.scenario.settling_band_m, period_s=spec.dt_s,
+                                  coil_resistance_ohm=core.params.coil_resistance_ohm)
+    finally:
+        env.close()
+    row = {"agent": task.label, "scenario": task.scenario.name, "seed": task.seed,
+           "information": information, "isolation": task.isolation, "steps": 0,
+           "duration_s": float(arrays.time_s[-1]), **metrics}
+    return EpisodeResult(row, {})
+
+
+RemoteBackend = Callable[[Sequence[EpisodeTask], int | None, Callable[[EpisodeResult], None] | None,
+                          str | None], list[EpisodeResult]]
+"""A backend other than local processes: ``(tasks, workers, progress, address) -> results`` in
+task order."""
+
+
+def _ray(tasks: Sequence[EpisodeTask], workers: int | None,
+         progress: Callable[[EpisodeResult], None] | None, address: str | None) -> list[EpisodeResult]:
+    """Every episode a Ray task (``ray_backend``, imported here: Ray is an optional extra)."""
+    from maglev_gym.benchmark.ray_backend import run_episodes_ray
+
+    return run_episodes_ray(tasks, run_episode, failed_episode, workers, progress, address)
+
+
+_REMOTE_BACKENDS: dict[str, RemoteBackend] = {"ray": _ray}
+"""The registry of backends other than ``"local"``, by name."""
+BACKENDS = ("local", *_REMOTE_BACKENDS)
 """Where ``run_episodes`` runs episodes: local processes, or Ray tasks (``ray_backend``)."""
 
 ProgressFactory = Callable[[int], Callable[[EpisodeResult], None]]
@@ -387,14 +429,12 @@ def run_episodes(tasks: Sequence[EpisodeTask], workers: int | None = None,
         raise ValueError(f"unknown backend {backend!r}; allowed: {list(BACKENDS)}")
     key = secrets.token_bytes(32) if secret is None else secret
     tasks = [t if t.secret else dataclasses.replace(t, secret=key) for t in tasks]
-    if backend == "ray":
-        from maglev_gym.benchmark.ray_backend import run_episodes_ray
-
+    if backend != "local":
         live = [t.label for t in tasks if not isinstance(t.agent, AgentSpec)]
         if live:
-            raise ValueError(f"the ray backend needs AgentSpecs, got live agent(s) {live}")
+            raise ValueError(f"the {backend} backend needs AgentSpecs, got live agent(s) {live}")
         try:
-            return run_episodes_ray(tasks, workers, progress, address)
+            return _REMOTE_BACKENDS[backend](tasks, workers, progress, address)
         finally:
             close_agent_processes()
     workers = default_workers(len(tasks)) if workers is None else max(1, workers)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from maglev_gym.benchmark import entries, ledger
-from maglev_gym.benchmark.agent_spec import AgentSpec, AgentSpecError, registered_baselines
+from maglev_gym.benchmark.agent_spec import AgentSpec, AgentSpecError, registered_agents, registered_baselines
 from maglev_gym.benchmark.harness import ProgressFactory, Row, check_agent
 from maglev_gym.benchmark.metrics import (
     aggregate,
@@ -28,7 +28,7 @@ from maglev_gym.benchmark.scenarios import Scenario, load_scenario
 from maglev_gym.common import files
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import UserInputError, quote
-from maglev_gym.common.paths import config_dir, resolve_suite_path
+from maglev_gym.common.paths import config_dir, policy_dir, resolve_suite_path
 from maglev_gym.common.validate import check_seeds
 from maglev_gym.dynamics.params import MagnetParams
 
@@ -379,10 +379,8 @@ def outside_entries(got: entries.Collected, stored: Mapping[str, Mapping[str, An
     the ledger (``accepted``) holds their content hash -- and made on this very suite without
     in-process rows; give every outside entry its status. One that claims verification in its own
     ``verification`` field without a ledger line is shown unverified, never ranked. The stored
-    entries of the suite's own agents (``verification.reserved_labels``) not run this time are
+    entries of the suite's own agents (``reserved_labels``) not run this time are
     no outside entries and are left alone. The labels ranked are returned."""
-    from maglev_gym.benchmark.verification import reserved_labels
-
     own = reserved_labels()
     ranked = []
     for label, entry in stored.items():
@@ -488,3 +486,16 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
         curve=rejection_curve(curve_rows, frequencies, suite.score) if swept else None,
         versions=files.versions(), hardware=files.hardware(), stored=got.entries,
         entry_status=got.status, fresh=list(got.fresh), verified=verified)
+
+
+def reserved_labels() -> set[str]:
+    """Labels of the suite's own agents (registered names, committed policies, the agents of
+    the configured leaderboard suite), which an outside entry may not take."""
+    root = policy_dir()
+    policies = {p.name for p in root.iterdir() if (p / "policy.zip").is_file()} if root.is_dir() else set()
+    out = set(registered_agents()) | policies
+    try:
+        out |= {s.label for s in agent_specs(load_suite())}
+    except UserInputError:  # no suite here: the names above
+        pass
+    return out

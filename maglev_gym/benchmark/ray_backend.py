@@ -1,19 +1,21 @@
-"""The Ray backend of ``harness.run_episodes``: every episode is a Ray task. The tasks are the
-harness's own picklable ``EpisodeTask``s (an ``AgentSpec``: the Ray worker starts the agent's
-process, ``agent_process``) run by ``harness.run_episode``, so a row equals the local backend's,
-metric for metric (compute times aside). Results come back in task order; ``progress`` is called
-as episodes finish (``ray.wait``). A task whose worker dies (a crash, ``os._exit``, the OOM
-killer, a lost node) is retried ``MAX_RETRIES`` times by Ray; one that still dies becomes a
-failed episode row whose ``failure`` gives the reason, so no episode is lost. An error raised by
-the episode itself (a bug) propagates as it does locally. On an interrupt (Ctrl-C, SIGTERM) or
-an error, a Ray started or connected for the run is shut down, which ends its job and with it
-the outstanding tasks; in a Ray the caller initialised (and keeps), those tasks are cancelled.
-The run does not cancel tasks in its own session: ``ray.cancel`` races with a task finishing at
-the same moment and can abort the driver inside Ray (a failed ``RAY_CHECK`` in
-``task_manager.cc``, seen with Ray 2.61; ray-project/ray#54798 fixed one path of it). A Ctrl-C
-that lands while the driver runs Ray's own code can be consumed there (once in CI the run went
-on to its end and exited 0), so while the tasks run SIGINT is also recorded by a handler of this
-module and the wait loop, which returns to Python every ``WAIT_S``, raises it.
+"""The Ray backend of ``harness.run_episodes`` (its registry names it ``"ray"`` and calls it with
+the harness's functions; this module imports nothing of the harness): every episode is a Ray
+task. The tasks are the harness's own picklable ``EpisodeTask``s (an ``AgentSpec``: the Ray
+worker starts the agent's process, ``agent_process``) run by ``harness.run_episode``, so a row
+equals the local backend's, metric for metric (compute times aside). Results come back in task
+order; ``progress`` is called as episodes finish (``ray.wait``). A task whose worker dies (a
+crash, ``os._exit``, the OOM killer, a lost node) is retried ``MAX_RETRIES`` times by Ray; one
+that still dies becomes a failed episode row whose ``failure`` gives the reason, so no episode
+is lost. An error raised by the episode itself (a bug) propagates as it does locally. On an
+interrupt (Ctrl-C, SIGTERM) or an error, a Ray started or connected for the run is shut down,
+which ends its job and with it the outstanding tasks; in a Ray the caller initialised (and
+keeps), those tasks are cancelled. The run does not cancel tasks in its own session:
+``ray.cancel`` races with a task finishing at the same moment and can abort the driver inside
+Ray (a failed ``RAY_CHECK`` in ``task_manager.cc``, seen with Ray 2.61; ray-project/ray#54798
+fixed one path of it). A Ctrl-C that lands while the driver runs Ray's own code can be consumed
+there (once in CI the run went on to its end and exited 0), so while the tasks run SIGINT is
+also recorded by a handler of this module and the wait loop, which returns to Python every
+``WAIT_S``, raises it.
 
 Ray is the optional ``distributed`` extra and is imported only when this backend runs.
 """
@@ -28,8 +30,6 @@ import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
-
-import numpy as np
 
 from maglev_gym.common.errors import UserInputError
 
@@ -86,47 +86,17 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
 _remote: dict[str, Any] = {}
 
 
-def _episode_task(ray: Any) -> Any:
-    """``harness.run_episode`` as a Ray remote function (made once per process)."""
-    if "run_episode" not in _remote:
-        from maglev_gym.benchmark.harness import run_episode
-
-        _remote["run_episode"] = ray.remote(run_episode)
-    return _remote["run_episode"]
+def _remote_function(ray: Any, run: Callable[[Any], Any]) -> Any:
+    """``run`` as a Ray remote function (made once per process and function)."""
+    key = f"{run.__module__}:{run.__qualname__}"
+    if key not in _remote:
+        _remote[key] = ray.remote(run)
+    return _remote[key]
 
 
 _DEATHS = ("WorkerCrashedError", "NodeDiedError", "OutOfMemoryError", "TaskUnschedulableError",
            "ActorDiedError", "LocalRayletDiedError", "ObjectLostError", "OwnerDiedError")
 """Ray errors that mean the episode's worker (not the episode) failed."""
-
-
-def failed_result(task: Any, reason: str) -> Any:
-    """The row of an episode that never finished (its worker kept dying): the scenario's
-    initial state, no steps, ``failed`` with ``failure`` = ``reason``; built here, in the
-    driver, so the row has the same columns as a finished one."""
-    from maglev_gym.benchmark.harness import EpisodeResult, check_agent
-    from maglev_gym.benchmark.metrics import EpisodeArrays, episode_metrics
-
-    information = check_agent(task.agent, task.scenario, task.isolation).information
-    env = task.scenario.make_env()
-    try:
-        _, info = env.reset(seed=task.seed)
-        core = env.unwrapped
-        one = {k: np.asarray([info[k]]) for k in ("time_s", "gap_m", "current_a",
-                                                   "acceleration_m_s2", "disturbance_n",
-                                                   "gap_constraint_violated", "current_saturated")}
-        arrays = EpisodeArrays(**one, compute_time_s=np.zeros(0), compute_cpu_time_s=np.zeros(0),
-                               touchdown=False, levitation_lost=False, agent_failure=reason)
-        spec = core.control_spec
-        metrics = episode_metrics(arrays, reference_gap_m=spec.reference_gap_m,
-                                  settling_band_m=task.scenario.settling_band_m, period_s=spec.dt_s,
-                                  coil_resistance_ohm=core.params.coil_resistance_ohm)
-    finally:
-        env.close()
-    row = {"agent": task.label, "scenario": task.scenario.name, "seed": task.seed,
-           "information": information, "isolation": task.isolation, "steps": 0,
-           "duration_s": float(arrays.time_s[-1]), **metrics}
-    return EpisodeResult(row, {})
 
 
 @contextmanager
@@ -149,10 +119,14 @@ def _sigint_recorded() -> Iterator[list[int]]:
         signal.signal(signal.SIGINT, previous)
 
 
-def run_episodes_ray(tasks: Sequence[Any], workers: int | None = None,
-                     progress: Callable[[Any], None] | None = None,
+def run_episodes_ray(tasks: Sequence[Any], run: Callable[[Any], Any],
+                     failed: Callable[[Any, str], Any],
+                     workers: int | None = None, progress: Callable[[Any], None] | None = None,
                      address: str | None = None) -> list[Any]:
-    """Run ``tasks`` as Ray tasks (see the module docstring); results in task order.
+    """Run ``run(task)`` for each of ``tasks`` as a Ray task (see the module docstring); results
+    in task order. The harness passes its ``run_episode`` as ``run`` and, as ``failed``, what
+    builds the row of an episode whose worker kept dying (``failed(task, reason)``), so this
+    module imports nothing of the harness.
 
     ``address``: an existing Ray cluster; else the Ray already initialised in this process, or a
     local one started with ``workers`` CPUs (default: all cores).
@@ -160,7 +134,7 @@ def run_episodes_ray(tasks: Sequence[Any], workers: int | None = None,
     ray = import_ray()
     callers = ray.is_initialized()  # the caller's session outlives the run: cancel our tasks in it
     with _sigint_recorded() as interrupted, ray_session(address, workers) as ray:
-        remote = _episode_task(ray).options(num_cpus=1, max_retries=MAX_RETRIES,
+        remote = _remote_function(ray, run).options(num_cpus=1, max_retries=MAX_RETRIES,
                                             retry_exceptions=False)
         refs = [remote.remote(task) for task in tasks]
         index = {ref: i for i, ref in enumerate(refs)}
@@ -184,7 +158,7 @@ def run_episodes_ray(tasks: Sequence[Any], workers: int | None = None,
                         if type(exc).__name__ not in _DEATHS:
                             raise
                         detail = (str(exc).strip().splitlines() or [""])[0][:200]
-                        results[i] = failed_result(
+                        results[i] = failed(
                             tasks[i], f"worker died {MAX_RETRIES + 1} times ({type(exc).__name__}"
                                       f"{': ' + detail if detail else ''})")
                     if progress:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from maglev_gym.benchmark.report import _png, _provenance, _pyplot, _table, env_info, fmt_ci
+from maglev_gym.benchmark.report import env_info, fmt_ci, markdown_table, png_bytes, provenance, pyplot
 from maglev_gym.benchmark.stress import AXES, CURVE_RULE, FAILURE_RULE, Axis, StressResult, grid
 
 STRESS_FILES = ("stress.md", "stress.json", *(f"stress_{name}.png" for name in AXES))
@@ -46,7 +46,7 @@ def stress_table(result: StressResult) -> str:
         "—" if a.axis.suite_setting is None
         else f"{_num(a.axis.display(a.axis.suite_setting))} {a.axis.shown_unit}"
         for a in result.axes]
-    return _table(head, [*rows, settings])
+    return markdown_table(head, [*rows, settings])
 
 
 def _axis_table(result: StressResult, name: str) -> str:
@@ -68,7 +68,7 @@ def _axis_table(result: StressResult, name: str) -> str:
                 cell += f" ({c['failures'][i]}/{c['episodes'][i]} failed)"
             cells.append(cell)
         rows.append(cells)
-    return _table(head, rows)
+    return markdown_table(head, rows)
 
 
 def stress_markdown(result: StressResult) -> str:
@@ -94,14 +94,14 @@ def stress_markdown(result: StressResult) -> str:
                f"![{a.name}](stress_{a.name}.png)\n\nGrid points (the figure and `stress.json` add the "
                "bisection points), mean ± 95 % CI over the seeds that held.\n\n"
                + _axis_table(result, a.name))
-    return md + "\n## Provenance\n\n" + _provenance(result.versions, result.hardware) + "\n"
+    return md + "\n## Provenance\n\n" + provenance(result.versions, result.hardware) + "\n"
 
 
 def axis_png(result: StressResult, name: str) -> bytes:
     """Every agent's curve on one axis: mean with its CI band, failures marked x at the 10 mm
     clearance, the breaking point as a dashed line. The y axis is logarithmic and starts at a
     third of the smallest mean, so a band reaching below it is cut at the bottom."""
-    plt = _pyplot()
+    plt = pyplot()
     setting = next(a for a in result.axes if a.name == name)
     axis = setting.axis
     styles = {"none": "-", "estimated": "--", "measured": ":"}
@@ -142,7 +142,7 @@ def axis_png(result: StressResult, name: str) -> bytes:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def stress_files(result: StressResult, run: dict[str, Any]) -> dict[str, Any]:

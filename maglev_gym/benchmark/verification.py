@@ -55,11 +55,11 @@ from maglev_gym.benchmark.harness import (
     check_agent,
     run_episodes,
 )
+from maglev_gym.benchmark.leaderboard import ScoreRule, reserved_labels
 from maglev_gym.benchmark.metrics import mean_ci95, paired_difference_ci95
 from maglev_gym.benchmark.scenarios import Scenario, available_scenarios, load_scenario
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.files import json_safe
-from maglev_gym.common.paths import policy_dir
 
 REL_TOL = 1e-6
 """Relative tolerance of a physics metric. The same code gives bit-identical episodes twice and
@@ -226,8 +226,6 @@ def draw_private_seeds(n: int, public: Sequence[int]) -> list[int]:
 def seed_scores(rows: Sequence[Mapping[str, Any]]) -> dict[int, float]:
     """Per seed, the leaderboard's score (``ScoreRule`` defaults): the mean over the scenarios
     of the episode scores (peak gap deviation [mm]; a failure scores ``failure_value``)."""
-    from maglev_gym.benchmark.leaderboard import ScoreRule
-
     rule = ScoreRule()
     per: dict[int, list[float]] = {}
     for r in rows:
@@ -428,21 +426,6 @@ def private_summary(result: Verification) -> str:
         lines.append(f"| {label} | {_score(r['public'])} | {_score(r['private'])} |")
     verdict = "passed" if not result.private_reasons else "FAILED: " + "; ".join(result.private_reasons)
     return "\n".join(lines) + f"\n\nPrivate-seed check {verdict}\n"
-
-
-def reserved_labels() -> set[str]:
-    """Labels of the suite's own agents (registered names, committed policies, the agents of
-    the configured leaderboard suite), which an outside entry may not take."""
-    from maglev_gym.benchmark import leaderboard
-
-    root = policy_dir()
-    policies = {p.name for p in root.iterdir() if (p / "policy.zip").is_file()} if root.is_dir() else set()
-    out = set(registered_agents()) | policies
-    try:
-        out |= {s.label for s in leaderboard.agent_specs(leaderboard.load_suite())}
-    except UserInputError:  # no suite here: the names above
-        pass
-    return out
 
 
 def relabel(entry: Mapping[str, Any], label: str) -> dict[str, Any]:

@@ -48,30 +48,29 @@ from typing import Any
 import yaml
 
 from maglev_gym import ENV_ID
+from maglev_gym.agents.policy_format import (
+    ACTIVATIONS,
+    ALGOS,
+    POLICY_DESCRIPTION,
+    policy_description,
+)
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import QUOTE_LIMIT, quote
 from maglev_gym.common.files import (
-    UnsafeFileError,
     atomic_write_json,
     atomic_write_text,
-    read_json_limited,
     versions,
     write_run_record,
 )
 from maglev_gym.envs.spec import ObservationLayout
 
-ALGOS = {"ppo": "PPO", "sac": "SAC", "td3": "TD3"}
-ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU"}
 CHECKPOINT_PREFIX = "rl_model"
 POLICY = "MlpPolicy"
 """The one SB3 policy class trained and exported (a flat observation, an MLP actor)."""
 EXPORT = ("policy.zip", "obs_normalization.json", "training.json")
 """The exported policy's files written before ``policy.json`` (see ``_export``)."""
-POLICY_DESCRIPTION = "policy.json"
 VEC_ENVS = ("dummy", "batched")
 """``vec_env``: SB3's DummyVecEnv of single envs, or the batched env through the SB3 adapter."""
-DEFAULT_ACTORS = {"ppo": ([64, 64], "tanh"), "sac": ([256, 256], "relu"), "td3": ([400, 300], "relu")}
-"""SB3's default actor layout (net_arch, activation) of each algorithm's MlpPolicy."""
 
 
 @dataclass(frozen=True)
@@ -298,18 +297,6 @@ def _save_normalization(venv: Any, path: Path) -> None:
     atomic_write_json(path, data)
 
 
-def policy_description(record: dict[str, Any]) -> dict[str, Any]:
-    """What runs the exported weights, from a ``training.json`` record: algorithm, observation
-    names, actor layer sizes and activation (SB3's defaults where the config left them out)."""
-    algo = record["algo"]
-    kwargs = record["config"]["policy_kwargs"]
-    net_arch, activation = DEFAULT_ACTORS[algo]
-    arch = kwargs.get("net_arch", net_arch)
-    return {"algo": algo, "observation_names": list(record["observation_names"]),
-            "net_arch": list(arch["pi"] if isinstance(arch, dict) else arch),
-            "activation": kwargs.get("activation_fn", activation)}
-
-
 def write_policy_description(folder: str | Path) -> Path:
     """Write ``policy.json`` into a policy folder from its own ``training.json``.
 
@@ -319,32 +306,6 @@ def write_policy_description(folder: str | Path) -> Path:
     folder = Path(folder)
     record = json.loads((folder / "training.json").read_text())
     return atomic_write_json(folder / POLICY_DESCRIPTION, policy_description(record))
-
-
-MAX_POLICY_DESCRIPTION_BYTES = 2**20
-"""The largest ``policy.json`` read (1 MiB; a real one is some 200 bytes)."""
-
-
-def read_policy_description(path: Path, root: str | Path | None = None) -> dict[str, Any]:
-    """A validated ``policy.json`` (a regular file inside ``root`` if given, at most
-    ``MAX_POLICY_DESCRIPTION_BYTES``, strict JSON); a bad one raises ``ConfigError``."""
-    try:
-        data = read_json_limited(path, MAX_POLICY_DESCRIPTION_BYTES, POLICY_DESCRIPTION, root)
-    except UnsafeFileError as exc:
-        raise ConfigError(str(exc)) from None
-    checks = {"algo": lambda v: v in ALGOS,
-              "observation_names": lambda v: isinstance(v, list) and v and all(isinstance(n, str) for n in v),
-              "net_arch": lambda v: isinstance(v, list) and all(
-                  isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 4096 for n in v),
-              "activation": lambda v: v in ACTIVATIONS}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a JSON object")
-    for key, ok in checks.items():
-        if key not in data or not ok(data[key]):
-            raise ConfigError(f"{path}: field {key!r} missing or invalid, got {quote(data.get(key))} "
-                              f"(algo in {sorted(ALGOS)}, activation in {sorted(ACTIVATIONS)}, "
-                              "net_arch a list of layer sizes 1..4096)")
-    return data
 
 
 def _zip_intact(path: Path) -> bool:

@@ -443,9 +443,9 @@ def summary_markdown(summary: dict[str, Any]) -> str:
 
 def curves_png(summary: dict[str, Any]) -> bytes:
     """The validation curves of every trial (score against env steps)."""
-    from maglev_gym.benchmark.report import _png, _pyplot
+    from maglev_gym.benchmark.report import png_bytes, pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
     for r in summary["trials"]:
         if r["curve"]:
@@ -459,4 +459,4 @@ def curves_png(summary: dict[str, Any]) -> bytes:
     if any(r["curve"] for r in summary["trials"]):
         ax.legend(fontsize=7)
     fig.tight_layout()
-    return _png(fig, dpi=120)
+    return png_bytes(fig, dpi=120)

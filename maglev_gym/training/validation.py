@@ -13,10 +13,6 @@ a failed episode (touch-down or loss of levitation) ``FAILURE_VALUE_MM``; the me
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
-import json
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -118,35 +114,7 @@ def policy_folder_act(folder: str | Path, config: Any) -> Callable[[np.ndarray],
     return policy.act_batch
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m maglev_gym.training.validation --config CFG --policy DIR ...``: the
-    validation score of exported policies on a config's validation envs, as JSON."""
-    from maglev_gym.common.arguments import bounded_int
-    from maglev_gym.common.errors import UserInputError
-    from maglev_gym.training.pipeline import load_train_config
+if __name__ == "__main__":  # the script (the module as __main__), which lives with the commands
+    from maglev_gym.cli.validation_score import main
 
-    parser = argparse.ArgumentParser(prog="python -m maglev_gym.training.validation",
-                                     description="validation score of exported policies")
-    parser.add_argument("--config", type=Path, required=True, help="training YAML")
-    parser.add_argument("--policy", action="append", required=True, metavar="DIR")
-    parser.add_argument("--episodes", type=bounded_int(1, 1000), default=None, metavar="N",
-                        help="episodes per validation env, 1 to 1000 (default: the config's "
-                             "n_eval_episodes); more for a final choice among candidates")
-    parser.add_argument("--eval-seed", type=bounded_int(0, 2**31 - 1), default=None, metavar="S",
-                        help="first episode seed (default: the config's eval_seed)")
-    args = parser.parse_args(argv)
-    try:
-        config = load_train_config(args.config)
-        overrides = {k: v for k, v in (("n_eval_episodes", args.episodes),
-                                       ("eval_seed", args.eval_seed)) if v is not None}
-        config = dataclasses.replace(config, **overrides)
-        out = {p: validation_score(policy_folder_act(p, config), config) for p in args.policy}
-    except UserInputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(json.dumps(out, indent=1))
-    return 0
-
-
-if __name__ == "__main__":
     raise SystemExit(main())
