@@ -45,10 +45,10 @@ class EnvOptionsTable(SphinxDirective):
 
     def run(self) -> list[nodes.Node]:
         """The table node."""
-        table = nodes.table()
+        table = nodes.table(classes=["colwidths-given"])  # the widths below, not equal columns
         group = nodes.tgroup(cols=4)
         table += group
-        for width in (18, 22, 14, 46):
+        for width in (17, 17, 12, 54):
             group += nodes.colspec(colwidth=width)
         head = nodes.thead()
         row = nodes.row()
