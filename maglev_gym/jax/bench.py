@@ -58,12 +58,14 @@ class JaxBenchSettings:
     device: str = "cpu"
     realism: bool = True
     """Also the scans with every realism option on."""
+    float32: bool = True
+    """Also the default options' scans in float32 (the float64 against float32 cost)."""
 
     @classmethod
     def quick(cls) -> JaxBenchSettings:
         """Tiny runs of the default options (seconds; the numbers mean nothing)."""
         return cls(num_envs=64, scan_steps=20, bridge_steps=10, numpy_env_steps=5_000,
-                   repeats=1, plants=("nonlinear",), realism=False)
+                   repeats=1, plants=("nonlinear",), realism=False, float32=False)
 
 
 class Measurement:
@@ -122,20 +124,21 @@ def _nothing() -> Any:
 
 
 def maglev_scan(settings: JaxBenchSettings, plant: str, options: dict[str, Any],
-                label: str) -> Measurement:
-    """The scan harness over ``maglev_gym.jax`` (float64, the default)."""
+                label: str, dtype: str = "float64") -> Measurement:
+    """The scan harness over ``maglev_gym.jax`` (float64, the default; float32 in JAX's
+    default 32-bit mode)."""
     import maglev_gym.jax as mj
 
-    env, params = mj.make(plant=plant, **options)
+    env, params = mj.make(plant=plant, dtype=dtype, **options)
 
     def sample(key: Any, n: int) -> Any:
-        return jax.random.uniform(key, (n, 1), jnp.float64, -1.0, 1.0)
+        return jax.random.uniform(key, (n, 1), env.dtype, -1.0, 1.0)
 
     once = scan_rollout(env.reset, env.step, params, sample, settings.num_envs,
-                        settings.scan_steps, mj.x64)
+                        settings.scan_steps, mj.x64 if dtype == "float64" else _nothing)
     return Measurement(label, {"kind": "maglev_gym.jax scan", "plant": plant,
                                "options": "all realism" if options else "default",
-                               "dtype": "float64", "num_envs": settings.num_envs}, once)
+                               "dtype": dtype, "num_envs": settings.num_envs}, once)
 
 
 def gymnax_scan(settings: JaxBenchSettings) -> Measurement | None:
@@ -219,6 +222,8 @@ def collect(settings: JaxBenchSettings, progress: Callable[[str], None] | None =
                  for plant in settings.plants
                  for name, opts in (("default", {}), ("all realism", realism(plant)))
                  if opts == {} or settings.realism]
+        scans += [maglev_scan(settings, plant, {}, f"maglev {plant} default float32", "float32")
+                  for plant in settings.plants if settings.float32]
         anchor = gymnax_scan(settings)
         bridges = [bridge(settings, plant) for plant in settings.plants]
         numpy_anchor = cartpole_vector_env(settings)
