@@ -46,7 +46,8 @@ def train_run(config: Path, out: Path, seeds: int) -> dict[str, Any]:
         raise RuntimeError(f"training failed: {proc.stderr.strip().splitlines()[-1:]}")
     summary = json.loads(proc.stdout.splitlines()[0])
     history = json.loads((out / "progress.json").read_text())
-    return {"seeds": seeds, "process_wall_s": wall, **summary, "history": history,
+    return {**summary, "seeds": seeds, "seed_list": summary["seeds"], "process_wall_s": wall,
+            "history": history,
             "policies": [str(p) for p in ([out] if seeds == 1 else
                                           sorted(out.glob("seed-*"), key=lambda p: int(p.name[5:])))]}
 
