@@ -188,7 +188,9 @@ def test_leaderboard_screenshot_option_writes_the_png(board, tmp_path, cli):
     assert "re-run" not in r.stdout
     png = (out / "screenshot.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
-    r = cli("leaderboard", "--out", str(out), *QUICK)  # a page without a new screenshot: removed
+    r = cli("leaderboard", "--out", str(out), *QUICK)  # the same page: its screenshot is kept
+    assert r.returncode == 0 and (out / "screenshot.png").read_bytes() == png
+    r = cli("leaderboard", "--out", str(out), *QUICK[:-2])  # another page (no curve): removed
     assert r.returncode == 0 and not (out / "screenshot.png").exists()
 
 

@@ -203,6 +203,30 @@ def provenance(versions: dict[str, str], hardware: dict[str, Any]) -> str:
             f"{hardware.get('cpu')} ({hardware.get('cores')} cores, {hardware.get('system')}).")
 
 
+def measured_on(result: LeaderboardResult) -> dict[str, dict[str, Any]]:
+    """Per agent, where its numbers (compute timings included) were measured: its stored
+    entry's hardware, package versions and creation time, not the machine rendering the tables
+    (that one is in ``run.json``), so reused entries render the same files anywhere."""
+    return {label: {"hardware": e["hardware"], "versions": e["versions"], "created": e["created"]}
+            for label, e in result.stored.items()}
+
+
+def entries_provenance(result: LeaderboardResult) -> str:
+    """The provenance line of the leaderboard: the env and, per group of agents, the machine
+    and package versions their stored entries were measured with."""
+    env = env_info()
+    groups: dict[str, list[str]] = {}
+    for label, where in measured_on(result).items():
+        hw = where["hardware"]
+        pkgs = ", ".join(f"{k} {v}" for k, v in where["versions"].items() if v != "not installed")
+        groups.setdefault(f"{hw.get('cpu')} ({hw.get('cores')} cores, {hw.get('system')}) with "
+                          f"{pkgs}", []).append(f"`{label}`")
+    return (f"Env {env['id']} (maglev-gym {env['maglev_gym']}). Each agent's numbers, compute "
+            "timings included, were measured where its stored entry says: "
+            + "; ".join(f"{', '.join(labels)} on {where}" for where, labels in groups.items())
+            + ".")
+
+
 def leaderboard_markdown(result: LeaderboardResult) -> str:
     """``leaderboard.md``: the tables, the ranking rule, the robustness part and the curve."""
     names = [s.name for s in result.scenarios]
@@ -254,7 +278,7 @@ def leaderboard_markdown(result: LeaderboardResult) -> str:
                f"({', '.join(result.curve['scenarios'])}; seeds {result.curve_seeds}; "
                f"{result.curve_scenarios[0].steps} steps). "
                "![rejection curve](rejection_curve.png)\n\n" + _curve_table(result.curve))
-    return md + "\n## Provenance\n\n" + provenance(result.versions, result.hardware) + "\n"
+    return md + "\n## Provenance\n\n" + entries_provenance(result) + "\n"
 
 
 LEADERBOARD_FILES = ("leaderboard.md", "leaderboard.json", "rejection_curve.json",
@@ -278,18 +302,19 @@ def entries_markdown(result: LeaderboardResult) -> str:
     return "\n".join(lines) + "\n"
 
 
-def leaderboard_files(result: LeaderboardResult, run: dict[str, Any],
+def leaderboard_files(result: LeaderboardResult,
                       stress: dict[str, Any] | None = None) -> dict[str, Any]:
-    """File name -> content (JSON object, text or PNG bytes) of a leaderboard run; ``run`` is
-    the run record stored in ``leaderboard.json``; ``stress`` (a ``stress.json`` report) adds
-    the breaking points to the page."""
+    """File name -> content (JSON object, text or PNG bytes) of a leaderboard run; ``stress`` (a
+    ``stress.json`` report) adds the breaking points to the page. They hold nothing of the
+    machine or command that renders them (``run.json`` does): from the same entries they are
+    the same bytes."""
     report = {"entries": result.entries, "rows": result.rows,
               "robustness_entries": result.robustness_entries,
               "robustness_rows": result.robustness_rows,
               "recovery_entries": result.recovery_entries, "recovery_rows": result.recovery_rows,
               "rejection_curve_rows": result.curve_rows, "score_rule": result.suite.score,
-              "env": env_info(), "versions": result.versions, "hardware": result.hardware,
-              "entry_status": result.entry_status, "run": run}
+              "env": env_info(), "measured_on": measured_on(result),
+              "entry_status": result.entry_status}
     files: dict[str, Any] = {"leaderboard.md": leaderboard_markdown(result) + entries_markdown(result),
                              "leaderboard.json": report, "index.html": webpage.page_html(result, stress)}
     if result.curve is not None:

@@ -237,7 +237,6 @@ def page_data(result: LeaderboardResult, stress: Mapping[str, Any] | None = None
         },
         "curve": result.curve,
         "provenance": provenance,
-        "run": {"versions": result.versions, "hardware": result.hardware},
     })
 
 
@@ -461,11 +460,11 @@ def page_html(result: LeaderboardResult, stress: Mapping[str, Any] | None = None
                      f"{result.seeds[0]}, every {stored.TRACE_EVERY_S * 1e3:g} ms.</p><div class=\"charts\">"
                      + "".join(f"<div><h3>{esc(n)}</h3>{svg}</div>" for n, svg in traces.items())
                      + "</div>")
-    run = data["run"]
-    pkgs = ", ".join(f"{k} {v}" for k, v in run["versions"].items() if v != "not installed")
     parts += ["<h2>Provenance</h2>",
-              f"<p class=\"note\">This run: {esc(pkgs)}; {esc(str(run['hardware'].get('cpu')))} "
-              f"({run['hardware'].get('cores')} cores). Suite hash <code>{esc(str(s['hash']))}</code>; "
+              "<p class=\"note\">Each agent's numbers, compute timings included, were measured on "
+              "the machine and with the package versions of its stored entry (its row below); the "
+              "page holds nothing of the machine that rendered it (<code>run.json</code> does). "
+              f"Suite hash <code>{esc(str(s['hash']))}</code>; "
               "scenario hashes: " + ", ".join(f"{esc(k)} <code>{esc(v[7:19])}</code>"
                                               for k, v in s["scenario_hashes"].items()) + ".</p>",
               "<div id=\"provenance\"></div>",

@@ -93,6 +93,16 @@ def load_stress(path: str | None, out: Path) -> dict[str, Any] | None:
     return data
 
 
+def kept_screenshot(out: Path, page: str) -> dict[str, bytes]:
+    """``screenshot.png`` of ``out`` where it is still the picture of the page (``index.html``
+    there is ``page``, byte for byte), to be written back unchanged; else nothing (a stale
+    screenshot is removed with the rest of the old outputs)."""
+    png, old = out / "screenshot.png", out / "index.html"
+    if png.is_file() and old.is_file() and old.read_bytes() == page.encode("utf-8"):
+        return {"screenshot.png": png.read_bytes()}
+    return {}
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the suite, write the outputs (the new entries with them, ``run.json`` last; nothing
     before the whole result is rendered), print the table."""
@@ -108,9 +118,11 @@ def run(args: argparse.Namespace) -> int:
             recovery=args.recovery, steps=args.steps, workers=args.workers, progress=bar.start,
             entries_dir=Path(args.out) / ENTRIES_DIR, rerun=args.rerun,
             suite_name=Path(args.suite).stem if args.suite else "leaderboard", **backend)
-    files = report.leaderboard_files(result, report.run_record(result.config), stress)
+    files = report.leaderboard_files(result, stress)
     if args.screenshot:
         files["screenshot.png"] = webpage.screenshot(files["index.html"])
+    else:
+        files.update(kept_screenshot(Path(args.out), files["index.html"]))
     stored = fresh_entry_files(result)
     write_outputs(args.out, {**files, **stored}, result.config, owned=report.LEADERBOARD_FILES)
     table = report.leaderboard_table(result.entries)
