@@ -15,8 +15,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 NODE = {"num_cpus": 1, "object_store_memory": 80 * 1024**2, "node_ip_address": "127.0.0.1"}
 ENVIRONMENT = ("PYTHONPATH", "RAY_agent_register_timeout_ms", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")
-"""What the cluster's processes inherit: ``tests/`` on the import path, a raylet that waits
-longer for its node's agents on a loaded machine, and Ray's loopback-only mode (its "no
+"""What the cluster's processes inherit: ``tests/`` on the import path, Ray's agent registration
+timeout raised (at load average 28 a raylet once died waiting 15 s for its dashboard agent's port
+file; that this setting lengthens that wait is not established), and Ray's loopback-only mode (its "no
 cluster" switch, off on Linux, which keeps every Ray process's address 127.0.0.1; otherwise
 ``ray.init(address="127.0.0.1:...")`` replaces loopback by the host's outward address)."""
 
