@@ -182,7 +182,8 @@ def test_a_one_value_axis_gets_one_tick_and_a_chart():
 
     assert webpage._ticks(10.0, 10.0, log=False) == [10.0]
     assert webpage._ticks(5.0, 5.0, log=True) == [5.0]
-    svg = webpage._chart([("pid", [0.0], [10.0])], title="t", xlabel="x", ylabel="y", log=False)
+    svg = webpage._chart([("pid", "pid", [0.0], [10.0])], {"pid": "#1f77b4"}, title="t",
+                         xlabel="x", ylabel="y", log=False)
     assert svg.startswith("<svg") and ">0<" in svg
 
 
