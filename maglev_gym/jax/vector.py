@@ -82,7 +82,7 @@ class MaglevJaxVectorEnv(VectorEnv):
         self._ended = np.zeros(n, dtype=bool)
         self._masks = {"_" + k: np.ones(n, dtype=bool) for k in env.info_keys}
         self._reset_fn = jax.jit(self._device_reset)
-        self._step_fn = jax.jit(self._device_step, static_argnums=(4,))
+        self._step_fn = jax.jit(self._device_step, static_argnums=(4, 5))
 
     # -- device functions (vmapped over the sub-envs) ----------------------------------------
     def _fresh(self, keys: Any, gap: Any, vel: Any) -> tuple[Any, Any, Any, dict]:
@@ -95,7 +95,7 @@ class MaglevJaxVectorEnv(VectorEnv):
                                    None if vel is None else v)
             return k_next, obs, state, env.reset_info(state, p)
 
-        n = self.num_envs
+        n = keys.shape[0]
         g = jnp.zeros(n) if gap is None else gap
         v = jnp.zeros(n) if vel is None else vel
         return jax.vmap(one)(keys, g, v)
@@ -107,7 +107,10 @@ class MaglevJaxVectorEnv(VectorEnv):
         return _where(mask, keys2, keys), obs, _where(mask, fresh, state), info
 
     def _device_step(self, keys: Any, state: Any, actions: Any, restart: Any,
-                     mode: str) -> tuple:
+                     mode: str, bucket: int) -> tuple:
+        """One period of every sub-env; in ``"next"`` mode the ``restart`` sub-envs (at most
+        ``bucket`` of them, a static size: 0 none, ``num_envs`` all) begin new episodes, their
+        draws and start computed for those sub-envs only (gathered, then scattered back)."""
         env, p = self.env, self.env_params
 
         def one(key: Any, s: Any, a: Any) -> tuple:
@@ -117,6 +120,20 @@ class MaglevJaxVectorEnv(VectorEnv):
             return k_next, obs, s, r, term, info
 
         keys, obs, new, reward, term, info = jax.vmap(one)(keys, state, actions)
+        if mode == "next" and bucket == 0:
+            return keys, obs, new, reward, term, info, None
+        if mode == "next" and bucket < self.num_envs:  # a few restart: draw only theirs
+            n = self.num_envs
+            idx = jnp.nonzero(restart, size=bucket, fill_value=n)[0]  # (n: dropped below)
+            keys0, obs0, fresh, info0 = self._fresh(keys[jnp.minimum(idx, n - 1)], None, None)
+
+            def put(full: Any, part: Any) -> Any:
+                return full.at[idx].set(part, mode="drop")
+
+            tree = jax.tree_util.tree_map
+            return (put(keys, keys0), put(obs, obs0), tree(put, new, fresh),
+                    reward.at[idx].set(0.0, mode="drop"), term.at[idx].set(False, mode="drop"),
+                    tree(put, info, info0), None)
         if mode == "next":  # the restarting sub-envs begin their new episodes instead
             keys0, obs0, fresh, info0 = self._fresh(keys, None, None)
             return (_where(restart, keys0, keys), _where(restart, obs0, obs),
@@ -196,7 +213,8 @@ class MaglevJaxVectorEnv(VectorEnv):
                 f"before the next step")
         with self._scope():
             keys, obs, state, reward, term, info, fresh = self._step_fn(
-                self._keys, self._state, jnp.asarray(a), jnp.asarray(self._ended), mode)
+                self._keys, self._state, jnp.asarray(a), jnp.asarray(self._ended), mode,
+                self._bucket(int(np.count_nonzero(self._ended))) if mode == "next" else 0)
         terminated = np.asarray(term)
         steps = np.asarray(state.steps)
         truncated = np.zeros(self.num_envs, bool) if self.max_episode_steps is None \
@@ -225,6 +243,14 @@ class MaglevJaxVectorEnv(VectorEnv):
             self._ended = ended
         self._keys, self._state = keys, state
         return out_obs, np.asarray(reward, dtype=np.float64), terminated, truncated, out_info
+
+    def _bucket(self, restarts: int) -> int:
+        """The static size of the restarting sub-envs' batch: 0 for none, else the next power
+        of two from 64 (a few compiled sizes), ``num_envs`` when that is not smaller."""
+        if restarts == 0:
+            return 0
+        size = max(64, 1 << (restarts - 1).bit_length())
+        return size if size < self.num_envs else self.num_envs
 
     def _obs(self, obs: Any) -> np.ndarray:
         return np.asarray(obs, dtype=np.float32)
