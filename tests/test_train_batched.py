@@ -119,7 +119,6 @@ def test_bad_batched_config_is_one_clear_error(tmp_path, change, match):
 
 def test_tried_configs_validate():
     from maglev_gym.common.paths import config_dir
-
     from maglev_gym.training.jax_config import load_any_train_config
 
     tried = sorted((config_dir() / "train" / "tried").glob("*.yaml"))
