@@ -214,9 +214,12 @@ def test_latest_checkpoint_skips_a_damaged_one(tmp_path):
 
 
 def test_committed_configs_validate():
+    from maglev_gym.training.jax_config import is_jax_config, load_any_train_config
+
     root = config_dir() / "train"
     for path in sorted(root.glob("*.yaml")):
-        config = load_train_config(path)
+        # the JAX recipes (backend: jax) are validated by their own loader
+        config = load_any_train_config(path) if is_jax_config(path) else load_train_config(path)
         assert config.n_timesteps >= 1
 
 
