@@ -1,6 +1,7 @@
 """MaglevEMS-v0 through the wrapper libraries' ordinary entry points (TorchRL's GymEnv, SB3's
 make_vec_env, rl_zoo3's env factory), and the Gymnasium-standard keywords they may pass."""
 
+import importlib.util
 import inspect
 import subprocess
 import sys
@@ -121,8 +122,10 @@ def test_sb3_make_vec_env_by_id():
 
 
 def test_rl_zoo3_builds_the_env_by_id():
-    # in a subprocess: importing rl_zoo3 patches gymnasium's TimeLimit for the process
-    pytest.importorskip("rl_zoo3")
+    # in a subprocess: importing rl_zoo3 patches gymnasium's TimeLimit for the process (so
+    # find_spec, not importorskip, which would import it here and break later tests' infos)
+    if importlib.util.find_spec("rl_zoo3") is None:
+        pytest.skip("rl_zoo3 is not installed")
     code = (
         "import maglev_gym, numpy as np\n"
         "from rl_zoo3.utils import create_test_env\n"
