@@ -1,4 +1,4 @@
-"""``python -m maglev_gym.training.validation`` (or ``python -m maglev_gym.cli.validation_score``):
+"""``python -m maglev_gym.cli.validation_score``:
 the validation score of exported policies on a training config's validation envs, as JSON. A
 command, so it may use both the training pipeline (the config) and ``training.validation`` (the
 score), which the pipeline itself uses."""
@@ -15,13 +15,13 @@ from maglev_gym.training.validation import policy_folder_act, validation_score
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m maglev_gym.training.validation --config CFG --policy DIR ...``: the
+    """``python -m maglev_gym.cli.validation_score --config CFG --policy DIR ...``: the
     validation score of exported policies on a config's validation envs, as JSON."""
     from maglev_gym.common.arguments import bounded_int
     from maglev_gym.common.errors import UserInputError
     from maglev_gym.training.pipeline import load_train_config
 
-    parser = argparse.ArgumentParser(prog="python -m maglev_gym.training.validation",
+    parser = argparse.ArgumentParser(prog="python -m maglev_gym.cli.validation_score",
                                      description="validation score of exported policies")
     parser.add_argument("--config", type=Path, required=True, help="training YAML")
     parser.add_argument("--policy", action="append", required=True, metavar="DIR")

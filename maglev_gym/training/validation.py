@@ -112,9 +112,3 @@ def policy_folder_act(folder: str | Path, config: Any) -> Callable[[np.ndarray],
     policy = SB3Policy(env, SB3PolicySettings(path=str(folder)))
     env.close()
     return policy.act_batch
-
-
-if __name__ == "__main__":  # the script (the module as __main__), which lives with the commands
-    from maglev_gym.cli.validation_score import main
-
-    raise SystemExit(main())
