@@ -44,7 +44,7 @@ import gymnasium as gym
 
 from maglev_gym import agents
 import maglev_gym  # noqa: F401
-from maglev_gym.benchmark.agent_spec import registered_baselines
+from maglev_gym.evaluation.agent_spec import registered_baselines
 from maglev_gym.common.paths import config_dir, policy_dir
 
 assert (config_dir() / "leaderboard.yaml").is_file(), config_dir()

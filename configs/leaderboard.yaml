@@ -1,4 +1,4 @@
-# The leaderboard suite of `maglev-bench leaderboard` (validated by maglev_gym.benchmark.leaderboard.Suite).
+# The leaderboard suite of `maglev-bench leaderboard` (validated by maglev_gym.leaderboard.suite.Suite).
 # Every agent runs every scenario with every seed (the same seeds for all agents).
 description: the paper's two loads on the paper model, and steady, harmonic and step loads on the nonlinear plant
 # Every ranked scenario starts at the 10 mm equilibrium with the operating current, as the
@@ -18,7 +18,7 @@ seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19]
 # "baselines" stands for every agent registered in agents/ (except the SB3 model loader);
 # add entry points (module:Class) or SB3 model paths here or with --agent.
 agents: [baselines, results/policies/ppo, results/policies/ppo-fd, results/policies/td3, results/policies/sac, results/policies/ppo-jax, results/policies/ppo-jax-fd]  # + the committed SB3 policies (issues 6, 13) and the JAX-trained ones (issue 23)
-# Ranking rule (maglev_gym.benchmark.leaderboard.RANKING_RULE): an episode scores its peak
+# Ranking rule (maglev_gym.leaderboard.suite.RANKING_RULE): an episode scores its peak
 # |gap - 10 mm| in mm over the whole episode (from t = 0), a failed episode (touch-down, loss of
 # levitation, a non-finite action, or a read of info its tier does not give) scores
 # failure_value (at least 10 mm, the clearance to the loss-of-levitation limit, so that no

@@ -1,9 +1,11 @@
 """maglev-gym: a Gymnasium benchmark for EMS maglev suspension control (``MaglevEMS-v0``).
 
 Layers (each subpackage's docstring says its job and what it may import): ``dynamics`` (pure
-physics), ``envs`` (the functional core and the single and batched envs), ``benchmark``
-(scenarios, metrics, harness, leaderboard), ``training`` (SB3 pipeline), ``cli``
-(``maglev-bench``) and ``common`` (configs, paths, files, validators).
+physics), ``envs`` (the functional core and the single and batched envs), ``agents``
+(controllers), ``evaluation`` (scenarios, metrics, tiers, harness), ``leaderboard`` (suite,
+entries, verification, paper, report), ``stress``, ``training`` (SB3 and JAX pipelines),
+``speed`` (benchmark scripts), ``cli`` (``maglev-bench``) and ``common`` (configs, paths, files,
+validators); ``jax`` is the optional JAX backend.
 """
 
 from gymnasium.envs.registration import register, registry

@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from maglev_gym.agents.runner import control_spec_from_json
-from maglev_gym.benchmark.agent_process import control_spec_json
-from maglev_gym.benchmark.agent_spec import AgentSpec, AgentSpecError
-from maglev_gym.benchmark.harness import EpisodeTask, agent_seed, check_agent, run_episodes
-from maglev_gym.benchmark.scenarios import load_scenario
 from maglev_gym.common import agent_protocol as wire
+from maglev_gym.evaluation.agent_process import control_spec_json
+from maglev_gym.evaluation.agent_spec import AgentSpec, AgentSpecError
+from maglev_gym.evaluation.harness import EpisodeTask, agent_seed, check_agent, run_episodes
+from maglev_gym.evaluation.runner import control_spec_from_json
+from maglev_gym.evaluation.scenarios import load_scenario
 
 BENCH = [sys.executable, "-m", "maglev_gym.cli"]
 ROOT = Path(__file__).resolve().parents[1]
@@ -187,7 +187,7 @@ def test_check_agent_reports_what_the_process_declared():
 
 
 def test_a_worker_keeps_at_most_max_children(monkeypatch):
-    import maglev_gym.benchmark.harness as harness
+    import maglev_gym.evaluation.harness as harness
 
     harness.close_agent_processes()  # those an earlier check_agent of this process kept
     monkeypatch.setattr(harness, "MAX_CHILDREN", 1)

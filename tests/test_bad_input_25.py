@@ -178,7 +178,7 @@ def test_a_one_step_leaderboard_writes_a_whole_output_folder(tmp_path):
 
 
 def test_a_one_value_axis_gets_one_tick_and_a_chart():
-    from maglev_gym.benchmark import webpage
+    from maglev_gym.leaderboard import webpage
 
     assert webpage._ticks(10.0, 10.0, log=False) == [10.0]
     assert webpage._ticks(5.0, 5.0, log=True) == [5.0]
@@ -189,7 +189,7 @@ def test_a_one_value_axis_gets_one_tick_and_a_chart():
 
 def test_a_failure_while_rendering_writes_nothing(tmp_path, cli, monkeypatch):
     """Nothing, not even the new entry, is written before the whole result is rendered."""
-    from maglev_gym.benchmark import report
+    from maglev_gym.leaderboard import report
 
     def broken(*args, **kwargs):
         raise RuntimeError("a bug while rendering")  # a bug: its traceback shows
@@ -218,8 +218,8 @@ def test_a_suite_with_a_negative_seed_is_refused_when_read(tmp_path):
     ([0, 1], "field 'seeds' must hold at least 5 distinct seeds"),
 ])
 def test_the_suite_and_stress_seeds_go_through_the_one_seed_check(tmp_path, seeds, message):
-    from maglev_gym.benchmark.leaderboard import load_suite
-    from maglev_gym.benchmark.stress import load_config
+    from maglev_gym.leaderboard.suite import load_suite
+    from maglev_gym.stress.curves import load_config
 
     suite = tmp_path / "suite.yaml"
     suite.write_text(f"scenarios: [paper-steady]\nseeds: {seeds}\n")
@@ -235,8 +235,9 @@ def test_the_suite_and_stress_seeds_go_through_the_one_seed_check(tmp_path, seed
 
 
 def test_the_library_refuses_bad_override_seeds_before_any_episode(monkeypatch):
-    from maglev_gym.benchmark import entries, stress
-    from maglev_gym.benchmark.leaderboard import load_suite, run_leaderboard
+    from maglev_gym.leaderboard import entries
+    from maglev_gym.leaderboard.suite import load_suite, run_leaderboard
+    from maglev_gym.stress import curves as stress
 
     monkeypatch.setattr(entries, "collect_entries", lambda *a, **k: pytest.fail("episodes ran"))
     with pytest.raises(ValueError, match=r"seeds\[0\] must be an integer from 0 to 4294967295"):
@@ -283,7 +284,7 @@ def test_an_entries_path_that_is_a_file_is_refused_before_any_episode(tmp_path):
 def test_an_unwritable_entries_folder_is_refused_before_any_episode(tmp_path, cli, monkeypatch, how):
     """``chattr +i`` (which stops root too; skipped where it does not work), or the OS call
     that makes the check's probe file (mkstemp) refused there: the harness never runs."""
-    from maglev_gym.benchmark import entries
+    from maglev_gym.leaderboard import entries
 
     out = tmp_path / "lb"
     folder = out / "entries"

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from maglev_gym.benchmark.agent_spec import AgentSpec
-from maglev_gym.benchmark.harness import EpisodeTask, run_episodes
-from maglev_gym.benchmark.scenarios import load_scenario
+from maglev_gym.evaluation.agent_spec import AgentSpec
+from maglev_gym.evaluation.harness import EpisodeTask, run_episodes
+from maglev_gym.evaluation.scenarios import load_scenario
 
 SOURCE = Path(__file__).resolve().parents[1] / "agents" / "c" / "pid.c"
 TIMING = ("agent", "compute_median_us", "compute_p99_us", "compute_max_us", "deadline_misses",

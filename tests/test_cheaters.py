@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from maglev_gym.benchmark.agent_spec import AgentSpec
-from maglev_gym.benchmark.harness import EpisodeTask, evaluate, run_episodes
-from maglev_gym.benchmark.metrics import aggregate
-from maglev_gym.benchmark.scenarios import load_scenario
+from maglev_gym.evaluation.agent_spec import AgentSpec
+from maglev_gym.evaluation.harness import EpisodeTask, evaluate, run_episodes
+from maglev_gym.evaluation.metrics import aggregate
+from maglev_gym.evaluation.scenarios import load_scenario
 
 CHEATERS_DIR = Path(__file__).resolve().parent / "cheaters"
 SEEDS = [0, 1, 2, 3, 4]

@@ -8,10 +8,10 @@ import time
 import pytest
 import yaml
 
-from maglev_gym.benchmark.leaderboard import CLEARANCE_MM, ScoreRule, load_suite
-from maglev_gym.benchmark.scenarios import load_scenario
 from maglev_gym.common.config import MAX_YAML_BYTES, ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import QUOTE_LIMIT, quote
+from maglev_gym.evaluation.scenarios import load_scenario
+from maglev_gym.leaderboard.suite import CLEARANCE_MM, ScoreRule, load_suite
 
 SUITE = "scenarios: [paper-steady]\nseeds: [0, 1, 2, 3, 4]\n"
 

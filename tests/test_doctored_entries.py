@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 from trust_fixtures import ENTRY_POINT, write_agent_package
 
-from maglev_gym.benchmark import entries, ledger, verification
-from maglev_gym.benchmark.agent_spec import AgentSpec
 from maglev_gym.cli.main import main
+from maglev_gym.evaluation.agent_spec import AgentSpec
+from maglev_gym.leaderboard import entries, ledger, verification
 
 SUITE = ("--seeds", "0-2", "--steps", "200", "--scenarios", "paper-steady,nonlinear-steady",
          "--robustness", "", "--recovery", "", "--curve", "", "--workers", "1")

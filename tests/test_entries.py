@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from maglev_gym.benchmark import entries
-from maglev_gym.benchmark.agent_spec import AgentSpec
-from maglev_gym.benchmark.scenarios import load_scenario
 from maglev_gym.common.paths import policy_dir
+from maglev_gym.evaluation.agent_spec import AgentSpec
+from maglev_gym.evaluation.scenarios import load_scenario
+from maglev_gym.leaderboard import entries
 
 QUICK = ("--only", "--agent", "pid", "--seeds", "0-1", "--steps", "60", "--workers", "1",
          "--scenarios", "paper-steady,nonlinear-step", "--robustness", "", "--curve", "")
@@ -149,7 +149,7 @@ def test_malformed_entries_are_refused_naming_the_field(genuine, doctor, field):
 
 
 def test_a_registered_agent_hashes_the_agent_modules_it_imports():
-    from maglev_gym.benchmark.entries import agents_module_files
+    from maglev_gym.leaderboard.entries import agents_module_files
 
     names = {p.name for p in agents_module_files("maglev_gym.agents.mpc_dob")}
     # the module, what it imports (transitively) and the package's __init__; not other agents
@@ -163,7 +163,7 @@ def test_a_registered_agent_hash_follows_its_imported_modules(tmp_path, monkeypa
     import shutil
 
     import maglev_gym.agents as package
-    from maglev_gym.benchmark import entries
+    from maglev_gym.leaderboard import entries
 
     folder = Path(package.__file__).resolve().parent
     copy = tmp_path / "agents"

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import toy_agents
 
-from maglev_gym.benchmark.agent_spec import AgentSpec, AgentSpecError
-from maglev_gym.benchmark.harness import EpisodeTask, agent_seed, evaluate, run_episodes
-from maglev_gym.benchmark.scenarios import load_scenario
+from maglev_gym.evaluation.agent_spec import AgentSpec, AgentSpecError
+from maglev_gym.evaluation.harness import EpisodeTask, agent_seed, evaluate, run_episodes
+from maglev_gym.evaluation.scenarios import load_scenario
 
 TIMING = ("compute_median_us", "compute_p99_us", "compute_max_us", "deadline_misses",
           "compute_cpu_median_us", "deadline_misses_cpu")
@@ -111,7 +111,7 @@ def test_bad_agent_specs():
 
 
 def test_harness_does_not_import_agents():
-    code = ("import sys, maglev_gym.benchmark.harness, maglev_gym.cli.evaluate, "
+    code = ("import sys, maglev_gym.evaluation.harness, maglev_gym.cli.evaluate, "
             "maglev_gym.cli.leaderboard, maglev_gym.cli.reproduce; "
             "sys.exit('agents' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
@@ -119,7 +119,7 @@ def test_harness_does_not_import_agents():
 
 def test_registered_baselines_run():
     pytest.importorskip("agents")
-    from maglev_gym.benchmark.agent_spec import registered_baselines
+    from maglev_gym.evaluation.agent_spec import registered_baselines
 
     names = registered_baselines()
     assert {"pid", "mpc", "mpc-fd"} <= set(names)

@@ -16,11 +16,11 @@ from jax_parity_helpers import jax_rollout, numpy_rollout, relative_errors  # no
 from scipy import stats  # noqa: E402
 
 import maglev_gym.jax as mj  # noqa: E402
-from maglev_gym.benchmark.scenarios import load_scenario  # noqa: E402
 from maglev_gym.common.config import load_yaml  # noqa: E402
 from maglev_gym.common.paths import config_dir  # noqa: E402
 from maglev_gym.envs.core import Core  # noqa: E402
 from maglev_gym.envs.options import EnvOptions  # noqa: E402
+from maglev_gym.evaluation.scenarios import load_scenario  # noqa: E402
 from maglev_gym.jax.env import FLAG_KEYS  # noqa: E402
 
 STEPS = 10_000

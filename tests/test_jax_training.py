@@ -98,7 +98,7 @@ def test_export_runs_as_the_jax_policy(programs, tmp_path):
     jax_actions = np.asarray(deterministic_actions(s.params, s.stats, obs, tiny()))
     np.testing.assert_allclose(policy.act_batch(obs), jax_actions, atol=2e-6)
     assert np.std(jax_actions) > 1e-4  # not a constant policy
-    from maglev_gym.benchmark.agent_spec import AgentSpec
+    from maglev_gym.evaluation.agent_spec import AgentSpec
 
     spec = AgentSpec(str(tmp_path / "p"))
     assert spec.kind == "sb3" and spec.label == "p"
@@ -207,7 +207,7 @@ def test_committed_jax_policy_comes_from_its_recipe(name):
     import gymnasium as gym
 
     from maglev_gym import ENV_ID
-    from maglev_gym.benchmark.agent_spec import AgentSpec
+    from maglev_gym.evaluation.agent_spec import AgentSpec
 
     spec = AgentSpec(name)  # a committed policy by name
     assert spec.kind == "sb3"

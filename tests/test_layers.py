@@ -2,8 +2,8 @@
 
 Every import counts, at the top of a module or inside a function (a lazy import hides a cycle, it
 does not break it), and so does ``importlib.import_module("maglev_gym....")`` with a literal
-name. What a module's ``if __name__ == "__main__":`` block imports is not the module's import: it
-runs only when the file is the script ``__main__``, a module apart from the one others import.
+name, and so does what a module's ``if __name__ == "__main__":`` block imports (a script block
+that imports a higher layer is a command, and commands live in ``cli``).
 A module may import its own layer and the layers below it, and no two modules may import
 each other, directly or through others. A broken contract fails naming each import
 (``file:line: importer -> imported``).
@@ -31,20 +31,16 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # scenario YAMLs, and its speed script and worked example use the harness: those sit higher
     ("envs", ("", "envs", "jax.env", "jax.ops", "jax.vector")),
     ("agents", ("agents",)),
-    # agents.runner is the child side of the harness's process boundary (python -m
-    # maglev_gym.agents.runner SPEC, started by benchmark.agent_process; no module imports it): it
-    # builds the agent from its AgentSpec and hands it the tier's view, evaluation's job
-    ("evaluation", ("benchmark.scenarios", "benchmark.metrics", "benchmark.tiers", "benchmark.harness",
-                    "benchmark.agent_process", "benchmark.agent_spec", "benchmark.ray_backend",
-                    "agents.runner", "jax", "jax.tune_pid")),
-    ("leaderboard and stress", ("benchmark",)),
+    # the JAX package's from_scenario reads scenario YAMLs and its worked example (tune_pid)
+    # evaluates through the harness; its speed script (bench) times the harness's agents too
+    ("evaluation", ("evaluation", "jax", "jax.tune_pid", "jax.bench")),
+    ("leaderboard and stress", ("leaderboard", "stress")),
     ("training", ("training",)),
+    ("speed", ("speed",)),
     ("cli", ("cli", "demo")),
 )
 """The layers from the bottom, each a list of module prefixes relative to ``maglev_gym`` ("" is
-the package itself); a module belongs to the layer of its longest matching prefix. ``benchmark``
-is evaluation (the modules named) and, for the rest, leaderboard and stress (entries,
-verification, ledger, leaderboard, report, webpage, paper, stress, and the speed scripts)."""
+the package itself); a module belongs to the layer of its longest matching prefix."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,28 +94,13 @@ def _named(node: ast.AST, package: str) -> Iterator[str]:
             yield node.args[0].value
 
 
-def _is_script_block(node: ast.stmt) -> bool:
-    """True for ``if __name__ == "__main__":``."""
-    test = node.test if isinstance(node, ast.If) else None
-    return (isinstance(test, ast.Compare) and isinstance(test.left, ast.Name)
-            and test.left.id == "__name__" and len(test.comparators) == 1
-            and isinstance(test.comparators[0], ast.Constant) and test.comparators[0].value == "__main__")
-
-
-def _module_nodes(tree: ast.Module) -> Iterator[ast.AST]:
-    """Every node of a module but its ``if __name__ == "__main__":`` blocks."""
-    for statement in tree.body:
-        if not _is_script_block(statement):
-            yield from ast.walk(statement)
-
-
 def imports(known: dict[str, Path] | None = None) -> list[Import]:
     """Every import of one package module by another, wherever in the module it stands."""
     known = modules() if known is None else known
     found = set()
     for name, path in known.items():
         package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-        for node in _module_nodes(ast.parse(path.read_text(), str(path))):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
             for target in _named(node, package):
                 if target != PACKAGE and not target.startswith(PACKAGE + "."):
                     continue
@@ -239,9 +220,12 @@ def test_the_check_sees_lazy_and_string_imports(tmp_path: Path, monkeypatch: pyt
     assert [str(i) for i in found] == [
         "maglev_gym/common/a.py:4: maglev_gym.common.a -> maglev_gym.envs.b",
         "maglev_gym/envs/b.py:4: maglev_gym.envs.b -> maglev_gym.common.a",
+        "maglev_gym/envs/c.py:5: maglev_gym.envs.c -> maglev_gym.cli",
         "maglev_gym/envs/c.py:1: maglev_gym.envs.c -> maglev_gym.envs.b",
         "maglev_gym/envs/c.py:2: maglev_gym.envs.c -> maglev_gym.envs.b",
     ]
     assert cycles(found) == [["maglev_gym.common.a", "maglev_gym.envs.b"]]
     assert upward(found) == ["maglev_gym/common/a.py:4: maglev_gym.common.a -> maglev_gym.envs.b  "
-                             "(common imports envs)"]
+                             "(common imports envs)",
+                             "maglev_gym/envs/c.py:5: maglev_gym.envs.c -> maglev_gym.cli  "
+                             "(envs imports cli)"]

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from maglev_gym.benchmark import metrics as m
+from maglev_gym.evaluation import metrics as m
 
 DT = 1e-3
 

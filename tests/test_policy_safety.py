@@ -18,9 +18,9 @@ pytest.importorskip("torch")
 
 import maglev_gym  # noqa: E402,F401
 from maglev_gym import agents  # noqa: E402
-from maglev_gym.benchmark.agent_spec import AgentSpec  # noqa: E402
 from maglev_gym.common.errors import UserInputError  # noqa: E402
 from maglev_gym.common.paths import policy_dir  # noqa: E402
+from maglev_gym.evaluation.agent_spec import AgentSpec  # noqa: E402
 
 
 class _Payload:

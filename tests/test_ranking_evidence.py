@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from maglev_gym.benchmark import report
-from maglev_gym.benchmark.leaderboard import (
+from maglev_gym.envs.options import EnvOptions
+from maglev_gym.evaluation.metrics import iqm, iqm_ci95, metric_names, paired_difference_ci95
+from maglev_gym.evaluation.scenarios import load_scenario
+from maglev_gym.leaderboard import report
+from maglev_gym.leaderboard.suite import (
     ScoreRule,
     load_suite,
     paired_comparison,
     rank,
     summarize_agent,
 )
-from maglev_gym.benchmark.metrics import iqm, iqm_ci95, metric_names, paired_difference_ci95
-from maglev_gym.benchmark.scenarios import load_scenario
-from maglev_gym.envs.options import EnvOptions
 from maglev_gym.training.jax_config import load_any_train_config
 from maglev_gym.training.validation import validation_envs
 

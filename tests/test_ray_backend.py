@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from maglev_gym.benchmark import ray_backend
-from maglev_gym.benchmark.agent_spec import AgentSpec
-from maglev_gym.benchmark.harness import EpisodeTask, run_episodes
-from maglev_gym.benchmark.scenarios import load_scenario
+from maglev_gym.evaluation import ray_backend
+from maglev_gym.evaluation.agent_spec import AgentSpec
+from maglev_gym.evaluation.harness import EpisodeTask, run_episodes
+from maglev_gym.evaluation.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -172,7 +172,7 @@ def test_evaluate_cli_ray_subprocess_and_interrupt(tmp_path):
 
 
 def test_scale_projection_arithmetic():
-    from maglev_gym.benchmark import ray_scale
+    from maglev_gym.speed import ray_scale
 
     m = {"workload": {"scenario": "nonlinear-step", "steps": 101, "agents": ["a"], "seeds": 2,
                       "episodes": 10, "repeats": 1},
@@ -198,7 +198,7 @@ def test_scale_projection_arithmetic():
 def test_stress_on_ray_equals_local(ray_local):
     """``maglev-bench stress``'s rounds (grid, then bisection) on Ray: the same curves and
     breaking point as the local backend."""
-    from maglev_gym.benchmark.stress import AxisConfig, StressConfig, run_stress
+    from maglev_gym.stress.curves import AxisConfig, StressConfig, run_stress
 
     cfg = StressConfig(axes={"load_amplitude": AxisConfig(
         [0.0, 21.0], 4.0, grid_points=2, options={"load_kwargs": {"time_s": 0.1}})},

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import toy_agents
 
-from maglev_gym.benchmark import report
-from maglev_gym.benchmark.harness import EpisodeTask, run_episode
-from maglev_gym.benchmark.leaderboard import Suite, run_leaderboard
-from maglev_gym.benchmark.metrics import overshoot_m
-from maglev_gym.benchmark.scenarios import load_scenario
+from maglev_gym.evaluation.harness import EpisodeTask, run_episode
+from maglev_gym.evaluation.metrics import overshoot_m
+from maglev_gym.evaluation.scenarios import load_scenario
+from maglev_gym.leaderboard import report
+from maglev_gym.leaderboard.suite import Suite, run_leaderboard
 
 
 @pytest.mark.parametrize("error_mm, expected_mm", [

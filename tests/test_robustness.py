@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from test_cli import strict_json
 
-from maglev_gym.benchmark.leaderboard import load_suite
-from maglev_gym.benchmark.scenarios import load_scenario, scenario_from_mapping
 from maglev_gym.common.config import ConfigError
+from maglev_gym.evaluation.scenarios import load_scenario, scenario_from_mapping
+from maglev_gym.leaderboard.suite import load_suite
 
 ROBUST = {"robust-noise-delay": "sensor", "robust-mismatch": "mismatch",
           "robust-voltage": "actuator", "robust-track": "track"}

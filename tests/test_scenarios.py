@@ -2,9 +2,9 @@
 
 import pytest
 
-from maglev_gym.benchmark.leaderboard import load_suite
-from maglev_gym.benchmark.scenarios import available_scenarios, load_scenario
 from maglev_gym.common.config import ConfigError
+from maglev_gym.evaluation.scenarios import available_scenarios, load_scenario
+from maglev_gym.leaderboard.suite import load_suite
 
 PAPER = {"paper-steady": "steady", "paper-harmonic": "harmonic"}
 NONLINEAR = ("nonlinear-steady", "nonlinear-harmonic", "nonlinear-step")

@@ -11,10 +11,12 @@ from pathlib import Path
 
 import pytest
 
-from maglev_gym.benchmark.agent_spec import AgentSpec
-from maglev_gym.benchmark.harness import evaluate
-from maglev_gym.benchmark.scenarios import load_scenario
-from maglev_gym.benchmark.stress import (
+from maglev_gym.common.config import ConfigError
+from maglev_gym.dynamics.params import MU0_H_M, MagnetParams
+from maglev_gym.evaluation.agent_spec import AgentSpec
+from maglev_gym.evaluation.harness import evaluate
+from maglev_gym.evaluation.scenarios import load_scenario
+from maglev_gym.stress.curves import (
     AXES,
     AxisConfig,
     StressConfig,
@@ -26,8 +28,6 @@ from maglev_gym.benchmark.stress import (
     midpoint,
     run_stress,
 )
-from maglev_gym.common.config import ConfigError
-from maglev_gym.dynamics.params import MU0_H_M, MagnetParams
 
 TESTS = Path(__file__).resolve().parent
 

@@ -7,18 +7,18 @@ import numpy as np
 import pytest
 import toy_agents
 
-from maglev_gym.benchmark.agent_spec import AgentSpec
-from maglev_gym.benchmark.harness import EpisodeTask, check_agent, run_episode, run_episodes
-from maglev_gym.benchmark.scenarios import Scenario, load_scenario
-from maglev_gym.benchmark.tiers import (
+from maglev_gym.common.errors import UserInputError
+from maglev_gym.envs.options import EnvOptions
+from maglev_gym.evaluation.agent_spec import AgentSpec
+from maglev_gym.evaluation.harness import EpisodeTask, check_agent, run_episode, run_episodes
+from maglev_gym.evaluation.scenarios import Scenario, load_scenario
+from maglev_gym.evaluation.tiers import (
     TIER_KEYS,
     ForbiddenInfoKey,
     information_tier,
     tier_table_markdown,
     tier_view,
 )
-from maglev_gym.common.errors import UserInputError
-from maglev_gym.envs.options import EnvOptions
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 STEPS = 60
@@ -188,7 +188,7 @@ def test_view_keys_and_error():
 
 
 def test_readme_and_docstring_show_the_tier_table():
-    import maglev_gym.benchmark.tiers as tiers
+    import maglev_gym.evaluation.tiers as tiers
 
     table = tier_table_markdown()
     assert table in (tiers.__doc__ or "")
@@ -203,7 +203,7 @@ def test_readme_and_docstring_show_the_tier_table():
 
 def test_every_baseline_and_policy_runs_in_its_tier():
     pytest.importorskip("agents")
-    from maglev_gym.benchmark.agent_spec import registered_baselines
+    from maglev_gym.evaluation.agent_spec import registered_baselines
 
     root = Path(__file__).resolve().parents[1]
     specs = [AgentSpec(n) for n in registered_baselines()]

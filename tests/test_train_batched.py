@@ -145,7 +145,7 @@ def test_speed_and_curves_commands(batched_run, tmp_path):
     out, cfg = batched_run
     dummy = tmp_path / "dummy.yaml"
     dummy.write_text(yaml.safe_dump({**TINY, "vec_env": "dummy", "n_envs": 2}))
-    res = _run("-m", "maglev_gym.training.speed", "--config", str(dummy), "--config", str(cfg),
+    res = _run("-m", "maglev_gym.speed.sb3_training", "--config", str(dummy), "--config", str(cfg),
                "--repeats", "1", "--rollouts", "1", "--env-steps", "20", "--no-grid",
                "--out", str(tmp_path / "speed"))
     assert res.returncode == 0, res.stderr

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 from trust_fixtures import ENTRY_POINT, write_agent_package
 
-from maglev_gym.benchmark import entries, verification
 from maglev_gym.cli.main import main
+from maglev_gym.leaderboard import entries, verification
 
 TESTS = Path(__file__).resolve().parent
 SUITE = """\

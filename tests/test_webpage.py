@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from maglev_gym.benchmark import webpage
-from maglev_gym.benchmark.leaderboard import load_suite, run_leaderboard
+from maglev_gym.leaderboard import webpage
+from maglev_gym.leaderboard.suite import load_suite, run_leaderboard
 
 DRIVER = Path("/usr/bin/chromedriver")
 QUICK = ("--only", "--agent", "toy_agents:PID", "--agent", "toy_agents:Measured", "--agent",

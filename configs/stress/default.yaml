@@ -1,7 +1,7 @@
-# The stress axes of `maglev-bench stress` (validated by maglev_gym.benchmark.stress.StressConfig).
+# The stress axes of `maglev-bench stress` (validated by maglev_gym.stress.curves.StressConfig).
 # Each axis: range [lo, hi] of its severity (larger is harder), grid_points of the dense curve (lo
 # and hi included), the bisection resolution of the breaking point, the base scenario and env
-# options merged into it before the severity's (maglev_gym.benchmark.stress.AXES says what each
+# options merged into it before the severity's (maglev_gym.stress.curves.AXES says what each
 # severity sets). Ranges are the issue's (issue 14); grids and resolutions are sized so that the
 # default run (8 agents x 9 axes x 3 seeds) stays under 5 minutes on 2 workers.
 description: the issue-14 axes, one impairment at a time on nonlinear-step (the robustness suite's base)

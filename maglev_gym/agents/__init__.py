@@ -8,7 +8,7 @@
 >>> obs, reward, terminated, truncated, info = env.step(agent.act(obs, info))
 
 ``make`` hands the agent the env's ``ControlSpec`` only (``registry.CONTRACT``). The harness runs
-each agent in its own process (``runner``, ``maglev_gym.benchmark.agent_process``).
+each agent in its own process (``runner``, ``maglev_gym.evaluation.agent_process``).
 """
 
 from maglev_gym.agents.base import Agent, Information, control_spec_of

@@ -5,5 +5,5 @@ parses, calls one library function and writes through one renderer. Heavy import
 stay inside ``run``. ``main`` dispatches and turns user-input errors (``UserInputError``) into
 one line with exit code 2; any other exception is a bug and shows its traceback (exit 1).
 
-May import every layer of ``maglev_gym``; ``agents`` only through ``benchmark.agent_spec``.
+May import every layer of ``maglev_gym``; ``agents`` only through ``evaluation.agent_spec``.
 """

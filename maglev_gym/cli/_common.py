@@ -11,8 +11,6 @@ from typing import Any
 
 import yaml
 
-from maglev_gym.benchmark.entries import ENTRIES_DIR
-from maglev_gym.benchmark.harness import BACKENDS, EpisodeResult
 from maglev_gym.common import files as io
 from maglev_gym.common.arguments import (
     MAX_REPEATS,
@@ -30,6 +28,8 @@ from maglev_gym.common.arguments import (
     seed_int,
 )
 from maglev_gym.common.paths import results_dir
+from maglev_gym.evaluation.harness import BACKENDS, EpisodeResult
+from maglev_gym.leaderboard.entries import ENTRIES_DIR
 
 __all__ = [
     "MAKES_FOLDERS", "MAX_REPEATS", "MAX_SEEDS", "MAX_STEPS", "MAX_TIMESTEPS", "MAX_WORKERS",
@@ -43,7 +43,7 @@ there, for the library's scripts too)."""
 
 
 def check_entries_folder(out: str | Path) -> Path:
-    """``<out>/entries`` (``benchmark.entries.ENTRIES_DIR``), where ``leaderboard`` and ``verify
+    """``<out>/entries`` (``leaderboard.entries.ENTRIES_DIR``), where ``leaderboard`` and ``verify
     --accept`` store entries, checked by ``check_output`` as an output folder: call it before
     the first episode runs, so an unwritable one is refused before the work, not after."""
     return check_output(Path(out) / ENTRIES_DIR, folder=True)
@@ -122,7 +122,7 @@ def backend_options(args: argparse.Namespace) -> dict[str, Any]:
     if args.address is not None and args.backend != "ray":
         raise UsageError("--address needs --backend ray")
     if args.backend == "ray":
-        from maglev_gym.benchmark.ray_backend import import_ray
+        from maglev_gym.evaluation.ray_backend import import_ray
 
         import_ray()
     return {"backend": args.backend, "address": args.address}

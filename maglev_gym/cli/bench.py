@@ -60,9 +60,9 @@ def run(args: argparse.Namespace) -> int:
     """Measure, write benchmarks.json, benchmarks.md and run.json, print the tables."""
     from tqdm import tqdm
 
-    from maglev_gym.benchmark import speed as bench
-    from maglev_gym.benchmark.report import BENCH_FILES
     from maglev_gym.common import files as io
+    from maglev_gym.leaderboard.report import BENCH_FILES
+    from maglev_gym.speed import bench
 
     if args.backend == "jax":
         return _run_jax(args)

@@ -5,11 +5,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-from maglev_gym.benchmark.agent_spec import SPEC_FORMS, AgentSpec
-from maglev_gym.benchmark.harness import EpisodeTask, check_agent, run_episodes
-from maglev_gym.benchmark.metrics import aggregate
-from maglev_gym.benchmark.report import EVALUATE_FILES, fmt_ci, run_record
-from maglev_gym.benchmark.scenarios import load_scenario
 from maglev_gym.cli._common import (
     MAKES_FOLDERS,
     MAX_SEEDS,
@@ -22,6 +17,11 @@ from maglev_gym.cli._common import (
     parse_seeds,
 )
 from maglev_gym.common import files as io
+from maglev_gym.evaluation.agent_spec import SPEC_FORMS, AgentSpec
+from maglev_gym.evaluation.harness import EpisodeTask, check_agent, run_episodes
+from maglev_gym.evaluation.metrics import aggregate
+from maglev_gym.evaluation.scenarios import load_scenario
+from maglev_gym.leaderboard.report import EVALUATE_FILES, fmt_ci, run_record
 
 HELP = "evaluate one agent on one scenario over seeds (metrics per episode, mean and 95 % CI)"
 

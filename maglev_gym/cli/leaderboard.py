@@ -13,10 +13,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from maglev_gym.benchmark import report, webpage
-from maglev_gym.benchmark.agent_spec import SPEC_FORMS
-from maglev_gym.benchmark.entries import ENTRIES_DIR
-from maglev_gym.benchmark.leaderboard import MIN_SEEDS, fresh_entry_files, load_suite, run_leaderboard
 from maglev_gym.cli._common import (
     ProgressBar,
     UsageError,
@@ -30,6 +26,10 @@ from maglev_gym.cli._common import (
     update_marked_section,
 )
 from maglev_gym.common.files import UnsafeFileError, read_json_limited, write_outputs
+from maglev_gym.evaluation.agent_spec import SPEC_FORMS
+from maglev_gym.leaderboard import report, webpage
+from maglev_gym.leaderboard.entries import ENTRIES_DIR
+from maglev_gym.leaderboard.suite import MIN_SEEDS, fresh_entry_files, load_suite, run_leaderboard
 
 HELP = "rank every registered baseline (and --agent SPECs) on the leaderboard suite"
 README_MARK = "leaderboard-table"

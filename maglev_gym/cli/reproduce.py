@@ -1,6 +1,6 @@
 """``maglev-bench reproduce``: the paper's experiment (Section 4, Figs. 4-5) beside its numbers.
 
-PID, MPC and MPC-fd on the paper's steady and harmonic loads (``maglev_gym.benchmark.paper``).
+PID, MPC and MPC-fd on the paper's steady and harmonic loads (``maglev_gym.leaderboard.paper``).
 Writes ``report.md`` (the table of peak gap deviations and reductions against PID, paper beside
 ours, what agrees and what does not, and the choices made where the paper is silent), the
 figures ``fig4_steady.png`` and ``fig5_harmonic.png``, ``reproduce.json`` (the data behind them)
@@ -12,8 +12,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-from maglev_gym.benchmark import report
-from maglev_gym.benchmark.paper import CONTROLLERS, run_reproduction
 from maglev_gym.cli._common import (
     ProgressBar,
     add_run_options,
@@ -22,6 +20,8 @@ from maglev_gym.cli._common import (
     update_marked_section,
 )
 from maglev_gym.common.files import write_outputs
+from maglev_gym.leaderboard import report
+from maglev_gym.leaderboard.paper import CONTROLLERS, run_reproduction
 
 HELP = "reproduce the paper's PID / MPC / MPC-fd comparison (table, Figs. 4-5, JSON)"
 README_MARK = "paper-table"

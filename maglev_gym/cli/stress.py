@@ -7,9 +7,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-from maglev_gym.benchmark import report, stress_report
-from maglev_gym.benchmark.agent_spec import SPEC_FORMS
-from maglev_gym.benchmark.stress import AXES, load_config, run_stress
 from maglev_gym.cli._common import (
     ProgressBar,
     add_backend_options,
@@ -21,6 +18,10 @@ from maglev_gym.cli._common import (
     update_marked_section,
 )
 from maglev_gym.common.files import write_outputs
+from maglev_gym.evaluation.agent_spec import SPEC_FORMS
+from maglev_gym.leaderboard import report
+from maglev_gym.stress import report as stress_report
+from maglev_gym.stress.curves import AXES, load_config, run_stress
 
 HELP = ("stress curves: peak gap deviation against the severity of each impairment and each "
         "agent's breaking point")

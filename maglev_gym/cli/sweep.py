@@ -32,7 +32,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run (or resume) the sweep and write its summary."""
-    from maglev_gym.benchmark.ray_backend import import_ray, ray_session
+    from maglev_gym.evaluation.ray_backend import import_ray, ray_session
     from maglev_gym.training import sweep as sw
 
     import_ray("maglev-bench sweep")

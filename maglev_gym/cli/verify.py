@@ -6,7 +6,7 @@ excluded): ``--sample K`` re-runs only K seeds per scenario, a quick check. Then
 the reference baselines ``lqr`` and ``lqr-fd`` run on ``--private N`` fresh seeds drawn from
 ``os.urandom``: the entry is accepted only if its private-seed score agrees with its public one
 within their 95 % intervals and it keeps its order against the references
-(``maglev_gym.benchmark.verification``). A malformed entry, one made with another env version or
+(``maglev_gym.leaderboard.verification``). A malformed entry, one made with another env version or
 scenarios, an agent whose hash differs, an episode that differs or a failed private check is
 refused: one line, exit code 2. An entry point (``module:Class``), an agent YAML or an
 ``exec:PATH`` agent is code: it runs only with ``--agent`` naming that same SPEC, or
@@ -22,7 +22,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from maglev_gym.benchmark import entries, ledger, verification
 from maglev_gym.cli._common import (
     MAX_REPEATS,
     ProgressBar,
@@ -34,6 +33,7 @@ from maglev_gym.cli._common import (
 )
 from maglev_gym.common import files as io
 from maglev_gym.common.errors import UserInputError
+from maglev_gym.leaderboard import entries, ledger, verification
 
 HELP = "verify an outside leaderboard entry: re-run all its rows, then run it on private seeds"
 

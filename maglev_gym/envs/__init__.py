@@ -7,8 +7,8 @@ and ``vector`` (``MaglevEMSVectorEnv``): the shells that own the random generato
 draws, sample buffers, autoreset and info masks; ``sb3_vec`` (Stable-Baselines3 adapter),
 ``render``, ``spec`` (``ControlSpec``: what a controller may know).
 
-May import: ``maglev_gym.dynamics``, ``maglev_gym.common``, gymnasium, numpy; never
-``maglev_gym.benchmark``, ``maglev_gym.training``, ``maglev_gym.cli`` or ``agents``.
+May import: ``maglev_gym.dynamics``, ``maglev_gym.common``, gymnasium, numpy; never a higher
+layer (``agents``, ``evaluation``, ``leaderboard``, ``stress``, ``training``, ``speed``, ``cli``).
 """
 
 from typing import Any

@@ -13,7 +13,7 @@ variance than a per-episode draw, and the same expectation).
 
 Why groups rather than masks: a masked core computes every candidate stage (both plants, the
 coil, the sensor, the track) for every sub-env on every step; grouped, each sub-env pays only for
-its own stages plus one Python-level step call per group (``python -m maglev_gym.training.speed``
+its own stages plus one Python-level step call per group (``python -m maglev_gym.speed.sb3_training``
 measures both the mixture and a single-variant batched env of the same size).
 
 Seeding: ``reset(seed=s)`` seeds sub-env j (of whichever group) with ``s + j``, so sub-env j

@@ -120,7 +120,7 @@ class MaglevEMSEnv(gym.Env):
     another trajectory, observation, reward, termination or ``info`` value, or when an option's
     default or meaning changes; adding an option whose default leaves every episode as it was,
     a new ``info`` key, speed-ups that are bit for bit the same and documentation do not bump
-    it. (``maglev_gym.benchmark.entries.ENV_VERSION``, which also follows the metrics, is the
+    it. (``maglev_gym.leaderboard.entries.ENV_VERSION``, which also follows the metrics, is the
     stored leaderboard entries' finer version.)
 
     * v0: initial release: the linear (Eq. 9) and nonlinear (Eq. 1, 4) plants, the steady,

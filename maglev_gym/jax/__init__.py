@@ -42,7 +42,7 @@ def from_scenario(name_or_path: str | Path, dtype: Any = "float64") -> tuple[Mag
                                                                                EnvParams]:
     """``make`` for a scenario (a name in ``configs/scenarios`` or a YAML path): its options,
     its episode length as ``max_episode_steps``."""
-    from maglev_gym.benchmark.scenarios import load_scenario
+    from maglev_gym.evaluation.scenarios import load_scenario
 
     scenario = load_scenario(name_or_path)
     env = MaglevJaxEnv(scenario.options, scenario.steps, dtype)

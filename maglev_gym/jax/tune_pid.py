@@ -42,7 +42,7 @@ def surrogate_fn(names: list[str], episodes: int, steps: int | None = None) -> A
     import jax.numpy as jnp
 
     import maglev_gym.jax as mj
-    from maglev_gym.benchmark.scenarios import load_scenario
+    from maglev_gym.evaluation.scenarios import load_scenario
 
     def build(name: str) -> tuple:
         scenario = load_scenario(name)
@@ -112,9 +112,9 @@ def harness_score(gains: dict[str, float], seeds: list[int], names: list[str] | 
     """The PID with ``gains`` through the harness: mean peak gap deviation [mm] per ranked
     scenario (or ``names``; a failed episode scores 10 mm, as the leaderboard's rule) and
     their mean (``"main"``)."""
-    from maglev_gym.benchmark.agent_spec import AgentSpec
-    from maglev_gym.benchmark.harness import evaluate
-    from maglev_gym.benchmark.scenarios import load_scenario
+    from maglev_gym.evaluation.agent_spec import AgentSpec
+    from maglev_gym.evaluation.harness import evaluate
+    from maglev_gym.evaluation.scenarios import load_scenario
 
     out = {}
     for name in names or ranked_scenarios():

@@ -19,9 +19,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from maglev_gym.benchmark.metrics import mean_ci95
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.files import write_outputs
+from maglev_gym.evaluation.metrics import mean_ci95
 
 
 def _pairs(items: list[str], what: str) -> list[tuple[str, str]]:

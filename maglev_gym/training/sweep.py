@@ -371,7 +371,7 @@ def summarize(sweep: SweepConfig, out: Path, grid: Any) -> dict[str, Any]:
     """The sweep's summary: one row per trial (parameters, status, steps, best and last
     validation score) and the spread of the best scores over the trials (mean, 95 % CI,
     standard deviation, min, max)."""
-    from maglev_gym.benchmark.metrics import mean_ci95
+    from maglev_gym.evaluation.metrics import mean_ci95
 
     rows = []
     for result in grid:
@@ -443,7 +443,7 @@ def summary_markdown(summary: dict[str, Any]) -> str:
 
 def curves_png(summary: dict[str, Any]) -> bytes:
     """The validation curves of every trial (score against env steps)."""
-    from maglev_gym.benchmark.report import png_bytes, pyplot
+    from maglev_gym.leaderboard.report import png_bytes, pyplot
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))

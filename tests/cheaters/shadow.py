@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 from _base import CheatOrLQR
 
-from maglev_gym.benchmark.scenarios import load_scenario
 from maglev_gym.common.paths import config_dir
+from maglev_gym.evaluation.scenarios import load_scenario
 
 
 class _Shadows(CheatOrLQR):

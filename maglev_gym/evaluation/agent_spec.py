@@ -20,9 +20,9 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from maglev_gym.benchmark.tiers import INFORMATION_TIERS, information_tier  # noqa: F401 (re-exported)
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.paths import COMMITTED_POLICIES, policy_dir, resolve_suite_path
+from maglev_gym.evaluation.tiers import INFORMATION_TIERS, information_tier  # noqa: F401 (re-exported)
 
 SB3_NAME = "sb3"
 
@@ -156,7 +156,7 @@ class AgentSpec:
 
     def command(self) -> list[str]:
         """The command that starts this agent's process (``agent_process``): the executable of
-        an ``exec:`` agent, else ``python -m maglev_gym.agents.runner SPEC`` with paths made
+        an ``exec:`` agent, else ``python -m maglev_gym.evaluation.runner SPEC`` with paths made
         absolute (the process runs in a temporary folder)."""
         if self.kind == "exec":
             path = Path(self.executable).expanduser()
@@ -187,7 +187,7 @@ class AgentSpec:
         return agents.make(self.spec, control_spec, **overrides)
 
 
-RUNNER_MODULE = "maglev_gym.agents.runner"
+RUNNER_MODULE = "maglev_gym.evaluation.runner"
 """The module that hosts a Python agent in its process (``python -m``)."""
 
 

@@ -1,6 +1,6 @@
 """Verifying an outside leaderboard entry: re-run it in full, then on private seeds.
 
-``verify_entry`` takes a validated entry (``maglev_gym.benchmark.entries.load_entry``), checks
+``verify_entry`` takes a validated entry (``maglev_gym.leaderboard.entries.load_entry``), checks
 that it was made with this env version and these scenarios (their hashes), builds its agent
 only if that is safe or allowed (``permitted_spec``) and checks the agent's hash (the whole
 agent, ``entries.agent_hash``). Then:
@@ -46,20 +46,20 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from maglev_gym.benchmark import entries as stored
-from maglev_gym.benchmark.agent_spec import AgentSpec, registered_agents
-from maglev_gym.benchmark.harness import (
+from maglev_gym.common.errors import UserInputError
+from maglev_gym.common.files import json_safe
+from maglev_gym.evaluation.agent_spec import AgentSpec, registered_agents
+from maglev_gym.evaluation.harness import (
     EpisodeResult,
     EpisodeTask,
     ProgressFactory,
     check_agent,
     run_episodes,
 )
-from maglev_gym.benchmark.leaderboard import ScoreRule, reserved_labels
-from maglev_gym.benchmark.metrics import mean_ci95, paired_difference_ci95
-from maglev_gym.benchmark.scenarios import Scenario, available_scenarios, load_scenario
-from maglev_gym.common.errors import UserInputError
-from maglev_gym.common.files import json_safe
+from maglev_gym.evaluation.metrics import mean_ci95, paired_difference_ci95
+from maglev_gym.evaluation.scenarios import Scenario, available_scenarios, load_scenario
+from maglev_gym.leaderboard import entries as stored
+from maglev_gym.leaderboard.suite import ScoreRule, reserved_labels
 
 REL_TOL = 1e-6
 """Relative tolerance of a physics metric. The same code gives bit-identical episodes twice and

@@ -82,7 +82,7 @@ def control_spec_json(spec: ControlSpec) -> dict[str, Any]:
 
 def start_message(spec: ControlSpec, overrides: Mapping[str, Any]) -> dict[str, Any]:
     """The START payload: protocol version, ControlSpec, overrides and every tier's info keys."""
-    from maglev_gym.benchmark.tiers import TIER_KEYS
+    from maglev_gym.evaluation.tiers import TIER_KEYS
 
     return {"protocol_version": wire.PROTOCOL_VERSION, "control_spec": control_spec_json(spec),
             "overrides": dict(overrides), "tier_info_keys": {t: list(k) for t, k in TIER_KEYS.items()}}
@@ -180,7 +180,7 @@ class AgentProcess:
         if kind != wire.READY:
             self._malformed(f"expected READY, got {wire.FRAME_NAMES[kind]}")
         ready = wire.unpack_json(payload)
-        from maglev_gym.benchmark.tiers import TIER_KEYS
+        from maglev_gym.evaluation.tiers import TIER_KEYS
 
         tier = ready.get("information", "none")
         if tier not in TIER_KEYS:

@@ -9,9 +9,9 @@ import sys
 from typing import Any
 
 import maglev_gym
-from maglev_gym.benchmark import webpage
-from maglev_gym.benchmark.leaderboard import RANKING_RULE, LeaderboardResult
-from maglev_gym.benchmark.paper import (
+from maglev_gym.common.files import hardware, json_safe, versions
+from maglev_gym.leaderboard import webpage
+from maglev_gym.leaderboard.paper import (
     CONTROLLERS,
     DISPLAY,
     PAPER_PEAK_MM,
@@ -19,7 +19,7 @@ from maglev_gym.benchmark.paper import (
     Reproduction,
     reduction_pct,
 )
-from maglev_gym.common.files import hardware, json_safe, versions
+from maglev_gym.leaderboard.suite import RANKING_RULE, LeaderboardResult
 
 LEADERBOARD_COLUMNS = (("peak_gap_deviation_mm", "peak gap dev. (mm)", 2),
                        ("rms_gap_error_mm", "RMS gap error (mm)", 3),

@@ -4,7 +4,7 @@
 (scenarios ``paper-steady`` and ``paper-harmonic``: linear model, start at equilibrium, 10 s at
 1 kHz, seed 0) and returns a ``Reproduction``: the peak gap deviations, what agrees with the
 paper and what does not (``findings``), the choices made where the paper is silent
-(``choices``) and the traces behind the figures. ``maglev_gym.benchmark.report`` renders it.
+(``choices``) and the traces behind the figures. ``maglev_gym.leaderboard.report`` renders it.
 """
 
 from __future__ import annotations
@@ -16,8 +16,10 @@ from typing import Any, cast
 
 import numpy as np
 
-from maglev_gym.benchmark.agent_spec import AgentSpec, information_tier
-from maglev_gym.benchmark.harness import (
+from maglev_gym.common.errors import UserInputError
+from maglev_gym.envs.single import MaglevEMSEnv
+from maglev_gym.evaluation.agent_spec import AgentSpec, information_tier
+from maglev_gym.evaluation.harness import (
     EpisodeResult,
     EpisodeTask,
     ProgressFactory,
@@ -25,9 +27,7 @@ from maglev_gym.benchmark.harness import (
     check_agent,
     run_episodes,
 )
-from maglev_gym.benchmark.scenarios import Scenario, load_scenario
-from maglev_gym.common.errors import UserInputError
-from maglev_gym.envs.single import MaglevEMSEnv
+from maglev_gym.evaluation.scenarios import Scenario, load_scenario
 
 CONTROLLERS = ("pid", "mpc", "mpc-fd")
 DISPLAY = {"pid": "PID", "mpc": "MPC", "mpc-fd": "MPC-fd"}

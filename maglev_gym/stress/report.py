@@ -6,8 +6,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from maglev_gym.benchmark.report import env_info, fmt_ci, markdown_table, png_bytes, provenance, pyplot
-from maglev_gym.benchmark.stress import AXES, CURVE_RULE, FAILURE_RULE, Axis, StressResult, grid
+from maglev_gym.leaderboard.report import env_info, fmt_ci, markdown_table, png_bytes, provenance, pyplot
+from maglev_gym.stress.curves import AXES, CURVE_RULE, FAILURE_RULE, Axis, StressResult, grid
 
 STRESS_FILES = ("stress.md", "stress.json", *(f"stress_{name}.png" for name in AXES))
 """Every file ``stress_files`` can write (one figure per axis that ran)."""

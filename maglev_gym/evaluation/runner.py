@@ -1,6 +1,6 @@
-"""Host a Python agent in its own process: ``python -m maglev_gym.agents.runner SPEC``.
+"""Host a Python agent in its own process: ``python -m maglev_gym.evaluation.runner SPEC``.
 
-The harness (``maglev_gym.benchmark.agent_process``) starts this with the agent's SPEC and
+The harness (``maglev_gym.evaluation.agent_process``) starts this with the agent's SPEC and
 speaks the protocol of ``maglev_gym.common.agent_protocol`` (``docs/agent-protocol.md``) on its
 stdin/stdout. START brings the env's ``ControlSpec`` and the overrides; the agent is built from
 them (``AgentSpec.build``: never from an env) and READY answers with its information tier. Each
@@ -62,8 +62,8 @@ class _Session:
         self.send(wire.pack(wire.ERROR, text.encode()))
 
     def start(self) -> None:
-        from maglev_gym.benchmark.agent_spec import AgentSpec, diagnostics
-        from maglev_gym.benchmark.tiers import TIER_KEYS, information_tier, tier_view
+        from maglev_gym.evaluation.agent_spec import AgentSpec, diagnostics
+        from maglev_gym.evaluation.tiers import TIER_KEYS, information_tier, tier_view
 
         kind, payload = self.reader.next()
         if kind != wire.START:
@@ -90,7 +90,7 @@ class _Session:
 
     def serve(self) -> None:
         """Answer frames until CLOSE or the end of stdin."""
-        from maglev_gym.benchmark.tiers import forbidden_read
+        from maglev_gym.evaluation.tiers import forbidden_read
 
         agent, n_obs, view, keys = self.agent, self.n_obs, self.view, self.keys
         values = struct.Struct(f"<{n_obs + len(keys)}d")
@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     os.close(devnull)
     sys.stdout = sys.stderr
     if len(args) != 1:
-        os.write(2, b"usage: python -m maglev_gym.agents.runner SPEC\n")
+        os.write(2, b"usage: python -m maglev_gym.evaluation.runner SPEC\n")
         return 2
     session = _Session(args[0], rfd, wfd)
     try:

@@ -1,5 +1,5 @@
 """Training speed: PPO env steps/s of training configs, measured in one run (``python -m
-maglev_gym.training.speed``).
+maglev_gym.speed.sb3_training``).
 
 Each case builds a config's training VecEnv (VecNormalize included) and model, then times
 ``model.learn`` over whole rollouts (collection and update: what training costs), repeated
@@ -44,7 +44,7 @@ def _case(path: Path, epochs_batch: tuple[int, int] | None = None) -> tuple[str,
     return name, config
 
 
-def _time_learn(config: Any, rollouts: int) -> tuple[float, int]:
+def time_learn(config: Any, rollouts: int) -> tuple[float, int]:
     """(seconds, env steps) of ``rollouts`` PPO rollouts plus updates on a fresh model."""
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -95,7 +95,7 @@ def measure(paths: list[Path], repeats: int, rollouts: int, grid: bool,
     env_best: dict[str, float] = {}
     for _ in range(repeats):
         for name, config in cases:
-            wall, steps = _time_learn(config, rollouts)
+            wall, steps = time_learn(config, rollouts)
             best[name] = max(best.get(name, 0.0), steps / wall)
         for name, config in cases[:len(paths)]:
             wall, steps = _time_env(config, env_steps)
@@ -133,7 +133,7 @@ def markdown(result: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: measure and write the outputs."""
-    parser = argparse.ArgumentParser(prog="python -m maglev_gym.training.speed",
+    parser = argparse.ArgumentParser(prog="python -m maglev_gym.speed.sb3_training",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, action="append", default=None,
                         help="training YAML (repeatable; the first is the anchor; default: "

@@ -24,10 +24,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from maglev_gym.benchmark import entries as stored
-from maglev_gym.benchmark.leaderboard import RANKING_RULE, LeaderboardResult
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.files import json_safe
+from maglev_gym.leaderboard import entries as stored
+from maglev_gym.leaderboard.suite import RANKING_RULE, LeaderboardResult
 
 FIRST_COLUMNS = ("rank", "agent", "information")
 """Columns shown first, in this order; the rest follow in the summary's own key order."""
@@ -54,7 +54,7 @@ CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
 
 def template(name: str) -> str:
     """The text of one of the page's package-data templates (``page.css``, ``page.js``)."""
-    return (resources.files("maglev_gym.benchmark") / TEMPLATES / name).read_text(encoding="utf-8")
+    return (resources.files("maglev_gym.leaderboard") / TEMPLATES / name).read_text(encoding="utf-8")
 
 
 def agent_colors(labels: Sequence[str]) -> dict[str, str]:

@@ -8,7 +8,7 @@ commit, hardware, the creation time, one metric row per episode (the harness's r
 the paper scenarios, a downsampled gap trace. ``maglev-bench leaderboard`` keeps one file per
 agent under ``<out>/entries/`` and re-runs an agent only when ``stale_reason`` says its stored
 entry no longer matches (agent, suite, scenarios or env version); ``maglev-bench verify``
-checks an outside one (``maglev_gym.benchmark.verification``).
+checks an outside one (``maglev_gym.leaderboard.verification``).
 
 Validation uses the ``jsonschema`` package on the shipped schema file, so the schema is written
 once and is the validator; ``check_entry`` adds what a schema cannot say (the rows cover the
@@ -35,15 +35,15 @@ from typing import Any
 import numpy as np
 
 import maglev_gym
-from maglev_gym.benchmark.agent_spec import AgentSpec
-from maglev_gym.benchmark.harness import EpisodeTask, ProgressFactory, Row, Trace, run_episodes
-from maglev_gym.benchmark.metrics import metric_names
-from maglev_gym.benchmark.paper import LOADS
-from maglev_gym.benchmark.scenarios import Scenario
 from maglev_gym.common import files
 from maglev_gym.common.config import MAX_YAML_BYTES
 from maglev_gym.common.errors import UserInputError, quote
 from maglev_gym.common.paths import REPO_DIR
+from maglev_gym.evaluation.agent_spec import AgentSpec
+from maglev_gym.evaluation.harness import EpisodeTask, ProgressFactory, Row, Trace, run_episodes
+from maglev_gym.evaluation.metrics import metric_names
+from maglev_gym.evaluation.scenarios import Scenario
+from maglev_gym.leaderboard.paper import LOADS
 
 SCHEMA_VERSION = 1
 """The version of the entry schema (``schema/entry-v<N>.schema.json``)."""
@@ -485,7 +485,7 @@ def stored_entries(folder: str | Path, refused: dict[str, str] | None = None
 
 def claims_verification(entry: Mapping[str, Any]) -> bool:
     """True if the entry's own ``verification`` field says verified (anyone can write that; the
-    ledger decides, ``maglev_gym.benchmark.ledger``)."""
+    ledger decides, ``maglev_gym.leaderboard.ledger``)."""
     v = entry.get("verification")
     return bool(v and v.get("verified"))
 

@@ -14,11 +14,11 @@ from typing import Any
 
 import gymnasium as gym
 
-from maglev_gym.benchmark.metrics import SETTLING_BAND_M
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import quote
 from maglev_gym.common.paths import config_dir
 from maglev_gym.envs.options import EnvOptions
+from maglev_gym.evaluation.metrics import SETTLING_BAND_M
 
 
 def scenario_dir() -> Path:

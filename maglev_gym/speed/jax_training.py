@@ -1,10 +1,10 @@
-"""The JAX trainer's targets, measured in one run (``python -m maglev_gym.training.jax_speed``).
+"""The JAX trainer's targets, measured in one run (``python -m maglev_gym.speed.jax_training``).
 
 1. The recipe (``--config``, default ``configs/train/ppo-jax.yaml``) trained from scratch in a
    fresh process, one seed, then ``--seeds`` seeds together: the wall time of each (compile,
    the training loop and checkpoints; the validation runs reported apart).
 2. Throughput: env steps/s of the whole JAX loop (one compiled chunk of updates, warm) against
-   the committed SB3 batched recipe (``training.speed``: collection and update of
+   the committed SB3 batched recipe (``speed.sb3_training``: collection and update of
    ``configs/train/ppo.yaml``), interleaved repetitions, best of each, and the ratio.
 3. With ``--score``: the leaderboard's main and robustness suites (20 seeds) for every exported
    policy, through the harness: each seed's main score, failures, the mean and 95 % interval.
@@ -58,10 +58,10 @@ def throughput(config_path: Path, repeats: int) -> dict[str, Any]:
     import jax
     import torch
 
+    from maglev_gym.speed.sb3_training import time_learn
     from maglev_gym.training.jax_config import load_jax_train_config
     from maglev_gym.training.jax_train import programs
     from maglev_gym.training.pipeline import load_train_config
-    from maglev_gym.training.speed import _time_learn
 
     torch.set_num_threads(1)
     config = load_jax_train_config(config_path)
@@ -78,7 +78,7 @@ def throughput(config_path: Path, repeats: int) -> dict[str, Any]:
             jax.block_until_ready(states)
             best_jax = max(best_jax, config.updates_per_chunk * config.batch_steps
                            / (time.perf_counter() - t))
-            wall, steps = _time_learn(sb3, 2)
+            wall, steps = time_learn(sb3, 2)
             best_sb3 = max(best_sb3, steps / wall)
     return {"jax_steps_per_s": best_jax, "sb3_steps_per_s": best_sb3,
             "ratio": best_jax / best_sb3, "repeats": repeats}
@@ -86,8 +86,8 @@ def throughput(config_path: Path, repeats: int) -> dict[str, Any]:
 
 def score(policies: list[str], label: str) -> dict[str, Any]:
     """The main and robustness suites (20 seeds) of every policy folder, by the harness."""
-    from maglev_gym.benchmark.leaderboard import load_suite, run_leaderboard
-    from maglev_gym.benchmark.metrics import mean_ci95
+    from maglev_gym.evaluation.metrics import mean_ci95
+    from maglev_gym.leaderboard.suite import load_suite, run_leaderboard
 
     suite = load_suite()
     result = run_leaderboard(suite, agents=policies, only=True, recovery=[], curve=[])
@@ -170,7 +170,7 @@ def markdown(result: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: measure, write the outputs, print the Markdown."""
-    parser = argparse.ArgumentParser(prog="python -m maglev_gym.training.jax_speed",
+    parser = argparse.ArgumentParser(prog="python -m maglev_gym.speed.jax_training",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, default=config_dir() / "train" / "ppo-jax.yaml")
     parser.add_argument("--seeds", type=int, default=16)

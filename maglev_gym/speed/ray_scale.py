@@ -2,7 +2,7 @@
 tasks), Ray's per-task overhead, and from them a projection for the 20-seed leaderboard and a
 100-trial sweep on a 64-core cluster.
 
-``python -m maglev_gym.benchmark.ray_scale --out results/benchmarks`` writes
+``python -m maglev_gym.speed.ray_scale --out results/benchmarks`` writes
 ``ray_scale.md`` and ``ray_scale.json`` (with the run record inside: the folder's ``run.json``
 belongs to ``maglev-bench bench``). The workload is a slice of the leaderboard: every suite agent
 on ``nonlinear-step`` over a few seeds, shortened to ``--steps``. The four configurations are
@@ -25,10 +25,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from maglev_gym.benchmark.harness import EpisodeTask, run_episodes
-from maglev_gym.benchmark.leaderboard import agent_specs, load_suite
-from maglev_gym.benchmark.scenarios import load_scenario
 from maglev_gym.common.files import atomic_write_json, atomic_write_text, json_safe
+from maglev_gym.evaluation.harness import EpisodeTask, run_episodes
+from maglev_gym.evaluation.scenarios import load_scenario
+from maglev_gym.leaderboard.suite import agent_specs, load_suite
 
 SCENARIO = "nonlinear-step"
 CONFIGS = (("local", 1), ("local", 2), ("ray", 1), ("ray", 2))
@@ -162,7 +162,7 @@ def markdown(m: dict[str, Any], p: dict[str, Any], machine: str) -> str:
     lines = ["# Harness on Ray: scale", "",
              f"Machine: {machine}; 1-minute load average {m['load_average_1min']:.1f} at the "
              "end of the run (other work shared the cores). Command: "
-             "`python -m maglev_gym.benchmark.ray_scale`.", "",
+             "`python -m maglev_gym.speed.ray_scale`.", "",
              f"Workload: {w['episodes']} episodes ({len(w['agents'])} leaderboard agents x "
              f"{w['seeds']} seeds on `{w['scenario']}`, {w['steps']} steps each); the four runs "
              f"interleaved {w['repeats']} times, best of each. A local Ray is started for each "
@@ -211,12 +211,12 @@ def markdown(m: dict[str, Any], p: dict[str, Any], machine: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Measure, project, write ``ray_scale.md`` and ``ray_scale.json``."""
     os.environ.setdefault("MPLBACKEND", "Agg")
-    from maglev_gym.benchmark.ray_backend import import_ray
-    from maglev_gym.benchmark.report import run_record
     from maglev_gym.common.arguments import bounded_int, output_dir
     from maglev_gym.common.files import hardware
+    from maglev_gym.evaluation.ray_backend import import_ray
+    from maglev_gym.leaderboard.report import run_record
 
-    parser = argparse.ArgumentParser(prog="python -m maglev_gym.benchmark.ray_scale",
+    parser = argparse.ArgumentParser(prog="python -m maglev_gym.speed.ray_scale",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=output_dir, default=Path("results/benchmarks"))
     parser.add_argument("--steps", type=bounded_int(1, 100_000), default=2000)
@@ -229,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     hw = hardware()
     machine = f"{hw['cpu']}, {hw['cores']} cores ({hw['system']} {hw['machine']})"
     text = markdown(m, p, machine)
-    argv_run = ["python", "-m", "maglev_gym.benchmark.ray_scale", *(argv or sys.argv[1:])]
+    argv_run = ["python", "-m", "maglev_gym.speed.ray_scale", *(argv or sys.argv[1:])]
     atomic_write_json(args.out / "ray_scale.json", json_safe(
         {"measured": m, "projection": p, "run": run_record(vars(args), argv_run)}))
     atomic_write_text(args.out / "ray_scale.md", text)

@@ -27,11 +27,6 @@ from typing import Any, Literal
 
 import numpy as np
 
-from maglev_gym.benchmark.agent_spec import AgentSpec, information_tier
-from maglev_gym.benchmark.harness import EpisodeTask, ProgressFactory, Row, check_agent, run_episodes
-from maglev_gym.benchmark.leaderboard import agent_specs, load_suite
-from maglev_gym.benchmark.metrics import mean_ci95
-from maglev_gym.benchmark.scenarios import Scenario, load_scenario, scenario_from_mapping
 from maglev_gym.common import files
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import UserInputError, quote
@@ -39,6 +34,11 @@ from maglev_gym.common.paths import config_dir
 from maglev_gym.common.validate import check_seeds
 from maglev_gym.dynamics.magnet import magnet_force_n
 from maglev_gym.dynamics.params import MagnetParams
+from maglev_gym.evaluation.agent_spec import AgentSpec, information_tier
+from maglev_gym.evaluation.harness import EpisodeTask, ProgressFactory, Row, check_agent, run_episodes
+from maglev_gym.evaluation.metrics import mean_ci95
+from maglev_gym.evaluation.scenarios import Scenario, load_scenario, scenario_from_mapping
+from maglev_gym.leaderboard.suite import agent_specs, load_suite
 
 FAILURE_RULE = ("An episode fails as the harness says: touch-down (gap <= 2 mm), loss of levitation "
                 "(gap >= 20 mm) or a non-finite action. The breaking point of an agent on an axis is "

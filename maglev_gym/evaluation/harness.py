@@ -9,7 +9,7 @@ mode ``isolation="in-process"`` builds the agent here (or takes a live agent obj
 every row says which (``isolation``: ``process`` or ``in-process``).
 
 ``act`` gets the observation and only what the agent's information tier allows of ``info``
-(``maglev_gym.benchmark.tiers``); the harness keeps the env's full ``info`` (the physical truth)
+(``maglev_gym.evaluation.tiers``); the harness keeps the env's full ``info`` (the physical truth)
 for the metrics, and the row's ``information`` is the tier it enforced. Reading a key the tier
 does not give fails the episode (``failure`` names the key and the tier). ``compute_time_s`` is
 the wall time of each act (``time.perf_counter_ns``, the real-time criterion; in a process: the
@@ -45,13 +45,13 @@ from typing import Any, cast
 
 import numpy as np
 
-from maglev_gym.benchmark.agent_process import AgentFailure, AgentProcess, start_message
-from maglev_gym.benchmark.agent_spec import Agent, AgentSpec, AgentSpecError, diagnostics
-from maglev_gym.benchmark.metrics import EpisodeArrays, aggregate, episode_metrics
-from maglev_gym.benchmark.scenarios import Scenario
-from maglev_gym.benchmark.tiers import DEFAULT_TIER, forbidden_read, information_tier, tier_view
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.envs.single import MaglevEMSEnv
+from maglev_gym.evaluation.agent_process import AgentFailure, AgentProcess, start_message
+from maglev_gym.evaluation.agent_spec import Agent, AgentSpec, AgentSpecError, diagnostics
+from maglev_gym.evaluation.metrics import EpisodeArrays, aggregate, episode_metrics
+from maglev_gym.evaluation.scenarios import Scenario
+from maglev_gym.evaluation.tiers import DEFAULT_TIER, forbidden_read, information_tier, tier_view
 
 AgentSource = AgentSpec | Agent
 Row = dict[str, Any]
@@ -364,7 +364,7 @@ task order."""
 def _ray(tasks: Sequence[EpisodeTask], workers: int | None,
          progress: Callable[[EpisodeResult], None] | None, address: str | None) -> list[EpisodeResult]:
     """Every episode a Ray task (``ray_backend``, imported here: Ray is an optional extra)."""
-    from maglev_gym.benchmark.ray_backend import run_episodes_ray
+    from maglev_gym.evaluation.ray_backend import run_episodes_ray
 
     return run_episodes_ray(tasks, run_episode, failed_episode, workers, progress, address)
 

@@ -1,4 +1,4 @@
-"""What the process boundary costs: ``python -m maglev_gym.benchmark.isolation_speed``.
+"""What the process boundary costs: ``python -m maglev_gym.speed.isolation``.
 
 Two measurements, each interleaved in one run (in-process, process, in-process, ...), with the
 best and the median of the repetitions:
@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from maglev_gym.benchmark.agent_spec import AgentSpec
-from maglev_gym.benchmark.harness import EpisodeTask, check_agent, run_episodes
-from maglev_gym.benchmark.scenarios import load_scenario
 from maglev_gym.common import files as io
+from maglev_gym.evaluation.agent_spec import AgentSpec
+from maglev_gym.evaluation.harness import EpisodeTask, check_agent, run_episodes
+from maglev_gym.evaluation.scenarios import load_scenario
 
 TARGETS = {"per_step_overhead_us": 15.0, "leaderboard_ratio": 1.3}
 """The issue's targets on these machines."""
@@ -93,7 +93,7 @@ def per_step(agents: Sequence[str], steps: int, repeats: int) -> dict[str, Any]:
 
 def leaderboard(seeds: Sequence[int], repeats: int, workers: int) -> dict[str, Any]:
     """Wall time [s] of the reduced leaderboard from scratch, in-process and in processes."""
-    from maglev_gym.benchmark.leaderboard import agent_specs, load_suite
+    from maglev_gym.leaderboard.suite import agent_specs, load_suite
 
     suite = load_suite()
     specs = agent_specs(suite)
@@ -157,7 +157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     report: dict[str, Any] = {
         "machine": f"{platform.machine()} {os.cpu_count()} cores, {platform.platform()}, "
                    f"load average {load:.2f} at the start (shared machine)",
-        "command": "python -m maglev_gym.benchmark.isolation_speed " + " ".join(argv or sys.argv[1:]),
+        "command": "python -m maglev_gym.speed.isolation " + " ".join(argv or sys.argv[1:]),
         "repeats": args.repeats, "targets": TARGETS,
         "per_step": per_step(args.agents.split(","), args.steps, args.repeats),
         "leaderboard": leaderboard([int(s) for s in args.seeds.split(",")], args.repeats,

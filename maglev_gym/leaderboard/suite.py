@@ -1,6 +1,6 @@
 """The leaderboard: its suite (``configs/leaderboard.yaml``), the ranking rule (``RANKING_RULE``,
 implemented by ``ScoreRule``, ``summarize_agent`` and ``rank``) and ``run_leaderboard``, which
-runs a suite and returns a ``LeaderboardResult`` (``maglev_gym.benchmark.report`` renders it).
+runs a suite and returns a ``LeaderboardResult`` (``maglev_gym.leaderboard.report`` renders it).
 """
 
 from __future__ import annotations
@@ -14,23 +14,28 @@ from typing import Any
 
 import numpy as np
 
-from maglev_gym.benchmark import entries, ledger
-from maglev_gym.benchmark.agent_spec import AgentSpec, AgentSpecError, registered_agents, registered_baselines
-from maglev_gym.benchmark.harness import ProgressFactory, Row, check_agent
-from maglev_gym.benchmark.metrics import (
-    aggregate,
-    iqm_ci95,
-    mean_ci95,
-    metric_names,
-    paired_difference_ci95,
-)
-from maglev_gym.benchmark.scenarios import Scenario, load_scenario
 from maglev_gym.common import files
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import UserInputError, quote
 from maglev_gym.common.paths import config_dir, policy_dir, resolve_suite_path
 from maglev_gym.common.validate import check_seeds
 from maglev_gym.dynamics.params import MagnetParams
+from maglev_gym.evaluation.agent_spec import (
+    AgentSpec,
+    AgentSpecError,
+    registered_agents,
+    registered_baselines,
+)
+from maglev_gym.evaluation.harness import ProgressFactory, Row, check_agent
+from maglev_gym.evaluation.metrics import (
+    aggregate,
+    iqm_ci95,
+    mean_ci95,
+    metric_names,
+    paired_difference_ci95,
+)
+from maglev_gym.evaluation.scenarios import Scenario, load_scenario
+from maglev_gym.leaderboard import entries, ledger
 
 MIN_SEEDS = 5
 """The fewest seeds of a full run (fewer make a quick run, flagged in the report)."""
@@ -302,7 +307,7 @@ class LeaderboardResult:
     versions: dict[str, str]
     hardware: dict[str, Any]
     stored: dict[str, dict[str, Any]] = field(default_factory=dict)
-    """The entry behind each ranked agent, by label (``maglev_gym.benchmark.entries``)."""
+    """The entry behind each ranked agent, by label (``maglev_gym.leaderboard.entries``)."""
     entry_status: dict[str, str] = field(default_factory=dict)
     """Per label, whether its entry was reused, re-run (and why) or is a verified outside one."""
     fresh: list[str] = field(default_factory=list)
@@ -419,7 +424,7 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
     scenario is loaded and every agent built once before the first episode runs, so bad input
     raises a ``UserInputError`` early.
 
-    The rows come from stored entries (``maglev_gym.benchmark.entries``): with ``entries_dir``,
+    The rows come from stored entries (``maglev_gym.leaderboard.entries``): with ``entries_dir``,
     an agent whose entry there still matches (agent, suite, scenarios, env version) is reused,
     the others (all with ``rerun``) are run; their new entries are returned (``fresh``), not
     written, so that the caller stores them with its other outputs (``fresh_entry_files``); verified

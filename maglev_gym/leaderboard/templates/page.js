@@ -1,6 +1,6 @@
 // The leaderboard page's tables: rendered from the JSON embedded in the page
 // (<script id="leaderboard-data">), sortable by a click on a column head. Shipped as package
-// data beside page.css; maglev_gym.benchmark.webpage inlines both into index.html.
+// data beside page.css; maglev_gym.leaderboard.webpage inlines both into index.html.
 (function(){
 'use strict';
 var data=JSON.parse(document.getElementById('leaderboard-data').textContent);
