@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import toy_agents
 
+from maglev_gym.agents.base import information_tier
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.envs.options import EnvOptions
 from maglev_gym.evaluation.agent_spec import AgentSpec
@@ -15,7 +16,6 @@ from maglev_gym.evaluation.scenarios import Scenario, load_scenario
 from maglev_gym.evaluation.tiers import (
     TIER_KEYS,
     ForbiddenInfoKey,
-    information_tier,
     tier_table_markdown,
     tier_view,
 )

@@ -16,17 +16,33 @@ finite reading restarts it from the cleared state.
 from __future__ import annotations
 
 import math
-from typing import Any, Literal, Protocol, runtime_checkable
+from typing import Any, Literal, Protocol, get_args, runtime_checkable
 
 import numpy as np
 
+from maglev_gym.common.errors import UserInputError
 from maglev_gym.envs.spec import OBSERVATION_FIELDS, ControlSpec
 
 Information = Literal["none", "estimated", "measured"]
 """What an agent knows about the disturbance force: nothing, an estimate of its own, or the
 measured force (privileged information; results must say which agents use it)."""
 
-INFORMATION_LEVELS: tuple[str, ...] = ("none", "estimated", "measured")
+INFORMATION_LEVELS: tuple[str, ...] = get_args(Information)
+"""The tiers by name, most restrictive first (``maglev_gym.evaluation.tiers`` says what each
+may read)."""
+
+
+def information_tier(agent: Any, where: str | None = None) -> str:
+    """``agent``'s tier: its ``information`` attribute, ``"none"`` if it has none; any other
+    value raises ``UserInputError`` naming ``where`` (default: the agent's class)."""
+    tier = getattr(agent, "information", None)
+    if tier is None:
+        return INFORMATION_LEVELS[0]
+    if tier not in INFORMATION_LEVELS:
+        where = where or f"agent {type(agent).__name__}"
+        raise UserInputError(f"{where}: attribute 'information' must be one of "
+                             f"{list(INFORMATION_LEVELS)}, got {tier!r}")
+    return str(tier)
 
 
 @runtime_checkable

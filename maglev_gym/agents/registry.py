@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from maglev_gym.agents.base import INFORMATION_LEVELS, control_spec_of
+from maglev_gym.agents.base import control_spec_of, information_tier
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.paths import config_dir
@@ -105,10 +105,7 @@ def make(name_or_entry_point: str, env: Any, **overrides: Any):
         where = source + (f" with overrides {sorted(overrides)}" if overrides else "")
         settings = from_dict(settings_type, {**config.settings, **overrides}, where)
         agent = cls(control_spec_of(env), settings)
-    info = getattr(agent, "information", None)  # None: the harness enforces tier "none"
-    if info is not None and info not in INFORMATION_LEVELS:
-        raise UserInputError(f"{config.entry_point}: attribute 'information' must be one of "
-                             f"{list(INFORMATION_LEVELS)}, got {info!r}")
+    information_tier(agent, config.entry_point)  # a declared tier must be one of the tiers
     return agent
 
 

@@ -4,8 +4,8 @@ A SPEC is one of ``SPEC_FORMS``: a registered agent name (``pid``, ``mpc``, ...)
 policy by name (``ppo``, ...), an agent YAML file, an entry point ``module:Class``, the path to a
 saved Stable-Baselines3 model (``*.zip``, or a policy folder written by ``maglev-bench train``
 holding ``policy.zip``), or ``exec:PATH``. ``AgentSpec`` is small and picklable; the harness runs
-it in its own process (``agent_process``, started with ``AgentSpec.command()``). ``agents`` is
-imported lazily, only when a spec is built: ``maglev_gym`` never imports it at module level.
+it in its own process (``agent_process``, started with ``AgentSpec.command()``). The agents'
+modules are imported only when a spec is built here (the in-process debug mode).
 """
 
 from __future__ import annotations
@@ -16,30 +16,17 @@ import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
-import numpy as np
-
+from maglev_gym.agents.base import Agent
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.paths import COMMITTED_POLICIES, policy_dir, resolve_suite_path
-from maglev_gym.evaluation.tiers import INFORMATION_TIERS, information_tier  # noqa: F401 (re-exported)
 
 SB3_NAME = "sb3"
 
 
 class AgentSpecError(UserInputError):
     """An agent SPEC that cannot be resolved; reported as one line by the CLI."""
-
-
-@runtime_checkable
-class Agent(Protocol):
-    """The agent protocol the harness runs."""
-
-    def reset(self, seed: int | None = None) -> None:
-        """Start an episode."""
-
-    def act(self, obs: np.ndarray, info: Mapping[str, Any]) -> np.ndarray:
-        """The action for this control period (``info``: the tier's view, see ``tiers``)."""
 
 
 def _agents_module():

@@ -45,13 +45,14 @@ from typing import Any, cast
 
 import numpy as np
 
+from maglev_gym.agents.base import information_tier
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.envs.single import MaglevEMSEnv
 from maglev_gym.evaluation.agent_process import AgentFailure, AgentProcess, start_message
 from maglev_gym.evaluation.agent_spec import Agent, AgentSpec, AgentSpecError, diagnostics
 from maglev_gym.evaluation.metrics import EpisodeArrays, aggregate, episode_metrics
 from maglev_gym.evaluation.scenarios import Scenario
-from maglev_gym.evaluation.tiers import DEFAULT_TIER, forbidden_read, information_tier, tier_view
+from maglev_gym.evaluation.tiers import DEFAULT_TIER, forbidden_read, tier_view
 
 AgentSource = AgentSpec | Agent
 Row = dict[str, Any]

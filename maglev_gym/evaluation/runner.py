@@ -62,8 +62,9 @@ class _Session:
         self.send(wire.pack(wire.ERROR, text.encode()))
 
     def start(self) -> None:
+        from maglev_gym.agents.base import information_tier
         from maglev_gym.evaluation.agent_spec import AgentSpec, diagnostics
-        from maglev_gym.evaluation.tiers import TIER_KEYS, information_tier, tier_view
+        from maglev_gym.evaluation.tiers import TIER_KEYS, tier_view
 
         kind, payload = self.reader.next()
         if kind != wire.START:

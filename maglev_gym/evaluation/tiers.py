@@ -32,22 +32,22 @@ from operator import itemgetter
 from types import MappingProxyType
 from typing import Any
 
-from maglev_gym.common.errors import UserInputError
+from maglev_gym.agents.base import INFORMATION_LEVELS
 
 MEASURED_KEYS = ("time_s", "measured_gap_m", "measured_rate_m_s", "current_a")
 """What a real controller measures: time [s], the gap sensor's reading [m] and rate [m/s] (the
 truth without a sensor), the coil current [A]."""
 
+NONE, ESTIMATED, MEASURED = INFORMATION_LEVELS
 TIER_KEYS: dict[str, tuple[str, ...]] = {
-    "none": MEASURED_KEYS,
-    "estimated": MEASURED_KEYS,
-    "measured": (*MEASURED_KEYS, "disturbance_n"),
+    NONE: MEASURED_KEYS,
+    ESTIMATED: MEASURED_KEYS,
+    MEASURED: (*MEASURED_KEYS, "disturbance_n"),
 }
-"""The ``info`` keys each tier may read (module docstring)."""
+"""The ``info`` keys each tier may read (module docstring); the tiers' names are
+``maglev_gym.agents.base.Information``'s."""
 
-INFORMATION_TIERS = tuple(TIER_KEYS)
-"""The tiers, most restrictive first."""
-DEFAULT_TIER = INFORMATION_TIERS[0]
+DEFAULT_TIER = NONE
 """The tier of an agent that declares none."""
 
 
@@ -61,18 +61,6 @@ class ForbiddenInfoKey(KeyError):
     def __str__(self) -> str:
         return (f"read info[{self.key!r}], which tier {self.tier!r} does not give "
                 f"(it gives {list(TIER_KEYS[self.tier])})")
-
-
-def information_tier(agent: Any) -> str:
-    """The tier the harness enforces for ``agent``: its ``information`` attribute, ``none`` if
-    it has none; an unknown value raises ``UserInputError``."""
-    tier = getattr(agent, "information", None)
-    if tier is None:
-        return DEFAULT_TIER
-    if tier not in TIER_KEYS:
-        raise UserInputError(f"agent {type(agent).__name__}: attribute 'information' must be one "
-                             f"of {list(INFORMATION_TIERS)}, got {tier!r}")
-    return str(tier)
 
 
 def _view_class(tier: str) -> type[dict]:

@@ -16,9 +16,10 @@ from typing import Any, cast
 
 import numpy as np
 
+from maglev_gym.agents.base import information_tier
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.envs.single import MaglevEMSEnv
-from maglev_gym.evaluation.agent_spec import AgentSpec, information_tier
+from maglev_gym.evaluation.agent_spec import AgentSpec
 from maglev_gym.evaluation.harness import (
     EpisodeResult,
     EpisodeTask,

@@ -27,6 +27,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from maglev_gym.agents.base import information_tier
 from maglev_gym.common import files
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import UserInputError, quote
@@ -34,7 +35,7 @@ from maglev_gym.common.paths import config_dir
 from maglev_gym.common.validate import check_seeds
 from maglev_gym.dynamics.magnet import magnet_force_n
 from maglev_gym.dynamics.params import MagnetParams
-from maglev_gym.evaluation.agent_spec import AgentSpec, information_tier
+from maglev_gym.evaluation.agent_spec import AgentSpec
 from maglev_gym.evaluation.harness import EpisodeTask, ProgressFactory, Row, check_agent, run_episodes
 from maglev_gym.evaluation.metrics import mean_ci95
 from maglev_gym.evaluation.scenarios import Scenario, load_scenario, scenario_from_mapping
