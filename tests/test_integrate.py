@@ -77,3 +77,41 @@ def test_nonlinear_plant_caches_the_constants_of_the_pure_functions():
     assert (z, v) == nonlinear_step(0.0104, -0.01, 23.0, forces, 1e-3, p) and i == 23.0
     assert plant.acceleration_m_s2(0.0104, 23.0, 100.0) == \
         nonlinear_acceleration_m_s2(0.0104, 23.0, 100.0, p)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_levitation_array_path_is_the_float_path_bit_for_bit(n):
+    """Float64 arrays take the stacked-buffer path (``_rk4_levitation_arrays``): every entry is
+    the float path's number on that entry, for a shared or a per-env mass, forces as an array
+    or a list of rows."""
+    rng = np.random.default_rng(n)
+    size = 37
+    z = 0.010 + 2e-3 * rng.standard_normal(size)
+    v = 0.05 * rng.standard_normal(size)
+    c = 1.4e-3 * (1.0 + 0.2 * rng.random(size))
+    forces = rng.uniform(-3000.0, 9000.0, (2 * n + 1, size))
+    g = 9.81
+    for inv_m in (1.0 / 330.0, 1.0 / rng.uniform(300.0, 360.0, size)):
+        for given in (forces, list(forces)):
+            gap, vel = rk4_levitation(z, v, c, g, inv_m, given, 1e-3)
+            for j in range(size):
+                inv_j = inv_m if np.ndim(inv_m) == 0 else float(inv_m[j])
+                expected = rk4_levitation(float(z[j]), float(v[j]), float(c[j]), g, inv_j,
+                                          [float(f) for f in forces[:, j]], 1e-3)
+                assert (gap[j], vel[j]) == expected
+
+
+def test_zoh_array_path_is_the_float_path_bit_for_bit():
+    """Float64 arrays take the (2, N) path (``ZOHStep._call_arrays``): the float path's numbers,
+    for shared coefficients and for coefficients stacked per env."""
+    a = np.array([[0.0, 1.0], [1600.0, 0.0]])
+    b, g = np.array([[0.0], [-0.8]]), np.array([[0.0], [0.003]])
+    steps = [ZOHStep.exact(a * s, b * s, g, 1e-3) for s in (1.0, 0.9, 1.1)]
+    rng = np.random.default_rng(0)
+    size = 12
+    inputs = [rng.standard_normal(size) * s for s in (1e-3, 1e-2, 5.0, 3e3, 3e3, 3e3)]
+    per_env = [steps[j % 3] for j in range(size)]
+    for step, of_env in ((steps[0], [steps[0]] * size), (ZOHStep.stacked(per_env), per_env)):
+        y0, y1 = step(*inputs)
+        for j in range(size):
+            assert (y0[j], y1[j]) == of_env[j](*[float(x[j]) for x in inputs])

@@ -23,6 +23,7 @@ from scipy.linalg import expm
 from maglev_gym.dynamics.xp import namespace
 
 Array = Any  # a Python float or a numpy array; the functions here take either
+_F64 = np.dtype(np.float64)
 Derivative = Callable[[tuple, Any], tuple]
 
 
@@ -55,8 +56,12 @@ def rk4_levitation(gap_m: Array, velocity_m_s: Array, c_m3_s2: Array, g_m_s2: fl
     """``rk4`` on ``z'' = g + f(t) / m - c / z^2`` with state (z, z') and the samples ``f(t)``.
 
     ``c = k i^2 / m`` is fixed over the period (the current is held); the sampled acceleration
-    ``a(t) = g + f(t) / m`` is formed as ``g + f * (1 / m)``.
+    ``a(t) = g + f(t) / m`` is formed as ``g + f * (1 / m)``. Float64 numpy arrays take
+    ``_rk4_levitation_arrays``, the same operations in fewer numpy calls.
     """
+    if type(gap_m) is np.ndarray and gap_m.dtype == _F64 and type(velocity_m_s) is np.ndarray:
+        return _rk4_levitation_arrays(gap_m, velocity_m_s, c_m3_s2, g_m_s2, inv_mass_1_kg,
+                                      forces_n, dt_s)
     n = (len(forces_n) - 1) // 2
     h = dt_s / n
     hh, h6 = 0.5 * h, h / 6.0
@@ -78,6 +83,47 @@ def rk4_levitation(gap_m: Array, velocity_m_s: Array, c_m3_s2: Array, g_m_s2: fl
         z = z + h6 * (v + 2.0 * (v2 + v3) + v4)
         v = v + h6 * (k1 + 2.0 * (k2 + k3) + k4)
     return z, v
+
+
+def _rk4_levitation_arrays(gap_m: np.ndarray, velocity_m_s: np.ndarray, c_m3_s2: Array,
+                           g_m_s2: float, inv_mass_1_kg: Array, forces_n: Sequence,
+                           dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """``rk4_levitation`` on float64 arrays: the very same operations on the same operands (so
+    the same numbers, bit for bit), issued as ufunc calls into one buffer, two components per
+    call (the batched env's hot path, where a call's overhead outweighs its arithmetic).
+
+    Row j of the buffer holds stage j's (z_j, v_j, k_j): ``[:2]`` is the stage's state, ``[1:]``
+    its derivative (v_j, k_j), so ``x + h k_j`` is one call for z and v. The sampled
+    accelerations ``g + f (1 / m)`` are formed for every sample in two calls. Returns views
+    into the buffer.
+    """
+    n = (len(forces_n) - 1) // 2
+    h = dt_s / n
+    hh, h6 = 0.5 * h, h / 6.0
+    mul, div, sub, add = np.multiply, np.divide, np.subtract, np.add
+    acc = mul(forces_n, inv_mass_1_kg)
+    add(acc, g_m_s2, out=acc)
+    c = c_m3_s2
+    b = np.empty((5, 3, *gap_m.shape))
+    r0, r1, r2, r3 = b[0], b[1], b[2], b[3]
+    x, x1, x2, x3, t = r0[:2], r1[:2], r2[:2], r3[:2], b[4, :2]
+    d0, d1, d2, d3 = r0[1:], r1[1:], r2[1:], r3[1:]
+    z0, z1, z2, z3 = r0[0], r1[0], r2[0], r3[0]
+    k0, k1, k2, k3 = r0[2], r1[2], r2[2], r3[2]
+    z0[...] = gap_m
+    r0[1] = velocity_m_s
+    for s in range(n):
+        a0, am, a1 = acc[2 * s], acc[2 * s + 1], acc[2 * s + 2]
+        sub(a0, div(c, mul(z0, z0, out=k0), out=k0), out=k0)  # k1 = a0 - c / z^2
+        add(mul(d0, hh, out=x1), x, out=x1)                    # (z, v) + hh (v, k1)
+        sub(am, div(c, mul(z1, z1, out=k1), out=k1), out=k1)
+        add(mul(d1, hh, out=x2), x, out=x2)
+        sub(am, div(c, mul(z2, z2, out=k2), out=k2), out=k2)
+        add(mul(d2, h, out=x3), x, out=x3)
+        sub(a1, div(c, mul(z3, z3, out=k3), out=k3), out=k3)
+        add(d0, mul(add(d1, d2, out=t), 2.0, out=t), out=t)    # k1 + 2 (k2 + k3)
+        add(x, mul(add(t, d3, out=t), h6, out=t), out=x)       # x + h6 (... + k4)
+    return z0, r0[1]
 
 
 @dataclass(frozen=True)
@@ -149,9 +195,28 @@ class ZOHStep:
     def __call__(self, x0: Array, x1: Array, u: Array, f0: Array, fm: Array,
                  f1: Array) -> tuple[Array, Array]:
         """(x0, x1) after one period under the held input ``u`` and the samples f0, fm, f1."""
+        if type(x0) is np.ndarray and x0.dtype == _F64:
+            return self._call_arrays(x0, x1, u, f0, fm, f1)
         a, b = self.ad, self.bd
         y0 = (a[0] * x0 + a[1] * x1 + b[0] * u
               + self.g0[0] * f0 + self.gm[0] * fm + self.g1[0] * f1)
         y1 = (a[2] * x0 + a[3] * x1 + b[1] * u
               + self.g0[1] * f0 + self.gm[1] * fm + self.g1[1] * f1)
         return y0, y1
+
+    def _call_arrays(self, x0: np.ndarray, *inputs: Array) -> tuple[np.ndarray, np.ndarray]:
+        """``__call__`` on float64 arrays: each term's two rows in one ufunc call (coefficient
+        columns of shape (2, 1), or (2, N) when stacked), the terms summed in the same order, so
+        the same numbers in half the numpy calls. Returns the rows of one (2, N) array."""
+        columns = self.__dict__.get("_columns")
+        if columns is None:  # built once per step object (it is frozen: cached beside its fields)
+            a = self.ad
+            pairs = ((a[0], a[2]), (a[1], a[3]), self.bd, self.g0, self.gm, self.g1)
+            columns = tuple(np.array(p, dtype=np.float64).reshape(2, -1) for p in pairs)
+            object.__setattr__(self, "_columns", columns)
+        mul, add = np.multiply, np.add
+        y = mul(columns[0], x0)
+        term = np.empty_like(y)
+        for column, value in zip(columns[1:], inputs):
+            add(y, mul(column, value, out=term), out=y)
+        return y[0], y[1]

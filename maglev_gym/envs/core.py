@@ -63,6 +63,29 @@ def check_dt(dt_s: Any) -> float:
     return float(dt_s)
 
 
+_count = np.count_nonzero
+_dot = np.dot
+
+
+def all_finite(x: np.ndarray) -> bool:
+    """True if every entry of the 1-D float array ``x`` is finite: one dot product in the common
+    case (a NaN or an infinity makes ``x . x`` non-finite; only an overflow to inf, from entries
+    beyond 1e154, needs the exact check). Cheaper than a numpy reduction for small arrays."""
+    return math.isfinite(_dot(x, x)) or bool(np.isfinite(x).all())
+
+
+def read_only(array: np.ndarray) -> np.ndarray:
+    """``array``, made read-only in place (``setflags``: cheaper than ``flags.writeable``)."""
+    array.setflags(write=False)
+    return array
+
+
+def indices(mask: np.ndarray) -> np.ndarray:
+    """The indices of the true entries of a 1-D bool array (``np.flatnonzero`` without its
+    Python-level wrapper)."""
+    return mask.nonzero()[0]
+
+
 class FloatOps:
     """Elementwise rules on Python floats (conditional expressions: no calls into numpy)."""
 
@@ -127,13 +150,10 @@ class ArrayOps:
 
     @staticmethod
     def either(a: np.ndarray, b: np.ndarray) -> bool:
-        """True if any entry of ``a`` or ``b`` is."""
-        return bool(a.any() or b.any())
+        """True if any entry of ``a`` or ``b`` is (``count_nonzero``: no reduction machinery)."""
+        return bool(_count(a)) or bool(_count(b))
 
-    @staticmethod
-    def finite(x: Any) -> bool:
-        """True if every entry is finite (one reduction in the common case)."""
-        return math.isfinite(np.add.reduce(x)) or bool(np.isfinite(x).all())
+    finite = staticmethod(all_finite)
 
     @staticmethod
     def clip_scaled(values: list, scaling: tuple) -> list:
@@ -144,7 +164,7 @@ class ArrayOps:
     def put(old: np.ndarray, idx: np.ndarray, new: Any) -> np.ndarray:
         """``old`` with entries ``idx`` set to ``new``; in place unless ``old`` is read-only
         (handed out in an ``info``), then in a copy."""
-        if not old.flags.writeable:
+        if not old.flags.writeable:  # (as ``read_only`` leaves an array handed out)
             old = old.copy()
         old[idx] = new
         return old

@@ -182,7 +182,7 @@ class NormalStreams:
     def draw(self, rngs: list[np.random.Generator], skip: np.ndarray) -> np.ndarray:
         """The next normal of every sub-env not in the bool mask ``skip`` (those get 0)."""
         used = self._used
-        for j in np.flatnonzero((used >= UNIFORM_BLOCK) & ~skip).tolist():
+        for j in ((used >= UNIFORM_BLOCK) & ~skip).nonzero()[0].tolist():
             self._states[j] = rngs[j].bit_generator.state
             self._block[j] = rngs[j].standard_normal(UNIFORM_BLOCK)
             used[j] = 0

@@ -9,7 +9,6 @@ actions it gives the same trajectories as N ``MaglevEMSEnv`` in a ``SyncVectorEn
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -20,7 +19,7 @@ from gymnasium.vector.utils import batch_space
 from maglev_gym.common.validate import check_keys
 from maglev_gym.dynamics.plants import LinearPlant
 from maglev_gym.dynamics.track import TrackProfile
-from maglev_gym.envs.core import Core, State, checked_actions
+from maglev_gym.envs.core import Core, State, all_finite, checked_actions, indices, read_only
 from maglev_gym.envs.options import MAX_EPISODE_STEPS, RESET_OPTIONS, EnvOptions
 from maglev_gym.envs.render import check_render_mode, control_rate_hz, draw_magnet
 from maglev_gym.envs.samples import (
@@ -33,10 +32,7 @@ from maglev_gym.envs.samples import (
     track_sampler,
 )
 
-
-def _read_only(array: np.ndarray) -> np.ndarray:
-    array.flags.writeable = False
-    return array
+_count = np.count_nonzero  # (a truth test of a bool array without numpy's reduction machinery)
 
 
 class MaglevEMSVectorEnv(VectorEnv):
@@ -147,7 +143,7 @@ class MaglevEMSVectorEnv(VectorEnv):
         self.state: State = core.rest_state(n)
         self._autoreset = np.zeros(n, dtype=bool)
         self._all_masks = dict.fromkeys(["_" + k for k in core.info_keys],
-                                        _read_only(np.ones(n, dtype=bool)))
+                                        read_only(np.ones(n, dtype=bool)))
 
     @property
     def plant(self):
@@ -188,8 +184,8 @@ class MaglevEMSVectorEnv(VectorEnv):
         assert self._rngs is not None
         used = self._uniforms_used[idx]
         empty = used >= UNIFORM_BLOCK
-        if empty.any():
-            for m in np.flatnonzero(empty).tolist():
+        if _count(empty):
+            for m in indices(empty).tolist():
                 j = int(idx[m])
                 self._uniforms[j] = self._rngs[j].random(UNIFORM_BLOCK)
                 used[m] = 0
@@ -265,7 +261,7 @@ class MaglevEMSVectorEnv(VectorEnv):
             mask = np.asarray(mask)
             if mask.shape != (n,) or mask.dtype != np.bool_:
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
-            idx = np.flatnonzero(mask)
+            idx = indices(mask)
         for k, v in options.items():
             if np.ndim(v) not in (0, 1) or (np.ndim(v) == 1 and len(v) != n):
                 raise ValueError(f"options[{k!r}] must be a number or an array of shape ({n},)")
@@ -291,8 +287,8 @@ class MaglevEMSVectorEnv(VectorEnv):
     # -- step --------------------------------------------------------------------------------
     def step(self, actions):
         """One period of every sub-env, with the autoreset of ``autoreset_mode`` (class doc)."""
-        a = checked_actions(actions, (self.num_envs, 1))[:, 0]
-        if not math.isfinite(np.add.reduce(a)) and not np.isfinite(a).all():
+        a = checked_actions(actions, (self.num_envs, 1)).ravel()
+        if not all_finite(a):
             raise ValueError("actions must be finite")
         if self._rngs is None:
             raise RuntimeError("call reset() before step()")
@@ -300,15 +296,15 @@ class MaglevEMSVectorEnv(VectorEnv):
         restart = self._autoreset
         idx = None
         if self.autoreset_mode is not AutoresetMode.NEXT_STEP:
-            if restart.any():  # (only DISABLED leaves ended sub-envs ended)
+            if _count(restart):  # (only DISABLED leaves ended sub-envs ended)
                 raise RuntimeError(
-                    f"sub-envs {np.flatnonzero(restart).tolist()} have ended; with "
+                    f"sub-envs {indices(restart).tolist()} have ended; with "
                     f"autoreset_mode=DISABLED reset them (reset(options={{'reset_mask': ...}})) "
                     f"before the next step")
-        elif restart.any():
+        elif _count(restart):
             # NEXT_STEP autoreset: these sub-envs ignore their action and start a new episode.
             # They are stepped with the others from rest, then overwritten.
-            idx = np.flatnonzero(restart)
+            idx = indices(restart)
             gaps0, vels0 = self._draw_resets(idx, None)
             core.rest(s, idx)
         steps = s.steps
@@ -331,7 +327,7 @@ class MaglevEMSVectorEnv(VectorEnv):
         obs = self._observation()
         info = self._info(touchdown, lost, saturated, self._all_masks)
         if self.autoreset_mode is AutoresetMode.SAME_STEP:
-            if ended.any():
+            if _count(ended):
                 obs, info = self._reset_ended(ended, obs, info)
         else:
             self._autoreset = ended
@@ -341,7 +337,7 @@ class MaglevEMSVectorEnv(VectorEnv):
                      ) -> tuple[np.ndarray, dict[str, Any]]:
         """SAME_STEP autoreset: start new episodes in the ``ended`` sub-envs now; their last
         observation and info move to ``final_obs`` / ``final_info`` (as ``SyncVectorEnv``)."""
-        idx = np.flatnonzero(ended)
+        idx = indices(ended)
         final_obs = np.full(self.num_envs, None, dtype=object)
         for j in idx.tolist():
             final_obs[j] = obs[j]
@@ -371,7 +367,7 @@ class MaglevEMSVectorEnv(VectorEnv):
         info = self.core.info(self.state, touchdown, lost, saturated)
         for value in info.values():
             if isinstance(value, np.ndarray):
-                value.flags.writeable = False
+                value.setflags(write=False)
         info.update(masks)
         return info
 
