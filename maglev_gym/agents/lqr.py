@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.linalg import expm, solve_discrete_are
+from scipy.linalg import solve_discrete_are
 
 from maglev_gym.agents.base import (
     CurrentCommand,
@@ -28,6 +28,7 @@ from maglev_gym.agents.base import (
     measured_disturbance_n,
 )
 from maglev_gym.agents.settings import check_positive
+from maglev_gym.dynamics.integrate import zoh
 from maglev_gym.dynamics.magnet import LinearModel
 from maglev_gym.envs.spec import ControlSpec
 
@@ -45,15 +46,6 @@ class LQRSettings:
     def __post_init__(self) -> None:
         for name in ("gap_scale_m", "rate_scale_m_s", "integral_scale_m_s", "current_scale_a"):
             check_positive(name, getattr(self, name))
-
-
-def zoh(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold discretization (A_d, B_d) of x' = A x + B u."""
-    n, m = a.shape[0], b.shape[1]
-    aug = np.zeros((n + m, n + m))
-    aug[:n, :n], aug[:n, n:] = a * dt_s, b * dt_s
-    e = expm(aug)
-    return e[:n, :n], e[:n, n:]
 
 
 def augmented_model(model: LinearModel, dt_s: float, integral: bool) -> tuple[np.ndarray, np.ndarray]:

@@ -24,19 +24,12 @@ Built from ``env.unwrapped.control_spec`` only (``dt_s``, ``model``, ``operating
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
+from maglev_gym.common.validate import check_positive
+from maglev_gym.dynamics.integrate import zoh
 from maglev_gym.envs.spec import ControlSpec
-
-
-def _check_positive(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
 
 
 class DisturbanceObserver:
@@ -63,9 +56,9 @@ class DisturbanceObserver:
         self.spec = spec
         dt = spec.dt_s
         m = spec.model
-        r_gap = _check_positive("gap_noise_std_m", gap_noise_std_m)
-        q_f = _check_positive("disturbance_rate_std_n_s", disturbance_rate_std_n_s)
-        q_a = _check_positive("acceleration_noise_std_m_s2", acceleration_noise_std_m_s2)
+        r_gap = check_positive("gap_noise_std_m", gap_noise_std_m)
+        q_f = check_positive("disturbance_rate_std_n_s", disturbance_rate_std_n_s)
+        q_a = check_positive("acceleration_noise_std_m_s2", acceleration_noise_std_m_s2)
         if not isinstance(use_gap_rate, bool):
             raise ValueError(f"use_gap_rate must be True or False, got {use_gap_rate!r}")
         self.use_gap_rate = use_gap_rate
@@ -73,10 +66,8 @@ class DisturbanceObserver:
                       [m.kz_n_m / m.mass_kg, 0.0, 1.0 / m.mass_kg],
                       [0.0, 0.0, 0.0]])
         b = np.array([0.0, -m.ki_n_a / m.mass_kg, 0.0])
-        aug = np.zeros((4, 4))
-        aug[:3, :3], aug[:3, 3] = a * dt, b * dt
-        e = expm(aug)
-        self.ad, self.bd = e[:3, :3], e[:3, 3]
+        ad, bd = zoh(a, b[:, None], dt)
+        self.ad, self.bd = ad, bd[:, 0]
         qc = np.diag([0.0, q_a**2, q_f**2])
         # Van Loan: the exact discrete process-noise covariance of the continuous model.
         vl = np.zeros((6, 6))
@@ -85,7 +76,7 @@ class DisturbanceObserver:
         qd = ev[3:, 3:].T @ ev[:3, 3:]
         qd = 0.5 * (qd + qd.T) + 1e-30 * np.eye(3)
         if use_gap_rate:
-            rate_std = _check_positive("gap_rate_noise_std_m_s", gap_rate_noise_std_m_s)
+            rate_std = check_positive("gap_rate_noise_std_m_s", gap_rate_noise_std_m_s)
             c = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
             rd = np.diag([r_gap**2, rate_std**2])
         else:

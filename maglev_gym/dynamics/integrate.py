@@ -126,6 +126,17 @@ def _rk4_levitation_arrays(gap_m: np.ndarray, velocity_m_s: np.ndarray, c_m3_s2:
     return z0, r0[1]
 
 
+
+def zoh(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The zero-order-hold discretisation (A_d, B_d) of x' = A x + B u over ``dt_s``
+    (A (n, n), B (n, m)): the blocks of expm([[A, B], [0, 0]] dt_s), exact for a held input."""
+    n, m = a.shape[0], b.shape[1]
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n], aug[:n, n:] = a * dt_s, b * dt_s
+    e = expm(aug)
+    return e[:n, :n], e[:n, n:]
+
+
 @dataclass(frozen=True)
 class ZOHStep:
     """One control period of ``x' = A x + B u + G f``, x = (x0, x1), u held, f sampled.
@@ -149,11 +160,8 @@ class ZOHStep:
         xp = namespace(a, b, g)
         if xp is not np:
             return cls._exact_jax(xp, a, b, g, dt_s)
-        aug = np.zeros((3, 3))
-        aug[:2, :2] = a * dt_s
-        aug[:2, 2:] = b * dt_s
-        e = expm(aug)
-        ad, bd = e[:2, :2], e[:2, 2]
+        ad, bd = zoh(a, b, dt_s)
+        bd = bd[:, 0]
         half = expm(a * dt_s / 2.0)
         w0 = dt_s / 6.0 * (ad @ g)[:, 0]
         wm = 4.0 * dt_s / 6.0 * (half @ g)[:, 0]
