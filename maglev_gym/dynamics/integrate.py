@@ -193,6 +193,24 @@ class ZOHStep:
         return cls(entries(ad), entries(bd), entries(w0), entries(wm), entries(w1))
 
     @classmethod
+    def saddle(cls, rate2_1_s2: Any, b: Any, g: Any, dt_s: float) -> ZOHStep:
+        """``exact`` for ``x0' = x1, x1' = p x0 + b u + g f`` (p = ``rate2_1_s2`` > 0: Eq. 9's
+        unstable pair) in closed form: ``e^{A t} = [[cosh wt, sinh(wt) / w], [w sinh wt,
+        cosh wt]]`` with w = sqrt(p), the input's integral ``[2 sinh^2(wT/2) / w^2, sinh(wT) / w]``
+        (no cancellation). Any array module (``maglev_gym.jax`` uses it: the matrix exponential
+        at every reset of a mismatched linear plant cost ten times its step); the same numbers
+        as ``exact`` to rounding."""
+        xp = namespace(rate2_1_s2, b, g)
+        w = xp.sqrt(rate2_1_s2)
+        ch, sh = xp.cosh(w * dt_s), xp.sinh(w * dt_s)
+        half_ch, half_sh = xp.cosh(0.5 * w * dt_s), xp.sinh(0.5 * w * dt_s)
+        sh_w = sh / w
+        c0, c1 = dt_s / 6.0, 4.0 * dt_s / 6.0
+        return cls((ch, sh_w, w * sh, ch), (b * (2.0 * half_sh * half_sh / (w * w)), b * sh_w),
+                   (c0 * g * sh_w, c0 * g * ch), (c1 * g * (half_sh / w), c1 * g * half_ch),
+                   (0.0 * g, c0 * g))
+
+    @classmethod
     def stacked(cls, steps: Sequence[ZOHStep]) -> ZOHStep:
         """N steps as one with (N,) array coefficients; column j computes what step j does."""
         def column(name: str) -> tuple:

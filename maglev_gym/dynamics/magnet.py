@@ -92,7 +92,10 @@ class LinearModel:
 
     def zoh(self, dt_s: float) -> ZOHStep:
         """The exact one-period step of Eq. 9 (``integrate.ZOHStep``): state (dz, dz'), input
-        di, disturbance f_d."""
+        di, disturbance f_d. JAX coefficients: the closed form (``ZOHStep.saddle``)."""
+        m = self.mass_kg
+        if namespace(m, self.kz_n_m, self.ki_n_a) is not np:
+            return ZOHStep.saddle(self.kz_n_m / m, -self.ki_n_a / m, 1.0 / m, dt_s)
         a1, b1, g1, _ = self.continuous()
         return ZOHStep.exact(a1, b1, g1, dt_s)
 

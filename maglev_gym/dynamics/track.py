@@ -31,8 +31,9 @@ nonlinear magnet, the linear model and the coil alike.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -163,6 +164,8 @@ class TrackProfile:
     phase_rad: np.ndarray
     speed_m_s: float
     start_position_m: np.ndarray
+    cos: Callable[[Any], Any] | None = field(default=None, compare=False, repr=False)
+    """The cosine to use (None: the array module's; ``maglev_gym.jax`` passes its faster one)."""
 
     def _argument(self, t_s) -> tuple[np.ndarray, np.ndarray]:
         xp = namespace(self.omega_rad_m, t_s)
@@ -185,7 +188,7 @@ class TrackProfile:
         """w(x0 + v t): downward guideway displacement [m]."""
         _, arg = self._argument(t_s)
         xp = namespace(arg)
-        out = xp.sum(self.amplitude_m * xp.cos(arg), axis=-1)  # per-row sums: bit-stable
+        out = xp.sum(self.amplitude_m * (self.cos or xp.cos)(arg), axis=-1)  # per-row: bit-stable
         return float(out) if out.ndim == 0 and xp is np else out
 
     def rate_m_s(self, t_s) -> Array:
@@ -199,7 +202,8 @@ class TrackProfile:
         """d^2w/dt^2 = -v^2 sum_k a_k Omega_k^2 cos(Omega_k x + phi_k) [m/s^2]."""
         omega, arg = self._argument(t_s)
         xp = namespace(arg)
-        out = -self.speed_m_s**2 * xp.sum(self.amplitude_m * omega * omega * xp.cos(arg), axis=-1)
+        cos = self.cos or xp.cos
+        out = -self.speed_m_s**2 * xp.sum(self.amplitude_m * omega * omega * cos(arg), axis=-1)
         return float(out) if out.ndim == 0 and xp is np else out
 
 

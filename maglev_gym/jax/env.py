@@ -36,7 +36,8 @@ from maglev_gym.dynamics.sensors import difference_rate_m_s, noisy_quantized
 from maglev_gym.dynamics.track import TrackProfile
 from maglev_gym.envs.core import Core, EpisodeDraw, State
 from maglev_gym.envs.options import MAX_EPISODE_STEPS, EnvOptions
-from maglev_gym.jax.ops import JaxOps
+from maglev_gym.jax.ops import JaxOps, fast_numpy
+from maglev_gym.jax.ops import cos as fast_cos
 
 MISMATCH_FIELDS = tuple(f.name for f in fields(Mismatch))
 FLAG_KEYS = ("gap_constraint_violated", "current_saturated", "touchdown", "levitation_lost")
@@ -327,7 +328,7 @@ class MaglevJaxEnv:
                        factors=factors, track=draw["track"], sensor_line=(), linear=linear)
         s = self._core_state(pre, params, core)
         t0 = f(0.0)
-        force0 = jnp.broadcast_to(core.load.force_n(t0, pre.load_params, xp=jnp), ())
+        force0 = jnp.broadcast_to(core.load.force_n(t0, pre.load_params, xp=fast_numpy), ())
         w0 = 0.0 if core.track is None else self._profile(pre).offset_m(t0)
         core.start(s, None, gap, vel, force0, w0)
         state = self._pack(s, pre)
@@ -414,14 +415,14 @@ class MaglevJaxEnv:
         assert self.core.track is not None
         omega, phase = state.track
         return TrackProfile(self._f(self._track_amp), omega, phase,
-                            float(self.core.track.speed_m_s), np.asarray(0.0))
+                            float(self.core.track.speed_m_s), np.asarray(0.0), fast_cos)
 
     def _samples(self, state: EnvState) -> tuple[list, tuple | None]:
         """The period's load samples and the guideway's (acceleration samples, end offset)."""
         core = self.core
         k = (state.steps + jnp.asarray(self._sample_steps, jnp.int32)).astype(self.dtype)
         t = (k + self._f(self._sample_fractions)) * core.dt_s
-        f = jnp.broadcast_to(core.load.force_n(t, state.load_params, xp=jnp), t.shape)
+        f = jnp.broadcast_to(core.load.force_n(t, state.load_params, xp=fast_numpy), t.shape)
         forces = [f[j] for j in range(t.shape[0])]
         if core.track is None:
             return forces, None
