@@ -203,10 +203,37 @@ def load_train_config(path: str | Path, algo: str | None = None,
     for j, env in enumerate(config.validation):
         _check_env_kwargs({**env, **obs}, f"{path}: field 'validation[{j}]'")
     if _algo_class(config.algo, import_sb3=False) is not None:
-        venv = _make_vec_env(config.env_kwargs, config.n_envs, config.seed,
-                             config.max_episode_steps, config.env_variants, config)
-        _build_model(config, venv, None, str(path)).env.close()
+        _build_model(config, _spaces_only_vec_env(config), None, str(path))
     return config
+
+
+def _spaces_only_vec_env(config: TrainConfig) -> Any:
+    """A VecEnv of ``config.n_envs`` envs with the training env's spaces that simulates nothing:
+    SB3 checks the hyperparameters and builds the policy against it, so loading a config builds
+    no training env (stepping it is a bug: NotImplementedError)."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import VecEnv
+
+    probe = gym.make(ENV_ID, **config.env_kwargs)
+    obs_space, act_space = probe.observation_space, probe.action_space
+    probe.close()
+
+    class SpacesOnly(VecEnv):
+        def reset(self, *args: Any, **kwargs: Any) -> Any:
+            raise NotImplementedError("a spaces-only VecEnv for config checks")
+
+        step_async = step_wait = set_attr = env_method = reset
+
+        def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+            return [None] * self.num_envs  # render_mode, asked by VecEnv.__init__
+
+        def env_is_wrapped(self, wrapper_class: Any, indices: Any = None) -> list[bool]:
+            return [False] * self.num_envs
+
+        def close(self) -> None:
+            pass
+
+    return SpacesOnly(config.n_envs, obs_space, act_space)
 
 
 def _build_model(config: TrainConfig, venv: Any, tb_log: str | None,
@@ -285,15 +312,9 @@ def _make_dummy_vec_env(env_kwargs: dict[str, Any], n_envs: int, seed: int, max_
 
 def _save_normalization(venv: Any, path: Path) -> None:
     """Observation statistics as JSON (no pickle needed to use the policy)."""
-    from stable_baselines3.common.running_mean_std import RunningMeanStd
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    if isinstance(venv, VecNormalize) and venv.norm_obs and isinstance(venv.obs_rms, RunningMeanStd):
-        data = {"norm_obs": True, "mean": venv.obs_rms.mean.tolist(),
-                "var": venv.obs_rms.var.tolist(), "clip_obs": float(venv.clip_obs),
-                "epsilon": float(venv.epsilon)}
-    else:
-        data = {"norm_obs": False}
+    stats = _normalization(venv)
+    data = {"norm_obs": False} if stats is None else {
+        **stats, "mean": stats["mean"].tolist(), "var": stats["var"].tolist()}
     atomic_write_json(path, data)
 
 
@@ -391,7 +412,8 @@ def _export(out: Path, source: str, record: dict[str, Any]) -> None:
 
 
 def _normalization(venv: Any) -> dict[str, Any] | None:
-    """The observation statistics of ``venv`` as ``_save_normalization`` writes them."""
+    """The observation statistics of ``venv`` (arrays copied), None without observation
+    normalisation: what ``_save_normalization`` writes and validation runs with."""
     from stable_baselines3.common.running_mean_std import RunningMeanStd
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -422,131 +444,169 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = False,
     ``on_validation`` (e.g. a Ray Tune report) is called with every validation result
     (``validation.validation_score``'s dict plus ``timesteps``), the one place it is computed."""
     import torch
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-    from stable_baselines3.common.vec_env import VecNormalize
 
-    from maglev_gym.training.validation import (
-        make_validation_env,
-        normalized_policy,
-        validation_score,
-    )
-
-    out = Path(out_dir)
     torch.set_num_threads(config.torch_threads)
-    algo_cls = _algo_class(config.algo)
-    checkpoint = latest_checkpoint(out) if resume else None
-    if resume and checkpoint is None:
-        raise ConfigError(f"--resume: no intact checkpoint in {out / 'checkpoints'}")
-
-    venv = _make_vec_env(config.env_kwargs, config.n_envs, config.seed, config.max_episode_steps,
-                         config.env_variants, config)
-    eval_env = make_validation_env(config)
-    norm = config.normalize
-    if checkpoint is not None:
-        venv = VecNormalize.load(str(checkpoint[1]), venv)
-        venv.training = True
-    else:
-        venv = VecNormalize(venv, norm_obs=norm.norm_obs, norm_reward=norm.norm_reward,
-                            clip_obs=norm.clip_obs)
-    if checkpoint is not None:
-        model = algo_cls.load(str(checkpoint[0]), env=venv, device="cpu",
-                              tensorboard_log=str(out / "tb"))
-    else:
-        model = _build_model(config, venv, str(out / "tb"))
-    resolved = dataclasses.asdict(config)  # everything is checked: now the run folder is written
+    out = Path(out_dir)
+    venv, model, checkpoint = _open_run(config, out, resume)  # every check before any write
+    resolved = dataclasses.asdict(config)
     out.mkdir(parents=True, exist_ok=True)
     write_run_record(out, resolved, argv)
     atomic_write_text(out / "config.yaml", yaml.safe_dump(resolved, sort_keys=False))
-    done_before = int(model.num_timesteps)
-
-    log_path = out / "eval" / "validation.json"
-    history: list[dict[str, Any]] = []
-    if checkpoint is not None and log_path.is_file():
-        history = [h for h in json.loads(log_path.read_text())["evaluations"]
-                   if h["timesteps"] <= done_before]
-    prior = [h for h in history if "score" in h]
-    best_score = [min((h["score"] for h in prior), default=float("inf"))]
-
-    class Validate(BaseCallback):
-        """Every ``eval_freq`` steps: the validation score; the best model saved to best/."""
-
-        def __init__(self, every: int) -> None:
-            super().__init__()
-            self.every = every
-
-        def _on_step(self) -> bool:
-            if self.n_calls % self.every == 0:
-                self.evaluate()
-            return config.max_cpu_s is None or time.process_time() - cpu0 < config.max_cpu_s
-
-        def _on_training_end(self) -> None:
-            if not history or history[-1]["timesteps"] != self.model.num_timesteps:
-                self.evaluate()
-
-        def evaluate(self) -> None:
-            stats = _normalization(venv)
-            result = validation_score(normalized_policy(self.model, stats), config, eval_env)
-            result = {"timesteps": int(self.model.num_timesteps),
-                      "wall_s": round(time.perf_counter() - start, 2), **result}
-            history.append(result)
-            if result["score"] < best_score[0]:
-                best_score[0] = result["score"]
-                (out / "best").mkdir(parents=True, exist_ok=True)
-                _save_atomic(self.model.save, out / "best" / "best_model.zip")
-                _save_normalization(venv, out / "best" / "obs_normalization.json")
-            atomic_write_json(log_path, {"algo": config.algo, "seed": config.seed,
-                                         "evaluations": history})
-            if on_validation is not None:
-                on_validation(result)
-
-    class Progress(BaseCallback):
-        def _on_training_start(self) -> None:
-            from tqdm.auto import tqdm
-
-            self.bar = tqdm(total=config.n_timesteps, initial=done_before, unit="step",
-                            desc=f"train {config.algo}", disable=not progress, mininterval=1.0)
-
-        def _on_step(self) -> bool:
-            total = projected_total(config.n_timesteps, done_before, int(self.model.num_timesteps),
-                                    time.process_time() - cpu0, config.max_cpu_s)
-            if total != self.bar.total:  # the budget's end, not n_timesteps, sets total and ETA
-                self.bar.total = total
-                self.bar.refresh()
-            self.bar.update(self.model.num_timesteps - self.bar.n)
-            return True
-
-        def _on_training_end(self) -> None:
-            self.bar.close()
-
-    per_env = max(1, config.n_envs)
-    evaluator = Validate(max(1, config.eval_freq // per_env))
-    checkpoints = _atomic_checkpoints(max(1, config.checkpoint_freq // per_env), out / "checkpoints")
-    remaining = max(0, config.n_timesteps - done_before)
-    start, cpu0 = time.perf_counter(), time.process_time()
-    model.learn(remaining, callback=CallbackList([checkpoints, evaluator, Progress()]),
-                reset_num_timesteps=checkpoint is None, tb_log_name=config.algo)
-    wall_s = time.perf_counter() - start
-
-    _save_atomic(model.save, out / "final_model.zip")
-    _save_normalization(venv, out / "final_obs_normalization.json")
-    best = out / "best"
-    chosen = ("best" if _zip_intact(best / "best_model.zip")
-              and (best / "obs_normalization.json").is_file() else "final")
-    trained = int(model.num_timesteps) - done_before
-    record = {
-        "algo": config.algo, "seed": config.seed, "timesteps": int(model.num_timesteps),
-        "timesteps_this_run": trained, "resumed_from": done_before if checkpoint else None,
-        "wall_time_s": round(wall_s, 2), "cpu_time_s": round(time.process_time() - cpu0, 2),
-        "env_steps_per_s": round(trained / wall_s, 1) if wall_s > 0 else None,
-        "exported_model": chosen,
-        "best_validation_score": best_score[0] if best_score[0] < float("inf") else None,
-        "best_validation": min((h for h in history if "score" in h), key=lambda h: h["score"],
-                               default=None),
-        "observation_names": list(config.observation_names), "env_id": ENV_ID,
-        "config": resolved, "versions": versions(),
-    }
+    run = _Run(config, out, venv, model, on_validation)
+    run.learn(fresh=checkpoint is None, progress=progress)
+    chosen = run.save_final()
+    record = run.record(chosen, resolved, resumed=checkpoint is not None)
     _export(out, chosen, record)
-    venv.close()
-    eval_env.close()
+    run.close()
     return record
 
+
+def _open_run(config: TrainConfig, out: Path, resume: bool) -> tuple[Any, Any, Any]:
+    """(VecNormalize-wrapped training env, model, checkpoint or None): fresh, or from the newest
+    intact checkpoint with ``resume``; nothing is written yet."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    checkpoint = latest_checkpoint(out) if resume else None
+    if resume and checkpoint is None:
+        raise ConfigError(f"--resume: no intact checkpoint in {out / 'checkpoints'}")
+    venv = _make_vec_env(config.env_kwargs, config.n_envs, config.seed, config.max_episode_steps,
+                         config.env_variants, config)
+    if checkpoint is None:
+        norm = config.normalize
+        venv = VecNormalize(venv, norm_obs=norm.norm_obs, norm_reward=norm.norm_reward,
+                            clip_obs=norm.clip_obs)
+        return venv, _build_model(config, venv, str(out / "tb")), None
+    venv = VecNormalize.load(str(checkpoint[1]), venv)
+    venv.training = True
+    model = _algo_class(config.algo).load(str(checkpoint[0]), env=venv, device="cpu",
+                                          tensorboard_log=str(out / "tb"))
+    return venv, model, checkpoint
+
+
+class _Run:
+    """One training run's state between SB3's callbacks: the validation history (kept across
+    ``--resume``), the best score, the CPU budget and the progress bar."""
+
+    def __init__(self, config: TrainConfig, out: Path, venv: Any, model: Any,
+                 on_validation: Callable[[dict[str, Any]], None] | None) -> None:
+        from maglev_gym.training.validation import make_validation_env
+
+        self.config, self.out, self.venv, self.model = config, out, venv, model
+        self.on_validation = on_validation
+        self.eval_env = make_validation_env(config)
+        self.done_before = int(model.num_timesteps)
+        self.log_path = out / "eval" / "validation.json"
+        self.history: list[dict[str, Any]] = []
+        if self.done_before and self.log_path.is_file():
+            self.history = [h for h in json.loads(self.log_path.read_text())["evaluations"]
+                            if h["timesteps"] <= self.done_before]
+        self.best_score = min((h["score"] for h in self.history if "score" in h),
+                              default=float("inf"))
+        self.start, self.cpu0, self.wall_s = time.perf_counter(), time.process_time(), 0.0
+        self.bar: Any = None
+
+    def learn(self, fresh: bool, progress: bool) -> None:
+        """``model.learn`` for the steps left, with checkpoints, validation every ``eval_freq``
+        steps and the progress bar."""
+        from tqdm.auto import tqdm
+
+        config = self.config
+        per_env = max(1, config.n_envs)
+        every = max(1, config.eval_freq // per_env)
+        self.bar = tqdm(total=config.n_timesteps, initial=self.done_before, unit="step",
+                        desc=f"train {config.algo}", disable=not progress, mininterval=1.0)
+        checkpoints = _atomic_checkpoints(max(1, config.checkpoint_freq // per_env),
+                                          self.out / "checkpoints")
+        self.start, self.cpu0 = time.perf_counter(), time.process_time()
+        try:
+            self.model.learn(max(0, config.n_timesteps - self.done_before),
+                             callback=[checkpoints, _callback(self, every)],
+                             reset_num_timesteps=fresh, tb_log_name=config.algo)
+        finally:
+            self.bar.close()
+        self.wall_s = time.perf_counter() - self.start
+
+    def cpu_s(self) -> float:
+        """CPU seconds of this process since ``learn`` began."""
+        return time.process_time() - self.cpu0
+
+    def on_step(self, n_calls: int, every: int) -> bool:
+        """Validate every ``every`` calls, move the bar; False (stop) past the CPU budget."""
+        if n_calls % every == 0:
+            self.validate()
+        steps = int(self.model.num_timesteps)
+        total = projected_total(self.config.n_timesteps, self.done_before, steps, self.cpu_s(),
+                                self.config.max_cpu_s)
+        if total != self.bar.total:  # the budget's end, not n_timesteps, sets total and ETA
+            self.bar.total = total
+            self.bar.refresh()
+        self.bar.update(steps - self.bar.n)
+        return self.config.max_cpu_s is None or self.cpu_s() < self.config.max_cpu_s
+
+    def on_end(self) -> None:
+        """A last validation unless the last step was just validated."""
+        if not self.history or self.history[-1]["timesteps"] != self.model.num_timesteps:
+            self.validate()
+
+    def validate(self) -> None:
+        """The validation score now; the best model so far saved to ``best/``; the log."""
+        from maglev_gym.training.validation import normalized_policy, validation_score
+
+        policy = normalized_policy(self.model, _normalization(self.venv))
+        result = {"timesteps": int(self.model.num_timesteps),
+                  "wall_s": round(time.perf_counter() - self.start, 2),
+                  **validation_score(policy, self.config, self.eval_env)}
+        self.history.append(result)
+        if result["score"] < self.best_score:
+            self.best_score = result["score"]
+            (self.out / "best").mkdir(parents=True, exist_ok=True)
+            _save_atomic(self.model.save, self.out / "best" / "best_model.zip")
+            _save_normalization(self.venv, self.out / "best" / "obs_normalization.json")
+        atomic_write_json(self.log_path, {"algo": self.config.algo, "seed": self.config.seed,
+                                          "evaluations": self.history})
+        if self.on_validation is not None:
+            self.on_validation(result)
+
+    def save_final(self) -> str:
+        """Save the final model; the export's source: ``"best"`` if intact, else ``"final"``."""
+        _save_atomic(self.model.save, self.out / "final_model.zip")
+        _save_normalization(self.venv, self.out / "final_obs_normalization.json")
+        best = self.out / "best"
+        return ("best" if _zip_intact(best / "best_model.zip")
+                and (best / "obs_normalization.json").is_file() else "final")
+
+    def record(self, chosen: str, resolved: dict[str, Any], resumed: bool) -> dict[str, Any]:
+        """``training.json``: the run's steps, times, speed, validation and config."""
+        config, steps = self.config, int(self.model.num_timesteps)
+        trained = steps - self.done_before
+        scored = [h for h in self.history if "score" in h]
+        return {
+            "algo": config.algo, "seed": config.seed, "timesteps": steps,
+            "timesteps_this_run": trained, "resumed_from": self.done_before if resumed else None,
+            "wall_time_s": round(self.wall_s, 2), "cpu_time_s": round(self.cpu_s(), 2),
+            "env_steps_per_s": round(trained / self.wall_s, 1) if self.wall_s > 0 else None,
+            "exported_model": chosen,
+            "best_validation_score": self.best_score if self.best_score < float("inf") else None,
+            "best_validation": min(scored, key=lambda h: h["score"], default=None),
+            "observation_names": list(config.observation_names), "env_id": ENV_ID,
+            "config": resolved, "versions": versions(),
+        }
+
+    def close(self) -> None:
+        """Close the training and validation envs."""
+        self.venv.close()
+        self.eval_env.close()
+
+
+def _callback(run: _Run, every: int) -> Any:
+    """The SB3 callback that hands each step and the end of training to ``run``."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class RunCallback(BaseCallback):
+        def _on_step(self) -> bool:
+            return run.on_step(self.n_calls, every)
+
+        def _on_training_end(self) -> None:
+            run.on_end()
+
+    return RunCallback()
