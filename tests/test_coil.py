@@ -23,7 +23,7 @@ def _pid_run(plant: CoilPlant | None, steps: int = 400, load_n: float = 2000.0,
              voltage_drive: bool = False):
     """Gap trajectory under a PID current law (paper Fig. 3 gains) with a step load at 0.1 s.
 
-    plant None: the current-driven plant (physics.nonlinear_step, current held). With
+    plant None: the current-driven plant (magnet.nonlinear_step, current held). With
     ``voltage_drive`` the coil gets u = R i* (no current loop)."""
     z0, i0 = P.nominal_gap_m, P.balance_current_a
     y, v, i, integ = z0 + 5e-4, 0.0, i0, 0.0

@@ -81,23 +81,25 @@ def test_nonlinear_plant_caches_the_constants_of_the_pure_functions():
 
 @pytest.mark.parametrize("n", [1, 2, 3])
 def test_levitation_array_path_is_the_float_path_bit_for_bit(n):
-    """Float64 arrays take the stacked-buffer path (``_rk4_levitation_arrays``): every entry is
-    the float path's number on that entry, for a shared or a per-env mass, forces as an array
-    or a list of rows."""
+    """(N,) float64 arrays take the stacked-buffer path (``_rk4_levitation_arrays``): every
+    entry is the float path's number on that entry, for a shared or a per-env mass, forces as an
+    array, a list of rows or a list of numbers shared by every env."""
     rng = np.random.default_rng(n)
     size = 37
     z = 0.010 + 2e-3 * rng.standard_normal(size)
     v = 0.05 * rng.standard_normal(size)
     c = 1.4e-3 * (1.0 + 0.2 * rng.random(size))
     forces = rng.uniform(-3000.0, 9000.0, (2 * n + 1, size))
+    shared = [float(f) for f in forces[:, 0]]
     g = 9.81
     for inv_m in (1.0 / 330.0, 1.0 / rng.uniform(300.0, 360.0, size)):
-        for given in (forces, list(forces)):
+        for given, of_env in ((forces, forces), (list(forces), forces),
+                              (shared, np.repeat(forces[:, :1], size, axis=1))):
             gap, vel = rk4_levitation(z, v, c, g, inv_m, given, 1e-3)
             for j in range(size):
                 inv_j = inv_m if np.ndim(inv_m) == 0 else float(inv_m[j])
                 expected = rk4_levitation(float(z[j]), float(v[j]), float(c[j]), g, inv_j,
-                                          [float(f) for f in forces[:, j]], 1e-3)
+                                          [float(f) for f in of_env[:, j]], 1e-3)
                 assert (gap[j], vel[j]) == expected
 
 

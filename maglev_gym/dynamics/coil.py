@@ -9,7 +9,7 @@ A real EMS magnet is fed by a voltage chopper through the gap-dependent inductan
 
 This module integrates that together with Eq. 1 (state: position, velocity, current), the
 voltage held over a control period (zero-order hold), with the load-sample convention of
-``physics.nonlinear_step`` (``forces_n`` at the 2 n + 1 times t + j dt / (2 n)). An optional
+``magnet.nonlinear_step`` (``forces_n`` at the 2 n + 1 times t + j dt / (2 n)). An optional
 inner current loop (``CurrentLoop``) turns a current command into the coil voltage, so
 current-commanding controllers run unchanged on the voltage-driven coil.
 

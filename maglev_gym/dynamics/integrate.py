@@ -59,7 +59,8 @@ def rk4_levitation(gap_m: Array, velocity_m_s: Array, c_m3_s2: Array, g_m_s2: fl
     ``a(t) = g + f(t) / m`` is formed as ``g + f * (1 / m)``. Float64 numpy arrays take
     ``_rk4_levitation_arrays``, the same operations in fewer numpy calls.
     """
-    if type(gap_m) is np.ndarray and gap_m.dtype == _F64 and type(velocity_m_s) is np.ndarray:
+    if type(gap_m) is np.ndarray and gap_m.ndim == 1 and gap_m.dtype == _F64 \
+            and type(velocity_m_s) is np.ndarray:
         return _rk4_levitation_arrays(gap_m, velocity_m_s, c_m3_s2, g_m_s2, inv_mass_1_kg,
                                       forces_n, dt_s)
     n = (len(forces_n) - 1) // 2
@@ -88,7 +89,7 @@ def rk4_levitation(gap_m: Array, velocity_m_s: Array, c_m3_s2: Array, g_m_s2: fl
 def _rk4_levitation_arrays(gap_m: np.ndarray, velocity_m_s: np.ndarray, c_m3_s2: Array,
                            g_m_s2: float, inv_mass_1_kg: Array, forces_n: Sequence,
                            dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """``rk4_levitation`` on float64 arrays: the very same operations on the same operands (so
+    """``rk4_levitation`` on (N,) float64 arrays: the very same operations on the same operands (so
     the same numbers, bit for bit), issued as ufunc calls into one buffer, two components per
     call (the batched env's hot path, where a call's overhead outweighs its arithmetic).
 
@@ -101,10 +102,11 @@ def _rk4_levitation_arrays(gap_m: np.ndarray, velocity_m_s: np.ndarray, c_m3_s2:
     h = dt_s / n
     hh, h6 = 0.5 * h, h / 6.0
     mul, div, sub, add = np.multiply, np.divide, np.subtract, np.add
-    acc = mul(forces_n, inv_mass_1_kg)
+    f = np.asarray(forces_n)
+    acc = mul(f.reshape(len(f), -1), inv_mass_1_kg)  # (samples, N), or (samples, 1) of scalars
     add(acc, g_m_s2, out=acc)
     c = c_m3_s2
-    b = np.empty((5, 3, *gap_m.shape))
+    b = np.empty((5, 3, len(gap_m)))
     r0, r1, r2, r3 = b[0], b[1], b[2], b[3]
     x, x1, x2, x3, t = r0[:2], r1[:2], r2[:2], r3[:2], b[4, :2]
     d0, d1, d2, d3 = r0[1:], r1[1:], r2[1:], r3[1:]

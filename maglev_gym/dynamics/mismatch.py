@@ -17,7 +17,7 @@ multiplicative factors:
 Each factor is a number (fixed per scenario) or a ``(low, high)`` range drawn uniformly once
 per episode from the passed ``np.random.Generator`` (``draw``). ``draw(rng, n_envs=N)`` draws
 one set per env as arrays; ``BatchParams`` carries them in the attribute names that the pure
-physics functions read, so ``physics.nonlinear_step`` and ``coil.coil_step`` run on them as is.
+physics functions read, so ``magnet.nonlinear_step`` and ``coil.coil_step`` run on them as is.
 """
 
 from __future__ import annotations
@@ -114,8 +114,8 @@ def apply(params: MagnetParams, factors: dict) -> MagnetParams:
 class BatchParams:
     """Per-env plant parameters as arrays, duck-typed for the pure physics functions.
 
-    Holds the attributes ``physics.magnet_force_n``, ``physics.nonlinear_acceleration_m_s2``,
-    ``physics.nonlinear_step`` and ``coil.coil_step`` read; ``nominal`` is the shared
+    Holds the attributes ``magnet.magnet_force_n``, ``magnet.nonlinear_acceleration_m_s2``,
+    ``magnet.nonlinear_step`` and ``coil.coil_step`` read; ``nominal`` is the shared
     ``MagnetParams`` (limits, gaps) the factors were applied to.
     """
 

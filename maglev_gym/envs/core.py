@@ -1,8 +1,9 @@
 """The functional core of ``MaglevEMS-v0``: one step, written once, over an explicit state.
 
-``Core(options, batched)`` validates ``EnvOptions`` and chooses the realism stages once: the
-actuator (current, voltage or current loop), the load the plant feels (load share of a
-mismatched magnet, the guideway's inertial force in the gap's frame), and the sensor; a stage
+``Core(options, batched)`` builds from ``EnvOptions`` (which validates itself:
+``EnvOptions.validated``) and chooses the realism stages once: the actuator (current, voltage or
+current loop), the load the plant feels (load share of a mismatched magnet, the guideway's
+inertial force in the gap's frame), and the sensor; a stage
 that is off is skipped (the identity). ``Core.step`` advances a ``State`` by one control period:
 actuator -> plant (``dynamics``) -> finite guard -> mechanical stops -> sensor -> integral,
 reward and episode-end flags;
@@ -26,41 +27,19 @@ import numpy as np
 from gymnasium import spaces
 
 from maglev_gym.common.validate import (
-    check_bool,
-    check_int,
     check_keys,
-    check_positive,
-    check_range,
-    check_string_keys,
     is_number,
-    option_object,
 )
-from maglev_gym.dynamics.coil import CoilParams, CoilPlant, CurrentLoop
-from maglev_gym.dynamics.loads import Load, make_load
-from maglev_gym.dynamics.mismatch import BatchParams, Mismatch, apply
-from maglev_gym.dynamics.params import MagnetParams
-from maglev_gym.dynamics.plants import LinearPlant, Plant, make_plant, with_params
-from maglev_gym.dynamics.sensors import Sensor, SensorOptions, difference_rate_m_s
-from maglev_gym.dynamics.track import TrackIrregularity, TrackProfile, gap_frame_force_n
-from maglev_gym.envs.options import ACTUATORS, INFO_KEYS, RESET_OPTIONS, EnvOptions
+from maglev_gym.dynamics.coil import CoilPlant
+from maglev_gym.dynamics.mismatch import BatchParams, apply
+from maglev_gym.dynamics.plants import LinearPlant, Plant, with_params
+from maglev_gym.dynamics.sensors import Sensor, difference_rate_m_s
+from maglev_gym.dynamics.track import TrackProfile, gap_frame_force_n
+from maglev_gym.envs.options import INFO_KEYS, RESET_OPTIONS, EnvOptions
 from maglev_gym.envs.spec import ControlSpec, ObservationLayout
-
-MAX_SUBSTEPS = 100
-"""The most RK4 substeps per control period (``substeps``): a bound on the work per step."""
-
-DT_LIMITS_S = (1e-5, 0.1)
-"""Allowed control periods ``dt_s``: 10 us to 100 ms (the paper's is 1 ms, Table 2)."""
 
 MAX_INITIAL_SPEED_M_S = 10.0
 """Largest initial gap rate ``reset(options={"velocity_m_s": ...})`` accepts."""
-
-
-def check_dt(dt_s: Any) -> float:
-    """``dt_s`` as a float, or a ValueError unless it lies in ``DT_LIMITS_S``."""
-    lo, hi = DT_LIMITS_S
-    if not is_number(dt_s) or not lo <= dt_s <= hi:
-        raise ValueError(f"dt_s must be a number in [{lo:g}, {hi:g}] s, got {dt_s!r}")
-    return float(dt_s)
 
 
 _count = np.count_nonzero
@@ -243,81 +222,31 @@ class EpisodeDraw(NamedTuple):
     profile: TrackProfile | None
 
 
-def _resolve_load(options: EnvOptions) -> Load:
-    kwargs = options.load_kwargs
-    if kwargs is not None and not isinstance(kwargs, dict):
-        raise ValueError(f"load_kwargs must be a dict, got {kwargs!r}")
-    if not isinstance(options.load, (str, Load)):
-        raise ValueError(f"load must be a load name or a Load, got {options.load!r}")
-    return make_load(options.load, **check_string_keys("load_kwargs", kwargs or {}))
-
-
-def _resolve_plant(options: EnvOptions, params: MagnetParams) -> Plant:
-    if not isinstance(options.actuator, str) or options.actuator not in ACTUATORS:
-        raise ValueError(f"actuator must be one of {list(ACTUATORS)}, got {options.actuator!r}")
-    bandwidth = check_positive("current_loop_bandwidth_hz", options.current_loop_bandwidth_hz)
-    coil = CoilParams(check_positive("voltage_max_v", options.voltage_max_v))
-    dt_s = check_dt(options.dt_s)
-    check_int("substeps", options.substeps, 1, maximum=MAX_SUBSTEPS)
-    if options.actuator == "current":
-        return make_plant(options.plant, params, dt_s, options.substeps)
-    loop = CurrentLoop(bandwidth) if options.actuator == "voltage_loop" else None
-    return make_plant(options.plant, params, dt_s, options.substeps, coil, loop, nominal=params)
-
-
 class Core:
-    """The validated options of an env and the rules of its step (module docstring)."""
+    """The stages an env's validated options choose and the rules of its step (module docstring)."""
 
     xp: Any = np
     """The array module of the guards (``jax.numpy`` in ``maglev_gym.jax``)."""
 
     def __init__(self, options: EnvOptions, batched: bool, ops: Any = None) -> None:
-        """Validate ``options`` (a ``ValueError`` for a bad one) and choose the stages
+        """Choose the stages of ``options`` (validated by ``EnvOptions`` itself: ``validated``)
         (``ops``: the elementwise rules, by default ``ArrayOps`` if ``batched`` else ``FloatOps``)."""
         self.options = options
         self.batched = batched
         self.ops = ops = ops or (ArrayOps if batched else FloatOps)
-        params = options.params
-        if not isinstance(params, MagnetParams):
-            if params is not None and not isinstance(params, dict):
-                raise ValueError(f"params must be a MagnetParams or a dict, got {params!r}")
-            params = MagnetParams.from_overrides(params)
-        self.params = p = params
-        self.dt_s = check_dt(options.dt_s)
-        self.plant = plant = _resolve_plant(options, params)
-        self.load = load = _resolve_load(options)
-        down, up = load.max_abs_force_n()
-        cap_down, cap_up = plant.load_capacity_n()
-        if down > cap_down or up > cap_up:
-            raise ValueError(
-                f"load {load!r} reaches {down:.0f} N down / {up:.0f} N up, but the "
-                f"{plant.name} magnet holds at most {cap_down:.0f} N down / {cap_up:.0f} N "
-                f"up at {p.nominal_gap_m} m with currents in [0, {p.current_max_a}] A")
-        observe_disturbance = check_bool("observe_disturbance", options.observe_disturbance)
-        observe_integral = check_bool("observe_integral", options.observe_integral)
-        lo, hi = check_range("initial_gap_offset_m", options.initial_gap_offset_m)
-        if not (p.gap_min_m < p.nominal_gap_m + lo and p.nominal_gap_m + hi < p.gap_max_m):
-            raise ValueError("initial_gap_offset_m must keep the gap inside the mechanical limits")
-        self.initial_gap_range_m = (lo, hi)
-        self.reward_gap_scale_m = check_positive("reward_gap_scale_m", options.reward_gap_scale_m)
-        w = options.reward_effort_weight
-        if not is_number(w) or not 0 <= w <= 1:
-            raise ValueError(f"reward_effort_weight must be in [0, 1], got {w!r}")
-        self.reward_effort_weight = float(w)
+        valid = options.validated
+        self.params = p = valid.params
+        self.dt_s = valid.dt_s
+        self.plant = plant = valid.plant
+        self.load = valid.load
+        observe_disturbance, observe_integral = valid.observe_disturbance, valid.observe_integral
+        self.initial_gap_range_m = valid.initial_gap_range_m
+        self.reward_gap_scale_m = valid.reward_gap_scale_m
+        self.reward_effort_weight = valid.reward_effort_weight
         self.actuator = options.actuator
-        self.sensor_options = None if options.sensor is None \
-            else SensorOptions.from_dict(options.sensor)
-        mismatch = option_object("mismatch", Mismatch, options.mismatch)
-        self.mismatch = None if mismatch is None or mismatch.is_identity else mismatch
-        if self.mismatch is not None:  # the weakest mismatched magnet must hold the load too
-            factors = self.mismatch.weakest()
-            cap_weak, _ = with_params(plant, apply(p, factors)).load_capacity_n()
-            if down * factors["load_share"] > cap_weak:
-                raise ValueError(
-                    f"with mismatch factors {factors} the magnet holds at most {cap_weak:.0f} N "
-                    f"of downward load (beyond its own weight) within [0, {p.current_max_a}] A, "
-                    f"but the load reaches {down * factors['load_share']:.0f} N")
-        self.track = option_object("track", TrackIrregularity, options.track)
+        self.sensor_options = valid.sensor
+        self.mismatch = valid.mismatch
+        self.track = valid.track
         self.control_spec = ControlSpec(
             dt_s=self.dt_s, model=plant.model, operating_current_a=plant.operating_current_a,
             action_scale_a=p.action_scale_a, current_max_a=p.current_max_a,

@@ -30,6 +30,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from maglev_gym.envs.options import INFO_KEYS, MAX_EPISODE_STEPS
+from maglev_gym.envs.reset_args import reset_options, sub_env_seeds
 from maglev_gym.envs.vector import MaglevEMSVectorEnv
 
 
@@ -123,21 +124,8 @@ class MaglevEMSMixtureVecEnv(VectorEnv):
               options: dict[str, Any] | None = None):
         """Reset every sub-env (or those in ``options["reset_mask"]``), seeds as the class doc."""
         n = self.num_envs
-        options = dict(options or {})
-        mask = options.pop("reset_mask", None)
-        if mask is not None:
-            mask = np.asarray(mask)
-            if mask.shape != (n,) or mask.dtype != np.bool_:
-                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + j for j in range(n)]
-        else:
-            seeds = list(seed)  # type: ignore[arg-type]
-            if len(seeds) != n:
-                raise ValueError(f"seed must be None, an int or a list of {n} seeds, "
-                                 f"got {len(seeds)}")
+        mask, options = reset_options(options, n)
+        seeds = sub_env_seeds(seed, n)
         infos = []
         for g, sl in zip(self.groups, self._slices):
             sub = {k: (v[sl] if np.ndim(v) == 1 else v) for k, v in options.items()}

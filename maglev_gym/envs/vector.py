@@ -16,12 +16,12 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from maglev_gym.common.validate import check_keys
 from maglev_gym.dynamics.plants import LinearPlant
 from maglev_gym.dynamics.track import TrackProfile
 from maglev_gym.envs.core import Core, State, all_finite, checked_actions, indices, read_only
-from maglev_gym.envs.options import MAX_EPISODE_STEPS, RESET_OPTIONS, EnvOptions
+from maglev_gym.envs.options import MAX_EPISODE_STEPS, EnvOptions
 from maglev_gym.envs.render import check_render_mode, control_rate_hz, draw_magnet
+from maglev_gym.envs.reset_args import reset_options, sub_env_seeds
 from maglev_gym.envs.samples import (
     UNIFORM_BLOCK,
     FixedLoadTable,
@@ -163,17 +163,6 @@ class MaglevEMSVectorEnv(VectorEnv):
         """The seed each sub-env was last reset with (-1 where none was given, as Gymnasium)."""
         return tuple(self._seeds)
 
-    def _seed_list(self, seed: int | list[int | None] | None) -> list[int | None]:
-        n = self.num_envs
-        if seed is None:
-            return [None] * n
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            return [int(seed) + j for j in range(n)]
-        seeds = list(seed)  # type: ignore[arg-type]
-        if len(seeds) != n:
-            raise ValueError(f"seed must be None, an int or a list of {n} seeds, got {len(seeds)}")
-        return seeds
-
     # -- resets ------------------------------------------------------------------------------
     def _gap_uniforms(self, idx: np.ndarray) -> np.ndarray:
         """The next uniform draw of each sub-env in ``idx``, read ahead in blocks.
@@ -252,20 +241,9 @@ class MaglevEMSVectorEnv(VectorEnv):
               options: dict[str, Any] | None = None):
         """Reset every sub-env (or those in ``options["reset_mask"]``); see the class doc."""
         n = self.num_envs
-        options = dict(options or {})
-        mask = options.pop("reset_mask", None)
-        check_keys("reset option", options, [*RESET_OPTIONS, "reset_mask"])
-        if mask is None:
-            idx = np.arange(n)
-        else:
-            mask = np.asarray(mask)
-            if mask.shape != (n,) or mask.dtype != np.bool_:
-                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
-            idx = indices(mask)
-        for k, v in options.items():
-            if np.ndim(v) not in (0, 1) or (np.ndim(v) == 1 and len(v) != n):
-                raise ValueError(f"options[{k!r}] must be a number or an array of shape ({n},)")
-        seeds = self._seed_list(seed)
+        mask, options = reset_options(options, n)
+        idx = np.arange(n) if mask is None else indices(mask)
+        seeds = sub_env_seeds(seed, n)
         if self._rngs is None:
             if mask is not None:
                 raise ValueError("the first reset must reset every sub-env (no reset_mask)")

@@ -21,10 +21,10 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from maglev_gym.common.validate import check_keys
 from maglev_gym.envs.core import checked_actions
-from maglev_gym.envs.options import MAX_EPISODE_STEPS, RESET_OPTIONS, EnvOptions
+from maglev_gym.envs.options import MAX_EPISODE_STEPS, EnvOptions
 from maglev_gym.envs.render import check_render_mode, control_rate_hz, draw_magnet
+from maglev_gym.envs.reset_args import reset_options, sub_env_seeds
 from maglev_gym.jax.env import MaglevJaxEnv
 
 
@@ -149,9 +149,8 @@ class MaglevJaxVectorEnv(VectorEnv):
         n = self.num_envs
         if seed is None:
             seed = int(np.random.SeedSequence().entropy) % (2**31)  # type: ignore[arg-type]
-        seeds = [seed + j for j in range(n)] if isinstance(seed, (int, np.integer)) \
-            else list(seed)
-        if len(seeds) != n or not all(isinstance(s, (int, np.integer)) for s in seeds):
+        seeds = sub_env_seeds(seed, n)
+        if not all(isinstance(s, (int, np.integer)) for s in seeds):
             raise ValueError(f"seed must be None, an int or a list of {n} ints, got {seed!r}")
         return jax.vmap(jax.random.PRNGKey)(jnp.asarray(seeds, dtype=jnp.uint32))
 
@@ -162,19 +161,11 @@ class MaglevJaxVectorEnv(VectorEnv):
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every sub-env (or those of ``options["reset_mask"]``), as the numpy env."""
         n = self.num_envs
-        options = dict(options or {})
-        mask = options.pop("reset_mask", None)
-        check_keys("reset option", options, [*RESET_OPTIONS, "reset_mask"])
-        if mask is not None:
-            mask = np.asarray(mask)
-            if mask.shape != (n,) or mask.dtype != np.bool_:
-                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
-            if self._state is None:
-                raise ValueError("the first reset must reset every sub-env (no reset_mask)")
+        mask, options = reset_options(options, n)
+        if mask is not None and self._state is None:
+            raise ValueError("the first reset must reset every sub-env (no reset_mask)")
         values = {}
-        for k, v in options.items():
-            if np.ndim(v) not in (0, 1) or (np.ndim(v) == 1 and len(v) != n):
-                raise ValueError(f"options[{k!r}] must be a number or an array of shape ({n},)")
+        for k, v in options.items():  # (shapes checked by reset_options)
             values[k] = np.broadcast_to(np.asarray(v, dtype=float), (n,))
         gap, vel = values.get("gap_m"), values.get("velocity_m_s")
         p = self.params
