@@ -18,7 +18,13 @@ from maglev_gym.cli._common import (
 )
 from maglev_gym.common import files as io
 from maglev_gym.evaluation.agent_spec import SPEC_FORMS, AgentSpec
-from maglev_gym.evaluation.harness import EpisodeTask, check_agent, run_episodes
+from maglev_gym.evaluation.harness import (
+    ENV_BACKENDS,
+    EpisodeTask,
+    check_agent,
+    make_env,
+    run_episodes,
+)
 from maglev_gym.evaluation.metrics import aggregate
 from maglev_gym.evaluation.scenarios import load_scenario
 from maglev_gym.leaderboard.report import EVALUATE_FILES, fmt_ci, run_record
@@ -48,6 +54,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         default=[], metavar="KEY=VALUE", help="agent constructor override")
     parser.add_argument("--json", metavar="FILE", type=output_file,
                         help=f"write the results as JSON to FILE ({MAKES_FOLDERS})")
+    parser.add_argument("--env-backend", choices=ENV_BACKENDS, default="numpy",
+                        help="what steps the env: numpy (default) or jax (the same episode draws, "
+                             "the JAX backend's step; needs maglev-gym[jax])")
     add_run_options(parser, None)
     add_backend_options(parser)
 
@@ -64,8 +73,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"debug mode: {spec.label} runs inside the harness process (isolation: in-process; "
               "such rows are never ranked)")
     information = check_agent(spec, scenario, isolation).information
+    if args.env_backend != "numpy":  # JAX there, the scenario runs on it: one line if not
+        make_env(scenario, args.env_backend).close()
 
-    tasks = [EpisodeTask(spec.label, spec, scenario, s, isolation=isolation) for s in args.seeds]
+    tasks = [EpisodeTask(spec.label, spec, scenario, s, isolation=isolation,
+                         env_backend=args.env_backend) for s in args.seeds]
     with ProgressBar(f"evaluate {spec.label}") as bar:
         results = run_episodes(tasks, args.workers, bar.start(len(tasks)), **backend)
     rows = [r.row for r in results]
@@ -73,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
     config = {"agent": {"spec": spec.spec, "overrides": dict(spec.overrides),
                         "information": information, "isolation": isolation},
               "scenario": scenario.as_dict(), "seeds": list(args.seeds)}
+    if args.env_backend != "numpy":
+        config["env_backend"] = args.env_backend
     report = {"agent": spec.label, "scenario": scenario.name, "information": information,
               "isolation": isolation,
               "seeds": list(args.seeds), "aggregate": agg, "rows": rows,
@@ -82,7 +96,8 @@ def run(args: argparse.Namespace) -> int:
         io.atomic_write_json(args.json, io.json_safe(report))
     if args.out:
         io.write_outputs(args.out, {"evaluate.json": report}, config, owned=EVALUATE_FILES)
-    print(f"{spec.label} on {scenario.name}, seeds {args.seeds} (information: {information})")
+    on = "" if args.env_backend == "numpy" else f", env backend {args.env_backend}"
+    print(f"{spec.label} on {scenario.name}, seeds {args.seeds} (information: {information}{on})")
     for key in SUMMARY:
         if key in agg:
             print(f"  {key:28s} {fmt_ci(agg[key]['mean'], agg[key]['ci95'], 3)}")

@@ -61,6 +61,22 @@ ISOLATIONS = ("process", "in-process")
 """How an episode runs its agent: in its own process, or (debugging, never ranked) in the
 harness's."""
 
+ENV_BACKENDS = ("numpy", "jax")
+"""What steps an episode's env: the numpy env, or the JAX backend with the numpy env's draws
+(``maglev_gym.jax.single``; the optional extra ``jax``, imported only when asked)."""
+
+
+def make_env(scenario: Scenario, env_backend: str = "numpy") -> Any:
+    """A fresh env of ``scenario`` on ``env_backend`` (``ENV_BACKENDS``)."""
+    if env_backend != "jax":
+        return scenario.make_env()
+    try:
+        from maglev_gym.jax.single import make_env as make_jax_env
+    except ImportError as exc:
+        raise UserInputError(f"env backend 'jax' needs JAX (pip install \"maglev-gym[jax]\"): "
+                             f"{exc}") from None
+    return make_jax_env(scenario)
+
 
 @dataclass(frozen=True)
 class Trace:
@@ -87,10 +103,14 @@ class EpisodeTask:
     keep_trace: bool = False
     isolation: str = "process"
     secret: bytes = field(default=b"", repr=False)
+    env_backend: str = "numpy"
 
     def __post_init__(self) -> None:
         if self.isolation not in ISOLATIONS:
             raise ValueError(f"unknown isolation {self.isolation!r}; allowed: {list(ISOLATIONS)}")
+        if self.env_backend not in ENV_BACKENDS:
+            raise ValueError(f"unknown env backend {self.env_backend!r}; allowed: "
+                             f"{list(ENV_BACKENDS)}")
         if not isinstance(self.agent, AgentSpec) and self.isolation != "in-process":
             raise ValueError(f"agent {self.label!r} is a live object: the harness runs agents in "
                              "their own process from an AgentSpec; a live agent needs "
@@ -219,7 +239,7 @@ def _driver(task: EpisodeTask, control_spec: Any) -> _InProcess | _Child:
 def run_episode(task: EpisodeTask) -> EpisodeResult:
     """Run one episode and compute its metrics."""
     scenario = task.scenario
-    env = scenario.make_env()
+    env = make_env(scenario, task.env_backend)
     try:
         core = cast(MaglevEMSEnv, env.unwrapped)
         spec = core.control_spec
@@ -272,6 +292,8 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         row: Row = {"agent": task.label, "scenario": scenario.name, "seed": task.seed,
                     "information": tier, "isolation": task.isolation, "steps": k,
                     "duration_s": float(arrays.time_s[-1]), **metrics}
+        if task.env_backend != "numpy":
+            row["env_backend"] = task.env_backend
         trace = Trace(arrays.time_s, arrays.gap_m, arrays.current_a,
                       arrays.disturbance_n) if task.keep_trace else None
         diag: dict[str, Any] = {}
@@ -335,7 +357,7 @@ def failed_episode(task: EpisodeTask, reason: str) -> EpisodeResult:
     initial state, no steps, ``failed`` with ``failure`` = ``reason``; built in the driver (a
     remote backend calls it), so the row has the same columns as a finished one."""
     information = check_agent(cast(AgentSpec, task.agent), task.scenario, task.isolation).information
-    env = task.scenario.make_env()
+    env = make_env(task.scenario, task.env_backend)
     try:
         _, info = env.reset(seed=task.seed)
         core = cast(MaglevEMSEnv, env.unwrapped)
@@ -474,14 +496,17 @@ def evaluate(agent: AgentSource, scenario: Scenario, seeds: Iterable[int], *,
              label: str | None = None, workers: int = 1,
              progress: Callable[[EpisodeResult], None] | None = None,
              isolation: str = "process", secret: bytes | None = None,
+             env_backend: str = "numpy",
              ) -> tuple[list[Row], dict[str, dict[str, float | int]]]:
     """Run ``agent`` on ``scenario`` once per seed: (one metric row per seed, aggregate).
 
     ``agent`` is an ``AgentSpec`` (run in its own process) or, with ``isolation="in-process"``
     (debugging, serial only), a live agent object; the aggregate maps every numeric metric to its
-    mean, 95 % CI half-width and count over the seeds; ``secret``: see ``run_episodes``.
+    mean, 95 % CI half-width and count over the seeds; ``secret``: see ``run_episodes``;
+    ``env_backend``: ``ENV_BACKENDS`` (``"jax"``: the same draws, the JAX backend's step).
     """
     name = label or getattr(agent, "label", None) or type(agent).__name__
-    tasks = [EpisodeTask(name, agent, scenario, int(s), isolation=isolation) for s in seeds]
+    tasks = [EpisodeTask(name, agent, scenario, int(s), isolation=isolation,
+                         env_backend=env_backend) for s in seeds]
     rows = [r.row for r in run_episodes(tasks, workers, progress, secret=secret)]
     return rows, aggregate(rows)
