@@ -1,7 +1,8 @@
-"""Build hook: the wheel ships the repository's ``configs/`` and committed policies.
+"""Build hook: the wheel ships the repository's ``configs/``, committed policies and entries.
 
-``configs/`` becomes ``maglev_gym/_configs`` and each ``results/policies/<name>/`` (its files,
-without training leftovers ``final_*`` or subfolders) ``maglev_gym/_policies/<name>``, where
+``configs/`` becomes ``maglev_gym/_configs``, each ``results/policies/<name>/`` (its files,
+without training leftovers ``final_*`` or subfolders) ``maglev_gym/_policies/<name>`` and
+``results/leaderboard/entries/*.json`` ``maglev_gym/_entries``, where
 ``maglev_gym.common.paths`` finds them. Clones and editable installs read the repository's own
 folders, so an editable build copies nothing. Everything else is in ``pyproject.toml``.
 """
@@ -40,6 +41,10 @@ class BuildPyWithData(build_py):
             target.mkdir(parents=True, exist_ok=True)
             for f in policy_files(folder):
                 shutil.copy2(f, target / f.name)
+        shipped = package / "_entries"
+        shipped.mkdir(parents=True, exist_ok=True)
+        for f in sorted((ROOT / "results" / "leaderboard" / "entries").glob("*.json")):
+            shutil.copy2(f, shipped / f.name)
 
 
 setup(cmdclass={"build_py": BuildPyWithData})

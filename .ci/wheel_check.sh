@@ -90,6 +90,17 @@ maglev-bench leaderboard --seeds 0 --steps 200 --workers 1 --scenarios paper-ste
 grep -q '`ppo-fd`' results/leaderboard/leaderboard.md
 test -s results/leaderboard/rejection_curve.png
 
+log "maglev-bench leaderboard (the default suite in an empty folder: the shipped entries reused)"
+start=$(date +%s)
+maglev-bench leaderboard --out shipped-board > shipped-board.log
+grep -q 'reused from the installed package' shipped-board.log
+if grep -q 're-run (' shipped-board.log; then
+    echo "the wheel's leaderboard re-ran agents instead of using the shipped entries:" >&2
+    grep 're-run (' shipped-board.log >&2; exit 1
+fi
+test -s shipped-board/entries/pid.json && test -s shipped-board/index.html
+log "default leaderboard from the shipped entries: $(( $(date +%s) - start )) s"
+
 written="$(find "$site" -newer "$tmp/stamp" -type f -not -name '*.pyc')"
 if [ -n "$written" ]; then echo "written inside the installed package: $written" >&2; exit 1; fi
 log "ok"

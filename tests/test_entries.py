@@ -94,6 +94,23 @@ def test_leaderboard_stores_valid_entries_and_reuses_them(tmp_path, cli):
     assert "re-run (suite changed)" in r.stdout, r.stdout
 
 
+def test_an_empty_output_folder_reuses_the_installed_packages_entries(tmp_path, cli, monkeypatch):
+    """The committed entries (``shipped_entries_dir``: ``maglev_gym/_entries`` in a wheel) stand in
+    for an output folder that has none, and are stored with the run's outputs."""
+    from maglev_gym.leaderboard import suite
+
+    shipped = tmp_path / "shipped"
+    run_board(cli, shipped)
+    monkeypatch.setattr(suite, "shipped_entries_dir", lambda: shipped / "entries")
+    out = tmp_path / "empty"
+    r = run_board(cli, out)
+    assert "entry pid: reused from the installed package (created" in r.stdout, r.stdout
+    assert (out / "entries" / "pid.json").read_bytes() == (shipped / "entries" / "pid.json").read_bytes()
+    longer = (*QUICK[:-6], "--steps", "70", *QUICK[-6:])  # another suite: the shipped entry is stale
+    assert "entry pid: re-run (missing)" in cli("leaderboard", "--out", str(tmp_path / "other"),
+                                                *longer).stdout
+
+
 def test_a_changed_agent_or_env_version_is_re_run(tmp_path, cli, monkeypatch):
     out = tmp_path / "board"
     run_board(cli, out)

@@ -3,7 +3,9 @@
 ``config_dir()`` is, in order: ``$MAGLEV_GYM_CONFIGS``; the ``configs/`` folder shipped inside
 the installed package (``maglev_gym/_configs`` in a wheel); the repository's ``configs/`` (a
 clone or an editable install). ``policy_dir()`` is likewise the committed trained policies
-(``results/policies/`` of the repository, shipped as ``maglev_gym/_policies``).
+(``results/policies/`` of the repository, shipped as ``maglev_gym/_policies``), and
+``shipped_entries_dir()`` the committed leaderboard entries (``results/leaderboard/entries/``,
+shipped as ``maglev_gym/_entries``), which ``leaderboard`` reuses where its output folder has none.
 ``results_dir()`` is ``./results`` of the current directory: commands never write inside the
 installed package. ``claim_run_folder`` is the rule for training run folders: an existing one is
 never written over unless asked (``--resume`` continues it, ``--force`` replaces it).
@@ -26,6 +28,8 @@ REPO_DIR = PACKAGE_DIR.parent
 
 COMMITTED_POLICIES = Path("results", "policies")
 """Where the trained policies are committed, relative to the repository root."""
+COMMITTED_ENTRIES = Path("results", "leaderboard", "entries")
+"""Where the leaderboard's entries are committed, relative to the repository root."""
 
 
 def config_dir() -> Path:
@@ -46,6 +50,15 @@ def policy_dir() -> Path:
     if shipped.is_dir():
         return shipped
     return REPO_DIR / COMMITTED_POLICIES
+
+
+def shipped_entries_dir() -> Path:
+    """The committed leaderboard entries: ``maglev_gym/_entries`` in a wheel install, else the
+    repository's ``results/leaderboard/entries``."""
+    shipped = PACKAGE_DIR / "_entries"
+    if shipped.is_dir():
+        return shipped
+    return REPO_DIR / COMMITTED_ENTRIES
 
 
 def resolve_suite_path(entry: str) -> str:

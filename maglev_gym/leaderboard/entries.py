@@ -503,7 +503,8 @@ class Collected:
     entries: dict[str, dict[str, Any]] = field(default_factory=dict)
     status: dict[str, str] = field(default_factory=dict)
     fresh: list[str] = field(default_factory=list)
-    """The labels whose entries this run computed (to be stored)."""
+    """The labels whose entries go into the output folder: computed by this run (or, added by
+    ``run_leaderboard``, reused from the installed package's committed entries)."""
 
 
 def collect_entries(specs: Sequence[AgentSpec], parts: Mapping[str, Sequence[Scenario]],

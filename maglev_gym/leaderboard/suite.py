@@ -17,7 +17,7 @@ import numpy as np
 from maglev_gym.common import files
 from maglev_gym.common.config import ConfigError, from_dict, load_yaml
 from maglev_gym.common.errors import UserInputError, quote
-from maglev_gym.common.paths import config_dir, policy_dir, resolve_suite_path
+from maglev_gym.common.paths import config_dir, policy_dir, resolve_suite_path, shipped_entries_dir
 from maglev_gym.common.validate import check_seeds
 from maglev_gym.dynamics.params import MagnetParams
 from maglev_gym.evaluation.agent_spec import (
@@ -460,9 +460,15 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
     block, hashes = entries.suite_block(suite_name, parts, run_seeds, curve_seeds)
     refused: dict[str, str] = {}
     stored = entries.stored_entries(entries_dir, refused) if entries_dir is not None else {}
-    got = entries.collect_entries(specs, parts, block, hashes, stored, rerun=rerun,
+    shipped = _shipped_entries(specs, stored, block, hashes) if entries_dir is not None else {}
+    got = entries.collect_entries(specs, parts, block, hashes, {**shipped, **stored}, rerun=rerun,
                                   workers=workers, progress=progress,
                                   backend=backend, address=address)
+    for label in shipped:  # reused from the package: stored with this run's outputs
+        if label not in got.fresh:
+            got.status[label] = got.status[label].replace("reused", "reused from the installed "
+                                                          "package", 1)
+            got.fresh.append(label)
     accepted = ledger.accepted_hashes(Path(entries_dir).parent) if entries_dir is not None \
         else frozenset()
     verified = outside_entries(got, stored, accepted, block, hashes)
@@ -491,6 +497,17 @@ def run_leaderboard(suite: Suite, *, agents: Sequence[str] = (), only: bool = Fa
         curve=rejection_curve(curve_rows, frequencies, suite.score) if swept else None,
         versions=files.versions(), hardware=files.hardware(), stored=got.entries,
         entry_status=got.status, fresh=list(got.fresh), verified=verified)
+
+
+def _shipped_entries(specs: Sequence[AgentSpec], stored: Mapping[str, Any],
+                     block: Mapping[str, Any], hashes: Mapping[str, str]) -> dict[str, Any]:
+    """The committed entries (``shipped_entries_dir``) of the agents in ``specs`` that the output
+    folder has no entry for and that still match (agent, suite, scenarios, env version): the
+    package's own results, reused as they are."""
+    wanted = [s for s in specs if s.label not in stored]
+    committed = entries.stored_entries(shipped_entries_dir()) if wanted else {}
+    return {s.label: committed[s.label] for s in wanted if s.label in committed
+            and entries.stale_reason(committed[s.label], entries.agent_hash(s), block, hashes) is None}
 
 
 def reserved_labels() -> set[str]:
