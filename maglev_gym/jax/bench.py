@@ -60,12 +60,17 @@ class JaxBenchSettings:
     """Also the scans with every realism option on."""
     float32: bool = True
     """Also the default options' scans in float32 (the float64 against float32 cost)."""
+    cheap_prng: str | None = "unsafe_rbg"
+    """Also the default options' scans (and gymnax's) with keys of this ``jax.random``
+    implementation instead of threefry, in the harness and the envs alike (the benchmark only:
+    the envs' own default stays JAX's): what the step costs without threefry on the CPU."""
 
     @classmethod
     def quick(cls) -> JaxBenchSettings:
         """Tiny runs of the default options (seconds; the numbers mean nothing)."""
         return cls(num_envs=64, scan_steps=20, bridge_steps=10, numpy_env_steps=5_000,
-                   repeats=1, plants=("nonlinear",), realism=False, float32=False)
+                   repeats=1, plants=("nonlinear",), realism=False, float32=False,
+                   cheap_prng=None)
 
 
 class Measurement:
@@ -85,8 +90,11 @@ class Measurement:
 
 
 def scan_rollout(reset: Callable, step: Callable, params: Any, sample: Callable, n: int,
-                 steps: int, scope: Callable[[], Any]) -> Callable[[], float]:
-    """A timed run of the scan harness (module docstring), compiled before it returns."""
+                 steps: int, scope: Callable[[], Any], prng: str = "threefry2x32"
+                 ) -> Callable[[], float]:
+    """A timed run of the scan harness (module docstring), compiled before it returns; its
+    keys (and so every draw of the harness and the env) of the ``jax.random`` implementation
+    ``prng``."""
     def rollout(key: Any) -> Any:
         obs, state = jax.vmap(reset, in_axes=(0, None))(jax.random.split(key, n), params)
 
@@ -105,12 +113,12 @@ def scan_rollout(reset: Callable, step: Callable, params: Any, sample: Callable,
 
     with scope():
         fn = jax.jit(rollout)
-        fn(jax.random.PRNGKey(0)).block_until_ready()  # compile
+        fn(jax.random.key(0, impl=prng)).block_until_ready()  # compile
     seeds = iter(range(1, 1_000_000))
 
     def once() -> float:
         with scope():
-            key = jax.random.PRNGKey(next(seeds))
+            key = jax.random.key(next(seeds), impl=prng)
             t0 = time.perf_counter()
             fn(key).block_until_ready()
             return n * steps / (time.perf_counter() - t0)
@@ -124,7 +132,7 @@ def _nothing() -> Any:
 
 
 def maglev_scan(settings: JaxBenchSettings, plant: str, options: dict[str, Any],
-                label: str, dtype: str = "float64") -> Measurement:
+                label: str, dtype: str = "float64", prng: str = "threefry2x32") -> Measurement:
     """The scan harness over ``maglev_gym.jax`` (float64, the default; float32 in JAX's
     default 32-bit mode)."""
     import maglev_gym.jax as mj
@@ -135,13 +143,13 @@ def maglev_scan(settings: JaxBenchSettings, plant: str, options: dict[str, Any],
         return jax.random.uniform(key, (n, 1), env.dtype, -1.0, 1.0)
 
     once = scan_rollout(env.reset, env.step, params, sample, settings.num_envs,
-                        settings.scan_steps, mj.x64 if dtype == "float64" else _nothing)
+                        settings.scan_steps, mj.x64 if dtype == "float64" else _nothing, prng)
     return Measurement(label, {"kind": "maglev_gym.jax scan", "plant": plant,
                                "options": "all realism" if options else "default",
-                               "dtype": dtype, "num_envs": settings.num_envs}, once)
+                               "dtype": dtype, "prng": prng, "num_envs": settings.num_envs}, once)
 
 
-def gymnax_scan(settings: JaxBenchSettings) -> Measurement | None:
+def gymnax_scan(settings: JaxBenchSettings, prng: str = "threefry2x32") -> Measurement | None:
     """The same harness over gymnax's CartPole-v1 (float32, its own), or None without gymnax."""
     try:
         import gymnax
@@ -153,10 +161,12 @@ def gymnax_scan(settings: JaxBenchSettings) -> Measurement | None:
         return jax.random.randint(key, (n,), 0, 2)
 
     once = scan_rollout(env.reset, env.step, params, sample, settings.num_envs,
-                        settings.scan_steps, _nothing)
-    return Measurement("gymnax CartPole-v1 scan", {
+                        settings.scan_steps, _nothing, prng)
+    label = "gymnax CartPole-v1 scan" + ("" if prng == "threefry2x32" else f" {prng}")
+    return Measurement(label, {
         "kind": "gymnax scan", "plant": "cartpole", "options": "default", "dtype": "float32",
-        "num_envs": settings.num_envs, "gymnax": getattr(gymnax, "__version__", "?")}, once)
+        "prng": prng, "num_envs": settings.num_envs,
+        "gymnax": getattr(gymnax, "__version__", "?")}, once)
 
 
 def _numpy_vector(label: str, meta: dict[str, Any], envs: Any, actions: np.ndarray,
@@ -224,10 +234,14 @@ def collect(settings: JaxBenchSettings, progress: Callable[[str], None] | None =
                  if opts == {} or settings.realism]
         scans += [maglev_scan(settings, plant, {}, f"maglev {plant} default float32", "float32")
                   for plant in settings.plants if settings.float32]
+        cheap = settings.cheap_prng
+        scans += [maglev_scan(settings, plant, {}, f"maglev {plant} default {cheap}",
+                              prng=cheap) for plant in settings.plants if cheap]
         anchor = gymnax_scan(settings)
+        cheap_anchor = gymnax_scan(settings, cheap) if cheap and anchor else None
         bridges = [bridge(settings, plant) for plant in settings.plants]
         numpy_anchor = cartpole_vector_env(settings)
-        every = [*scans, *([anchor] if anchor else []), *bridges, numpy_anchor]
+        every = [*scans, *(a for a in (anchor, cheap_anchor) if a), *bridges, numpy_anchor]
         for r in range(settings.repeats):
             if progress is not None:
                 progress(f"round {r + 1}/{settings.repeats}")
@@ -236,14 +250,19 @@ def collect(settings: JaxBenchSettings, progress: Callable[[str], None] | None =
     cartpole = numpy_anchor.best
     ratios: dict[str, Any] = {"scan_vs_cartpole_vector_env": {}, "scan_vs_gymnax_cartpole": {},
                               "bridge_vs_cartpole_vector_env": {}, "targets_met": {}}
-    for m in scans:
+    for m in scans:  # (the targets: the envs' own PRNG, threefry)
         key = m.label.removeprefix("maglev ").replace(" ", "_")
+        default_prng = m.meta["prng"] == "threefry2x32"
         ratios["scan_vs_cartpole_vector_env"][key] = x = m.best / cartpole
-        ratios["targets_met"][f"scan_{key}_vs_cartpole_vector_env"] = (
-            x >= TARGETS["scan_vs_cartpole_vector_env"])
-        if anchor is not None:
-            ratios["scan_vs_gymnax_cartpole"][key] = y = m.best / anchor.best
-            ratios["targets_met"][f"scan_{key}_vs_gymnax"] = y >= TARGETS["scan_vs_gymnax_cartpole"]
+        if default_prng:
+            ratios["targets_met"][f"scan_{key}_vs_cartpole_vector_env"] = (
+                x >= TARGETS["scan_vs_cartpole_vector_env"])
+        same = anchor if default_prng else cheap_anchor  # gymnax with the same keys
+        if same is not None:
+            ratios["scan_vs_gymnax_cartpole"][key] = y = m.best / same.best
+            if default_prng:
+                ratios["targets_met"][f"scan_{key}_vs_gymnax"] = (
+                    y >= TARGETS["scan_vs_gymnax_cartpole"])
     for m in bridges:
         key = m.meta["plant"]
         ratios["bridge_vs_cartpole_vector_env"][key] = x = m.best / cartpole
@@ -269,14 +288,17 @@ def format_markdown(record: dict[str, Any]) -> str:
         f"{ver['gymnasium']}, numpy {ver['numpy']}; gymnax {r['gymnax']}. Command: "
         f"`{' '.join(record['command'])}`.", "",
         "Scan harness: jit(vmap over N of lax.scan over T steps) of step(key, state, random "
-        "action) with each env's own auto-reset, timed after compilation. Bridge and "
-        "CartPoleVectorEnv: one Python call per batched step. Best of the interleaved rounds; "
-        "ratios from this run.", "",
-        "| what | plant | options | dtype | N | env steps/s |", "|---|---|---|---|---:|---:|"]
+        "action) with each env's own auto-reset, timed after compilation; its keys, and so "
+        "every draw of the harness and the env, threefry (JAX's default) unless the PRNG column "
+        "names another (the benchmark only). Bridge and CartPoleVectorEnv: one Python call per "
+        "batched step. Best of the interleaved rounds; ratios from this run (scan against "
+        "gymnax: with the same PRNG).", "",
+        "| what | plant | options | dtype | PRNG | N | env steps/s |",
+        "|---|---|---|---|---|---:|---:|"]
     for m in r["measurements"]:
         lines.append(f"| {m['kind']} | {m['plant']} | {m.get('options', '')} | "
                      f"{m.get('dtype', 'float64' if 'Maglev' in m['kind'] else '')} | "
-                     f"{m['num_envs']} | {_rate(m['steps_per_s'])} |")
+                     f"{m.get('prng', '')} | {m['num_envs']} | {_rate(m['steps_per_s'])} |")
     ratio = r["ratios"]
     lines += ["", "| ratio | value |", "|---|---:|"]
     for name in ("scan_vs_cartpole_vector_env", "scan_vs_gymnax_cartpole",
