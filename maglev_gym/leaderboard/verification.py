@@ -48,6 +48,7 @@ from typing import Any
 
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.files import json_safe
+from maglev_gym.common.validate import SEED_LIMIT
 from maglev_gym.evaluation.agent_spec import AgentSpec, registered_agents
 from maglev_gym.evaluation.harness import (
     EpisodeResult,
@@ -73,8 +74,6 @@ REFERENCES = ("lqr", "lqr-fd")
 """The reference baselines run beside the submission on the private seeds."""
 PRIVATE_SEEDS = 10
 """Private seeds per main scenario by default (see the module docstring for why)."""
-SEED_LIMIT = 2**32
-"""Seeds are below this (the suite's range)."""
 DETERMINISTIC_REL = 1e-6
 """Relative allowance of the score agreement (a), for a suite whose interval is 0."""
 

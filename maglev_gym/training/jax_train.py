@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -31,6 +30,7 @@ import yaml
 from maglev_gym.common.config import ConfigError
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.files import atomic_write_json, atomic_write_text, write_run_record
+from maglev_gym.common.paths import claim_run_folder
 from maglev_gym.training.jax_config import JaxTrainConfig
 
 CHECKPOINT = Path("checkpoints") / "state.npz"
@@ -111,14 +111,7 @@ def prepare_folder(out: Path, resume: bool, force: bool) -> None:
             raise UserInputError(f"--resume: {out} holds no checkpoint ({CHECKPOINT_META}) to "
                                  "continue from")
         return
-    if out.exists():
-        if not force:
-            raise UserInputError(f"run folder {out} exists: give --resume to continue it, "
-                                 "--force to replace it, or another --out")
-        if not out.is_dir() or (any(out.iterdir()) and not (out / "run.json").is_file()):
-            raise UserInputError(f"--force: {out} is not a run folder of maglev-bench train "
-                                 "(no run.json); refusing to delete it")
-        shutil.rmtree(out)
+    claim_run_folder(out, force)
 
 
 def _flatten(states: Any) -> tuple[list[np.ndarray], Any]:
