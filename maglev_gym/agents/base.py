@@ -16,6 +16,7 @@ finite reading restarts it from the cleared state.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any, Literal, Protocol, get_args, runtime_checkable
 
 import numpy as np
@@ -54,8 +55,9 @@ class Agent(Protocol):
     def reset(self, seed: int | None = None) -> None:
         """Clear the episode state (integrators, previous predictions, diagnostics)."""
 
-    def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        """The action (float32, shape (1,), in the env's action space) for this period."""
+    def act(self, obs: np.ndarray, info: Mapping[str, Any]) -> np.ndarray:
+        """The action (float32, shape (1,), in the env's action space) for this period (``info``:
+        the tier's read-only view, ``maglev_gym.evaluation.tiers``)."""
 
     def diagnostics(self) -> dict[str, float | int]:
         """Counters since the last reset (QP solves, iterations, failures, fallbacks, ...)."""

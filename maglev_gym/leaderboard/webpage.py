@@ -19,7 +19,7 @@ import re
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -298,12 +298,7 @@ def _chart(series: Sequence[Series], colors: Mapping[str, str], *, title: str,
         y0, y1 = y0 - pad, y1 + pad
     left, right, top, bottom = 60, width - 210, 14, height - 40
     fx, fy = _scale(x0, x1, left, right, log), _scale(y0, y1, bottom, top, log)
-    body = [f'<rect x="{left}" y="{top}" width="{right - left}" height="{bottom - top}" '
-            'fill="none" stroke="#999"/>']
-    for t in _ticks(x0, x1, log):
-        body.append(f'<line x1="{fx(t):.1f}" x2="{fx(t):.1f}" y1="{top}" y2="{bottom}" '
-                    f'stroke="#eee"/><text x="{fx(t):.1f}" y="{bottom + 14}" font-size="10" '
-                    f'text-anchor="middle">{t:g}</text>')
+    body = _plot_box(left, right, top, bottom, fx, _ticks(x0, x1, log))
     for t in _ticks(y0, y1, log):
         body.append(f'<line x1="{left}" x2="{right}" y1="{fy(t):.1f}" y2="{fy(t):.1f}" '
                     f'stroke="#eee"/><text x="{left - 4}" y="{fy(t) + 3:.1f}" font-size="10" '
@@ -319,6 +314,18 @@ def _chart(series: Sequence[Series], colors: Mapping[str, str], *, title: str,
         body.append(f'<polyline fill="none" stroke="{color}" stroke-width="1.5"{dash} points="{path}">'
                     f'<title>{html.escape(name)}</title></polyline>')
     return _svg_frame(width, height, title, body, legend, xlabel, ylabel)
+
+
+def _plot_box(left: float, right: float, top: float, bottom: float, fx: Callable[[float], float],
+              ticks: Sequence[float]) -> list[str]:
+    """A chart's frame and its x-axis grid lines with their tick labels (SVG elements)."""
+    body = [f'<rect x="{left}" y="{top}" width="{right - left}" height="{bottom - top}" '
+            'fill="none" stroke="#999"/>']
+    for t in ticks:
+        body.append(f'<line x1="{fx(t):.1f}" x2="{fx(t):.1f}" y1="{top}" y2="{bottom}" '
+                    f'stroke="#eee"/><text x="{fx(t):.1f}" y="{bottom + 14}" font-size="10" '
+                    f'text-anchor="middle">{t:g}</text>')
+    return body
 
 
 def curve_svg(curve: Mapping[str, Any], colors: Mapping[str, str]) -> str:
@@ -356,12 +363,7 @@ def headline_svg(entries: Sequence[Mapping[str, Any]], colors: Mapping[str, str]
     height = bottom + 40
     fx = _scale(lo, hi, left, right, log)
     clip = lambda v: fx(min(max(v, lo), hi)) if not log or v > 0 else fx(lo)  # noqa: E731
-    body = [f'<rect x="{left}" y="{top}" width="{right - left}" height="{bottom - top}" '
-            'fill="none" stroke="#999"/>']
-    for t in _ticks(lo, hi, log):
-        body.append(f'<line x1="{fx(t):.1f}" x2="{fx(t):.1f}" y1="{top}" y2="{bottom}" '
-                    f'stroke="#eee"/><text x="{fx(t):.1f}" y="{bottom + 14}" font-size="10" '
-                    f'text-anchor="middle">{t:g}</text>')
+    body = _plot_box(left, right, top, bottom, fx, _ticks(lo, hi, log))
     for i, (e, mean, ci) in enumerate(rows):
         y = top + row_h * (i + 0.5)
         color = colors.get(e["agent"], "#999")
