@@ -13,6 +13,7 @@ two agree to the last bit (tested). Both take Python floats or numpy arrays of o
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -67,8 +68,9 @@ def rk4_levitation(gap_m: Array, velocity_m_s: Array, c_m3_s2: Array, g_m_s2: fl
     h = dt_s / n
     hh, h6 = 0.5 * h, h / 6.0
     z, v = gap_m, velocity_m_s
+    a1 = g_m_s2 + forces_n[0] * inv_mass_1_kg
     for s in range(n):
-        a0 = g_m_s2 + forces_n[2 * s] * inv_mass_1_kg
+        a0 = a1  # (a substep's end sample is the next one's start)
         am = g_m_s2 + forces_n[2 * s + 1] * inv_mass_1_kg
         a1 = g_m_s2 + forces_n[2 * s + 2] * inv_mass_1_kg
         k1 = a0 - c_m3_s2 / (z * z)
@@ -99,12 +101,11 @@ def _rk4_levitation_arrays(gap_m: np.ndarray, velocity_m_s: np.ndarray, c_m3_s2:
     into the buffer.
     """
     n = (len(forces_n) - 1) // 2
-    h = dt_s / n
-    hh, h6 = 0.5 * h, h / 6.0
-    mul, div, sub, add = np.multiply, np.divide, np.subtract, np.add
+    h, hh, h6, two, g = _rk4_constants(dt_s, n, g_m_s2)
+    mul, div, sub, add = np.multiply, np.divide, np.subtract, np.add  # (out: the last argument)
     f = np.asarray(forces_n)
     acc = mul(f.reshape(len(f), -1), inv_mass_1_kg)  # (samples, N), or (samples, 1) of scalars
-    add(acc, g_m_s2, out=acc)
+    add(acc, g, acc)
     c = c_m3_s2
     b = np.empty((5, 3, len(gap_m)))
     r0, r1, r2, r3 = b[0], b[1], b[2], b[3]
@@ -116,16 +117,24 @@ def _rk4_levitation_arrays(gap_m: np.ndarray, velocity_m_s: np.ndarray, c_m3_s2:
     r0[1] = velocity_m_s
     for s in range(n):
         a0, am, a1 = acc[2 * s], acc[2 * s + 1], acc[2 * s + 2]
-        sub(a0, div(c, mul(z0, z0, out=k0), out=k0), out=k0)  # k1 = a0 - c / z^2
-        add(mul(d0, hh, out=x1), x, out=x1)                    # (z, v) + hh (v, k1)
-        sub(am, div(c, mul(z1, z1, out=k1), out=k1), out=k1)
-        add(mul(d1, hh, out=x2), x, out=x2)
-        sub(am, div(c, mul(z2, z2, out=k2), out=k2), out=k2)
-        add(mul(d2, h, out=x3), x, out=x3)
-        sub(a1, div(c, mul(z3, z3, out=k3), out=k3), out=k3)
-        add(d0, mul(add(d1, d2, out=t), 2.0, out=t), out=t)    # k1 + 2 (k2 + k3)
-        add(x, mul(add(t, d3, out=t), h6, out=t), out=x)       # x + h6 (... + k4)
+        sub(a0, div(c, mul(z0, z0, k0), k0), k0)  # k1 = a0 - c / z^2
+        add(mul(d0, hh, x1), x, x1)               # (z, v) + hh (v, k1)
+        sub(am, div(c, mul(z1, z1, k1), k1), k1)
+        add(mul(d1, hh, x2), x, x2)
+        sub(am, div(c, mul(z2, z2, k2), k2), k2)
+        add(mul(d2, h, x3), x, x3)
+        sub(a1, div(c, mul(z3, z3, k3), k3), k3)
+        add(d0, mul(add(d1, d2, t), two, t), t)   # k1 + 2 (k2 + k3)
+        add(x, mul(add(t, d3, t), h6, t), x)      # x + h6 (... + k4)
     return z0, r0[1]
+
+
+@functools.lru_cache(maxsize=64)
+def _rk4_constants(dt_s: float, n: int, g_m_s2: float) -> tuple[np.ndarray, ...]:
+    """(h, h / 2, h / 6, 2, g) of ``rk4_levitation`` as 0-d arrays (cheaper ufunc operands than
+    Python floats; the same values)."""
+    h = dt_s / n
+    return tuple(np.array(x) for x in (h, 0.5 * h, h / 6.0, 2.0, g_m_s2))
 
 
 
@@ -223,7 +232,7 @@ class ZOHStep:
     def __call__(self, x0: Array, x1: Array, u: Array, f0: Array, fm: Array,
                  f1: Array) -> tuple[Array, Array]:
         """(x0, x1) after one period under the held input ``u`` and the samples f0, fm, f1."""
-        if type(x0) is np.ndarray and x0.dtype == _F64:
+        if type(x0) is np.ndarray and x0.ndim == 1 and x0.dtype == _F64:
             return self._call_arrays(x0, x1, u, f0, fm, f1)
         a, b = self.ad, self.bd
         y0 = (a[0] * x0 + a[1] * x1 + b[0] * u
@@ -233,7 +242,7 @@ class ZOHStep:
         return y0, y1
 
     def _call_arrays(self, x0: np.ndarray, *inputs: Array) -> tuple[np.ndarray, np.ndarray]:
-        """``__call__`` on float64 arrays: each term's two rows in one ufunc call (coefficient
+        """``__call__`` on (N,) float64 arrays: each term's two rows in one ufunc call (coefficient
         columns of shape (2, 1), or (2, N) when stacked), the terms summed in the same order, so
         the same numbers in half the numpy calls. Returns the rows of one (2, N) array."""
         columns = self.__dict__.get("_columns")
@@ -246,5 +255,5 @@ class ZOHStep:
         y = mul(columns[0], x0)
         term = np.empty_like(y)
         for column, value in zip(columns[1:], inputs):
-            add(y, mul(column, value, out=term), out=y)
+            add(y, mul(column, value, term), y)  # (out: the last argument)
         return y[0], y[1]

@@ -19,6 +19,7 @@ this very ``step`` on a ``State`` of JAX values inside its pure functions.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
@@ -44,6 +45,9 @@ MAX_INITIAL_SPEED_M_S = 10.0
 
 _count = np.count_nonzero
 _dot = np.dot
+_add, _mul, _min, _max = np.add, np.multiply, np.minimum, np.maximum
+_ONE, _MINUS_ONE = np.array(1.0), np.array(-1.0)
+"""(0-d arrays: cheaper operands for a ufunc than Python floats, the same numbers)"""
 
 
 def all_finite(x: np.ndarray) -> bool:
@@ -63,6 +67,14 @@ def indices(mask: np.ndarray) -> np.ndarray:
     """The indices of the true entries of a 1-D bool array (``np.flatnonzero`` without its
     Python-level wrapper)."""
     return mask.nonzero()[0]
+
+
+@functools.lru_cache(maxsize=64)
+def _scaling_columns(scaling: tuple, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(1 / scale, -bound, bound) of an observation layout's ``scaling`` as (k, n) arrays."""
+    inv, bound = (np.repeat(np.array(column, dtype=np.float64)[:, None], n, axis=1)
+                  for column in zip(*scaling))
+    return inv, -bound, bound
 
 
 class FloatOps:
@@ -105,14 +117,25 @@ class FloatOps:
         """One env: the new value."""
         return new
 
+    @staticmethod
+    def constant(x: float) -> float:
+        """The form of the core's constants: Python floats."""
+        return x
+
 
 class ArrayOps:
-    """The same rules on (N,) arrays (``np.minimum(np.maximum(...))``: the same numbers)."""
+    """The same rules on (N,) arrays (``np.minimum(np.maximum(...))``: the same numbers), as
+    direct ufunc calls on 0-d array constants (the cheapest operands)."""
 
     @staticmethod
     def cap1(x: Any, y: Any) -> tuple[Any, Any]:
         """(min(x, 1), min(y, 1)) elementwise."""
-        return np.minimum(x, 1.0), np.minimum(y, 1.0)
+        return _min(x, _ONE), _min(y, _ONE)
+
+    @staticmethod
+    def constant(x: float) -> np.ndarray:
+        """The form of the core's constants: 0-d float64 arrays."""
+        return np.array(x, dtype=np.float64)
 
     @staticmethod
     def as_float(x: np.ndarray) -> np.ndarray:
@@ -124,8 +147,8 @@ class ArrayOps:
     @staticmethod
     def command(action: Any, center: Any, scale: Any, lo: Any, hi: Any) -> tuple[Any, Any]:
         """(center + clip(action, -1, 1) scale, that clipped to [lo, hi]) elementwise."""
-        c = center + np.minimum(np.maximum(action, -1.0), 1.0) * scale
-        return c, np.minimum(np.maximum(c, lo), hi)
+        c = _add(center, _mul(_min(_max(action, _MINUS_ONE), _ONE), scale))
+        return c, _min(_max(c, lo), hi)
 
     @staticmethod
     def either(a: np.ndarray, b: np.ndarray) -> bool:
@@ -135,9 +158,14 @@ class ArrayOps:
     finite = staticmethod(all_finite)
 
     @staticmethod
-    def clip_scaled(values: list, scaling: tuple) -> list:
-        """``[clip(v * inv, -b, b)]`` for ``(inv, b)`` in ``scaling``."""
-        return [np.minimum(np.maximum(v * inv, -b), b) for v, (inv, b) in zip(values, scaling)]
+    def clip_scaled(values: list, scaling: tuple) -> np.ndarray:
+        """``[clip(v * inv, -b, b)]`` for ``(inv, b)`` in ``scaling``, as the rows of one (k, N)
+        array: the same operations, three ufunc calls for all rows."""
+        x = np.array(values)
+        inv, low, high = _scaling_columns(scaling, x.shape[1])
+        _mul(x, inv, x)  # in place (a full-width operand: broadcasting a column is slower)
+        _max(x, low, out=x)
+        return _min(x, high, out=x)
 
     @staticmethod
     def put(old: np.ndarray, idx: np.ndarray, new: Any) -> np.ndarray:
@@ -254,14 +282,18 @@ class Core:
             gap_min_m=p.gap_min_m, gap_max_m=p.gap_max_m,
             observation=ObservationLayout.build(observe_disturbance, observe_integral))
         spec = self.control_spec
-        self._i_op, self._action_scale = spec.operating_current_a, spec.action_scale_a
-        self._current_limits = (spec.current_min_a, spec.current_max_a)
-        self._gap_limits = (p.gap_min_m, p.nominal_gap_m, p.gap_max_m)
+        # the step's constants in the ops' form (ops without ``constant``, maglev_gym.jax's,
+        # keep Python floats: JAX's weak types)
+        c = getattr(ops, "constant", FloatOps.constant)
+        self._i_op, self._action_scale = c(spec.operating_current_a), c(spec.action_scale_a)
+        self._current_limits = (c(spec.current_min_a), c(spec.current_max_a))
+        self._gap_limits = (c(p.gap_min_m), c(p.nominal_gap_m), c(p.gap_max_m))
+        self._dt, self._half = c(self.dt_s), c(0.5)
         self._cap1, self._finite, self._either = ops.cap1, ops.finite, ops.either
         self._command = ops.command
         self._clip_scaled = ops.clip_scaled
         self._as_float, self._as_bool = ops.as_float, ops.as_bool
-        self._z0_band = (p.nominal_gap_m, p.gap_band_m)
+        self._z0_band = (c(p.nominal_gap_m), c(p.gap_band_m))
         layout = spec.observation
         self._scaling = tuple((1.0 / s, float(b)) for s, b in zip(layout.scales, layout.bounds))
         self._observe = (observe_disturbance, observe_integral)
@@ -427,8 +459,14 @@ class Core:
         touchdown, lost = gap <= z_min, gap >= z_max
         if self._either(touchdown, lost):  # the mechanical stops (episodes end there)
             gap, vel = self.at_stops(gap, vel, touchdown | lost)
-        reading, rate = (gap, vel) if self.sense is None else self.sense(s, gap, vel, noise)
-        s.integral_m_s = s.integral_m_s + 0.5 * ((s.reading_m - z0) + (reading - z0)) * self.dt_s
+        error = gap - z0
+        if self.sense is None:  # the reading is the truth (its error: the gap's)
+            reading, rate, reading_error = gap, vel, error
+        else:
+            reading, rate = self.sense(s, gap, vel, noise)
+            reading_error = reading - z0
+        s.integral_m_s = s.integral_m_s + self._half * ((s.reading_m - z0) + reading_error) \
+            * self._dt
         s.gap_m, s.velocity_m_s, s.current_a = gap, vel, current
         if self._coil:
             s.integrator_v, s.voltage_v = integrator, voltage
@@ -437,7 +475,7 @@ class Core:
         s.steps = s.steps + 1
         if track is not None:
             s.track_offset_m = track[1]
-        return self.reward(gap - z0, current), touchdown, lost, command != applied
+        return self.reward(error, current), touchdown, lost, command != applied
 
     def _current_command(self, action: Any) -> tuple[Any, Any]:
         """(commanded, applied) coil current [A]: the action clipped to [-1, 1], the command
@@ -500,9 +538,10 @@ class Core:
         return (1.0 - w) * (1.0 - gap_term) + w * (1.0 - effort)
 
     # -- what a state shows ------------------------------------------------------------------
-    def observation(self, s: State) -> list:
+    def observation(self, s: State) -> Any:
         """The observation entries in layout order: the sensor's gap error and rate (the truth
-        without a sensor), then the optional load and integral; SI value / scale, clipped."""
+        without a sensor), then the optional load and integral; SI value / scale, clipped (the
+        ops' ``clip_scaled``: a list of floats, or the rows of one (k, N) array)."""
         values = [s.reading_m - self.params.nominal_gap_m, s.observed_rate_m_s]
         if self._observe[0]:
             values.append(s.disturbance_n)
@@ -521,7 +560,7 @@ class Core:
             "acceleration_m_s2": f(s.plant.acceleration_m_s2(s.gap_m, s.current_a, felt)),
             "current_a": f(s.current_a),
             "disturbance_n": f(s.disturbance_n),
-            "time_s": f(s.steps * self.dt_s),
+            "time_s": f(s.steps * self._dt),
             "gap_constraint_violated": b(abs(s.gap_m - z0) > band),
             "current_saturated": b(saturated),
             "touchdown": b(touchdown),

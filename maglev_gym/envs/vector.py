@@ -334,6 +334,8 @@ class MaglevEMSVectorEnv(VectorEnv):
 
     # -- outputs -----------------------------------------------------------------------------
     def _observation(self) -> np.ndarray:
+        """(N, n_obs) float32 from the core's (n_obs, N) rows (a column at a time: faster than a
+        transposing cast at large N)."""
         values = self.core.observation(self.state)
         obs = np.empty((self.num_envs, len(values)), dtype=np.float32)
         for j, v in enumerate(values):
