@@ -74,9 +74,9 @@ class FixedLoadTable:
         self._table = np.array(np.broadcast_to(f, t.shape), dtype=float)
         self._n_steps = n_steps
 
-    def initial_n(self, idx: np.ndarray) -> np.ndarray:
-        """The samples at t = 0 of the sub-envs ``idx``."""
-        return np.full(len(idx), self._table[0])
+    def initial_n(self, idx: np.ndarray) -> float:
+        """The sample at t = 0, the same for every sub-env (``idx``)."""
+        return float(self._table[0])
 
     def restart(self, idx: np.ndarray) -> None:
         """Nothing to do: every sub-env reads the same table at its own step."""
