@@ -202,7 +202,12 @@ def test_committed_jax_policy_comes_from_its_recipe(name):
 
     folder = policy_dir() / name
     record = json.loads((folder / "training.json").read_text())
-    recipe = dataclasses.asdict(load_any_train_config(config_dir() / "train" / f"{name}.yaml"))
+    config = load_any_train_config(config_dir() / "train" / f"{name}.yaml")
+    recipe = dataclasses.asdict(config)
+    # validation_backend came after these exports; it cannot change them: the recipe validates
+    # once, after its last chunk, so the export is the last chunk's policy on either backend
+    assert -(-config.n_updates // config.updates_per_chunk) <= config.eval_every_chunks
+    assert recipe.pop("validation_backend") == "jax" and "validation_backend" not in record["config"]
     assert record["seed"] == 0 and record["config"] == json.loads(json.dumps(recipe))
     import gymnasium as gym
 
@@ -215,3 +220,124 @@ def test_committed_jax_policy_comes_from_its_recipe(name):
     agent = spec.build(env)
     assert agent.information == ("measured" if name.endswith("-fd") else "none")
     env.close()
+
+
+STEP = {"magnitude_n": [1500.0, 6500.0], "time_s": [0.02, 0.1]}
+PARITY = {**TINY, "n_eval_episodes": 3, "eval_max_episode_steps": 400, "validation": [
+    {"plant": "linear", "load": "harmonic", "initial_gap_offset_m": 0.0,
+     "load_kwargs": {"amplitude_n": [500.0, 2500.0], "frequency_hz": [0.3, 8.0], "phase_rad": [0.0, 6.283]}},
+    {"plant": "nonlinear", "load": "step", "load_kwargs": STEP, "initial_gap_offset_m": [-0.0004, 0.0004],
+     "sensor": {"gap_noise_std_m": 1.5e-5, "delay_steps": 2},
+     "mismatch": {"mass_factor": [0.87, 1.13], "load_share": [0.85, 1.15]}},
+    {"plant": "nonlinear", "load": "step", "load_kwargs": STEP, "initial_gap_offset_m": 0.0,
+     "actuator": "voltage_loop", "current_loop_bandwidth_hz": 150.0},
+    {"plant": "nonlinear", "load": "step", "load_kwargs": STEP, "initial_gap_offset_m": 0.0,
+     "track": {"spectrum": "german-low", "speed_m_s": 69.44, "amplitude_scale": 0.3, "n_components": 20}}]}
+"""Validation envs of every structural kind of the recipes' (a noisy delayed sensor, mismatch, the
+voltage loop, a guideway), short episodes. The sensor has no quantization here: a reading on a
+level's edge may round to the other level under another order of operations (a 1e-7 mm effect)."""
+
+
+def _committed_actor(shift: float = 0.0):
+    """The committed ppo-jax policy's actor and statistics (its output bias shifted by ``shift``)."""
+    from maglev_gym.common.paths import policy_dir
+
+    folder = policy_dir() / "ppo-jax"
+    with np.load(folder / "policy.npz", allow_pickle=False) as w:
+        names = ["mlp_extractor.policy_net.0", "mlp_extractor.policy_net.2", "action_net"]
+        actor = [(w[n + ".weight"].T.copy(), w[n + ".bias"].copy()) for n in names]
+    actor[-1] = (actor[-1][0], (actor[-1][1] + shift).astype(np.float32))
+    norm = json.loads((folder / "obs_normalization.json").read_text())
+    return actor, np.asarray(norm["mean"], np.float32), np.asarray(norm["var"], np.float32)
+
+
+def test_jax_validation_equals_the_numpy_one_on_the_same_episodes(tmp_path):
+    """Fed the numpy validation's own draws, the JAX validation gives every episode's peak and
+    reward of the numpy validation (each seed's exported policy through the sb3 agent), for two
+    policies scored together as two seeds, to rounding (1e-5: an action on the edge of two
+    float32 values may round to the other one under another order of the actor's sums, and
+    the loop carries it on); its own draws are fixed, one per episode."""
+    from maglev_gym.envs.options import EnvOptions
+    from maglev_gym.training.jax_ppo import RunningStats
+    from maglev_gym.training.jax_train import export_policy
+    from maglev_gym.training.jax_validation import JaxValidation, numpy_draws, summarize
+    from maglev_gym.training.validation import (
+        make_validation_env,
+        policy_folder_act,
+        run_episodes,
+        validation_envs,
+        validation_score,
+    )
+
+    config = JaxTrainConfig(**PARITY)
+    policies = [_committed_actor(0.0), _committed_actor(0.05)]
+    actor = [tuple(np.stack([p[0][i][j] for p in policies]) for j in range(2)) for i in range(3)]
+    mean, var = (np.stack([p[k] for p in policies]) for k in (1, 2))
+    validation = JaxValidation(config)
+    # the envs of validation.validation_envs, which the no-leaderboard-scenario test checks
+    assert [env.options for env, _ in validation.groups] == [
+        EnvOptions.from_kwargs(o) for o in validation_envs(config)]
+    assert [env.max_episode_steps for env, _ in validation.groups] == [400] * 4
+    program = validation.compile_program(actor, mean, var, validation.inputs())
+    fed = program(actor, mean, var, numpy_draws(validation))
+    env = make_validation_env(config)
+    for k, (layers, m, v) in enumerate(policies):
+        export_policy(tmp_path / f"p{k}", {"actor": layers}, RunningStats(m, v, 1.0), config, {})
+        act = policy_folder_act(tmp_path / f"p{k}", config)
+        ref = run_episodes(act, env, config.eval_seed)
+        assert 0.05 < ref["peak_mm"].max() < 5.0 and not ref["failed"].any()  # a working policy
+        np.testing.assert_allclose(np.asarray(fed["peak_mm"][k]), ref["peak_mm"], rtol=1e-5)
+        np.testing.assert_allclose(np.asarray(fed["reward_per_step"][k]), ref["reward_per_step"],
+                                   rtol=1e-5)
+        score = validation_score(act, config, env)
+        got = summarize(fed, len(validation.groups))[k]
+        assert got["failures"] == score["failures"] == 0
+        np.testing.assert_allclose([got["score"], *got["per_env"]],
+                                   [score["score"], *score["per_env"]], rtol=1e-5)
+    env.close()
+    own = program(actor, mean, var, validation.inputs())
+    again = program(actor, mean, var, validation.inputs())
+    np.testing.assert_array_equal(np.asarray(own["peak_mm"]), np.asarray(again["peak_mm"]))
+    for draws, _ in validation.inputs():  # every episode its own draw
+        assert any(len(np.unique(np.asarray(x))) == config.n_eval_episodes
+                   for x in jax.tree_util.tree_leaves(draws["load_params"]))
+    # jax.random's episodes, not numpy's
+    assert np.abs(np.asarray(own["peak_mm"][0]) - np.asarray(fed["peak_mm"][0])).max() > 1e-3
+
+
+def test_numpy_validation_backend_trains_and_scores_as_the_jax_one(tmp_path):
+    """The same run with either validation backend: the same training (same checkpoint), each
+    exported candidate scored by its backend, and the numpy backend's score is the JAX
+    validation's on the numpy draws; a bad backend is one line."""
+    from maglev_gym.agents.npz_policy import read_npz
+    from maglev_gym.common.config import ConfigError
+    from maglev_gym.training.jax_train import CHECKPOINT, MAX_LEAVES, train_jax
+    from maglev_gym.training.jax_validation import JaxValidation, numpy_draws, summarize
+
+    runs = {b: train_jax(tiny(validation_backend=b), tmp_path / b, progress=False)
+            for b in ("jax", "numpy")}
+    a, b = (read_npz(tmp_path / n / CHECKPOINT, "checkpoint", max_members=MAX_LEAVES)
+            for n in ("jax", "numpy"))
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+    assert runs["jax"]["validation_backend"] == "jax" and runs["numpy"]["validation_backend"] == "numpy"
+    assert runs["numpy"]["validation_compile_s_this_call"] is None  # (jax: 0 once compiled in-process)
+    last = json.loads((tmp_path / "numpy" / "progress.json").read_text())[-1]
+    validation = JaxValidation(tiny())
+    actor, mean, var = _folder_actor(tmp_path / "numpy" / "last")
+    program = validation.compile_program(actor, mean, var, validation.inputs())
+    got = summarize(program(actor, mean, var, numpy_draws(validation)), len(validation.groups))[0]
+    np.testing.assert_allclose(got["score"], last["validation"][0], rtol=1e-5)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(json.dumps({**TINY, "validation_backend": "torch"}))
+    with pytest.raises(ConfigError, match="validation_backend.*'jax', 'numpy'"):
+        load_any_train_config(bad)
+
+
+def _folder_actor(folder):
+    """An exported folder's actor and statistics, stacked as one seed."""
+    with np.load(folder / "policy.npz", allow_pickle=False) as w:
+        names = sorted({k.rsplit(".", 1)[0] for k in w.files}, key=lambda n: (n == "action_net", n))
+        actor = [(w[n + ".weight"].T[None].copy(), w[n + ".bias"][None].copy()) for n in names]
+    norm = json.loads((folder / "obs_normalization.json").read_text())
+    return actor, np.asarray(norm["mean"], np.float32)[None], np.asarray(norm["var"], np.float32)[None]

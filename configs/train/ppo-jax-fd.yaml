@@ -41,6 +41,7 @@ validation:
 eval_max_episode_steps: 3000
 n_eval_episodes: 2
 eval_seed: 700000
+validation_backend: jax   # training/jax_validation.py (numpy: training/validation.py, one seed at a time)
 updates_per_chunk: 20
 eval_every_chunks: 8
 seed: 0

@@ -17,6 +17,7 @@ from maglev_gym.envs.spec import ObservationLayout
 BACKEND = "jax"
 ACTIVATIONS = ("tanh", "relu")
 DTYPES = ("float32", "float64")
+VALIDATION_BACKENDS = ("jax", "numpy")
 
 
 @dataclass(frozen=True)
@@ -29,7 +30,9 @@ class JaxTrainConfig:
     runs ``n_timesteps`` steps (rounded up to whole updates) in chunks of ``updates_per_chunk``
     updates (one compiled call each, a checkpoint after each); the validation envs
     (``validation``, as in the SB3 configs) score the policy every ``eval_every_chunks`` chunks
-    and after the last, and the best-scoring policy is exported.
+    and after the last, and the best-scoring policy is exported. ``validation_backend``: ``jax``
+    (``training.jax_validation``: every seed in one compiled program) or ``numpy``
+    (``training.validation``, the SB3 recipes' loop, one seed at a time).
     """
 
     backend: str
@@ -61,6 +64,7 @@ class JaxTrainConfig:
     eval_max_episode_steps: int = 3000
     n_eval_episodes: int = 2
     eval_seed: int = 700_000
+    validation_backend: str = "jax"
     updates_per_chunk: int = 10
     eval_every_chunks: int = 1
     seed: int = 0
@@ -89,6 +93,9 @@ class JaxTrainConfig:
             raise ValueError("field 'env_kwargs': set max_episode_steps at the top level")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"field 'activation': {self.activation!r} not in {list(ACTIVATIONS)}")
+        if self.validation_backend not in VALIDATION_BACKENDS:
+            raise ValueError(f"field 'validation_backend': {self.validation_backend!r} not in "
+                             f"{list(VALIDATION_BACKENDS)}")
         if self.dtype not in DTYPES:
             raise ValueError(f"field 'dtype': {self.dtype!r} not in {list(DTYPES)}")
         if not self.net_arch or any(n < 1 for n in self.net_arch):

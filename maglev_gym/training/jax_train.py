@@ -6,8 +6,10 @@ and validation score), ``checkpoints/state.npz`` (the whole training state of ev
 the last chunk, arrays only) with ``checkpoints/state.json`` (what ``--resume`` needs besides),
 and the exported policies: one seed, the run folder itself is the policy folder; K seeds,
 ``seed-<s>/`` each. Each seed exports the chunk whose policy scored best on the validation
-envs (``training.validation``, the SB3 recipes' mechanism; never a leaderboard scenario);
-``<policy>/last/`` holds the last validated candidate. Exports are weights only
+envs (never a leaderboard scenario): ``validation_backend: jax`` scores every seed in one
+compiled program (``training.jax_validation``, compiled in a thread from the run's start),
+``numpy`` through the SB3 recipes' ``training.validation``; ``<policy>/last/`` holds the last
+validated candidate. Exports are weights only
 (``agents.npz_policy``) and run through the ``sb3`` agent's numpy actor.
 
 CPU threads: XLA's CPU backend sizes its thread pool from the machine; set
@@ -45,11 +47,16 @@ _PROGRAMS: dict[str, tuple[Any, Any, Any]] = {}
 compiled program (the tests; a library caller's repeated runs)."""
 
 
+def program_key(config: JaxTrainConfig) -> str:
+    """The compiled programs' cache key of ``config``: its fields but the validation backend."""
+    return json.dumps({**dataclasses.asdict(config), "validation_backend": None}, sort_keys=True)
+
+
 def programs(config: JaxTrainConfig) -> tuple[Any, Any, Any]:
     """The training envs, the jitted init and the jitted, seed-vmapped chunk of ``config`` (cached)."""
     from maglev_gym.training import jax_ppo
 
-    key = json.dumps(dataclasses.asdict(config), sort_keys=True)
+    key = program_key(config)
     if key not in _PROGRAMS:
         try:
             envs = jax_ppo.Envs(config)
@@ -78,7 +85,7 @@ def start_training(config: JaxTrainConfig, seeds: list[int]) -> tuple[Any, Any, 
     from maglev_gym.training import jax_ppo
 
     envs, _, step = programs(config)
-    name = json.dumps(dataclasses.asdict(config), sort_keys=True)
+    name = program_key(config)
     init = _INITS.setdefault(name, jax_ppo.jitted_init(config, envs))
     keys = jnp.asarray(seeds, jnp.uint32)
     key = (name, len(seeds))
@@ -164,34 +171,114 @@ def export_policy(folder: Path, params: Any, stats: Any, config: JaxTrainConfig,
     return write_policy_folder(folder, list(params["actor"]), description, norm, record)
 
 
+class NumpyScorer:
+    """``validation_backend: numpy``: each seed's exported folder through the ``sb3`` agent's
+    numpy actor in the numpy validation envs (``training.validation``), one seed after another."""
+
+    def __init__(self, config: JaxTrainConfig) -> None:
+        """The batched numpy validation env of ``config``."""
+        from maglev_gym.training.validation import make_validation_env
+
+        self.config = config
+        self.env = make_validation_env(config)
+
+    def __call__(self, states: Any, folders: list[Path]) -> list[dict[str, Any]]:
+        """Each seed's ``validation_score`` dict (its policy exported in ``folders``)."""
+        from maglev_gym.training.validation import policy_folder_act, validation_score
+
+        return [validation_score(policy_folder_act(f, self.config), self.config, self.env)
+                for f in folders]
+
+    def close(self) -> None:
+        """Close the validation env."""
+        self.env.close()
+
+
+_VALIDATIONS: dict[tuple[str, int], tuple[Any, Any, Any]] = {}
+"""(JaxValidation, its episode draws, the compiled program) per (config, seed count)."""
+
+
+class JaxScorer:
+    """``validation_backend: jax``: every seed at once in ``training.jax_validation``'s compiled
+    program, which compiles in a thread from the start of the run (``wait_s``: how long the first
+    validation waited for it; ``compile_s``: how long the draws and compilation took)."""
+
+    def __init__(self, config: JaxTrainConfig, n_seeds: int) -> None:
+        """Build the validation envs (``ConfigError`` for one the JAX backend refuses), then
+        start drawing the episodes and compiling (cached per config and seed count)."""
+        import concurrent.futures
+
+        from maglev_gym.training.jax_validation import JaxValidation
+
+        self.key = (program_key(config), n_seeds)
+        self.compile_s = self.wait_s = 0.0
+        self._pool = concurrent.futures.ThreadPoolExecutor(1)
+        self._future: Any = None
+        if self.key not in _VALIDATIONS:
+            try:
+                validation = JaxValidation(config)
+            except ValueError as exc:
+                raise ConfigError(f"validation env: {exc}") from None
+            self._future = self._pool.submit(self._prepare, validation, config, n_seeds)
+
+    def _prepare(self, validation: Any, config: JaxTrainConfig, n_seeds: int) -> None:
+        import jax
+        import jax.numpy as jnp
+
+        t = time.perf_counter()
+        n_obs = len(config.observation_names)
+        sizes = [n_obs, *config.net_arch, 1]
+        f32 = jnp.float32
+        actor = [(jax.ShapeDtypeStruct((n_seeds, a, b), f32), jax.ShapeDtypeStruct((n_seeds, b), f32))
+                 for a, b in zip(sizes[:-1], sizes[1:])]
+        stats = jax.ShapeDtypeStruct((n_seeds, n_obs), f32)
+        inputs = validation.inputs()
+        _VALIDATIONS[self.key] = (validation, inputs,
+                                  validation.compile_program(actor, stats, stats, inputs))
+        self.compile_s = time.perf_counter() - t
+
+    def __call__(self, states: Any, folders: list[Path]) -> list[dict[str, Any]]:
+        """Each seed's ``validation_score`` dict, all seeds in one call."""
+        from maglev_gym.training.jax_validation import summarize
+
+        if self._future is not None:
+            t = time.perf_counter()
+            self._future.result()
+            self._future = None
+            self.wait_s = time.perf_counter() - t
+        validation, inputs, program = _VALIDATIONS[self.key]
+        result = program(states.params["actor"], states.stats.mean, states.stats.var, inputs)
+        return summarize(result, len(validation.groups))
+
+    def close(self) -> None:
+        """Let the compiling thread end (a compilation under way finishes in the background)."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+
 class Validator:
-    """Scores each seed's current policy on the validation envs (``training.validation``),
-    through the exported folder and the ``sb3`` agent's numpy actor; keeps each seed's best."""
+    """Scores each seed's current policy on the validation envs (never a leaderboard scenario)
+    with the config's ``validation_backend``; keeps each seed's best and exports it."""
 
     def __init__(self, config: JaxTrainConfig, out: Path, seeds: list[int],
                  best: dict[str, Any] | None = None) -> None:
-        """The batched validation env of ``config``; ``best`` from a checkpoint's metadata."""
-        from maglev_gym.training.validation import make_validation_env
-
+        """The scorer of ``config``'s backend; ``best`` from a checkpoint's metadata."""
         self.config, self.out, self.seeds = config, out, seeds
-        self.env = make_validation_env(config)
+        self.scorer: Any = (JaxScorer(config, len(seeds)) if config.validation_backend == "jax"
+                            else NumpyScorer(config))
         self.best: dict[str, Any] = dict(best or {})
 
     def __call__(self, states: Any, record: dict[str, Any]) -> list[dict[str, Any]]:
-        """Validate every seed (exported to ``<policy>/last/``), export the new bests."""
+        """Validate every seed (each exported to ``<policy>/last/``), export the new bests."""
         from maglev_gym.training.jax_ppo import seed_slice, to_numpy
-        from maglev_gym.training.validation import policy_folder_act, validation_score
 
-        results = []
-        for i, seed in enumerate(self.seeds):
-            s = to_numpy(seed_slice(states, i))
-            folder = seed_folder(self.out, self.seeds, seed)
-            rec = {**record, "seed": seed}
+        host = [to_numpy(seed_slice(states, i)) for i in range(len(self.seeds))]
+        folders = [seed_folder(self.out, self.seeds, seed) for seed in self.seeds]
+        records = [{**record, "seed": seed} for seed in self.seeds]
+        for s, folder, rec in zip(host, folders, records):
             export_policy(folder / "last", s.params, s.stats, self.config, rec)
-            result = validation_score(policy_folder_act(folder / "last", self.config),
-                                      self.config, self.env)
+        results = self.scorer(states, [f / "last" for f in folders])
+        for seed, s, folder, rec, result in zip(self.seeds, host, folders, records, results):
             rec["validation"] = result
-            results.append(result)
             best = self.best.get(str(seed))
             if best is None or result["score"] < best["score"]:
                 self.best[str(seed)] = {"score": result["score"], "updates": record["updates"]}
@@ -199,8 +286,8 @@ class Validator:
         return results
 
     def close(self) -> None:
-        """Close the validation env."""
-        self.env.close()
+        """Close the scorer."""
+        self.scorer.close()
 
 
 def train_jax(config: JaxTrainConfig, out: str | Path, n_seeds: int = 1, resume: bool = False,
@@ -225,14 +312,19 @@ def train_jax(config: JaxTrainConfig, out: str | Path, n_seeds: int = 1, resume:
         write_run_record(out, {**config_dict, "n_seeds": n_seeds}, argv)
         atomic_write_text(out / "config.yaml", yaml.safe_dump(config_dict, sort_keys=False))
     start = time.perf_counter()
-    envs, states, step_chunk = start_training(config, seeds)
+    validator = Validator(config, out, seeds)  # (the JAX validation compiles from here, in a thread)
+    try:
+        envs, states, step_chunk = start_training(config, seeds)
+    except BaseException:
+        validator.close()
+        raise
     setup_s = time.perf_counter() - start
     n_chunks = -(-config.n_updates // config.updates_per_chunk)
     with envs.scope():
         meta: dict[str, Any] = {"chunks": 0, "wall_s": 0.0, "best": {}, "history": []}
         if resume:
             states, meta = load_checkpoint(out, states)
-        validator = Validator(config, out, seeds, meta["best"])
+        validator.best = dict(meta["best"])
         history: list[dict[str, Any]] = list(meta["history"])
         wall0 = float(meta["wall_s"])
         done = int(meta["chunks"])
@@ -285,6 +377,9 @@ def train_jax(config: JaxTrainConfig, out: str | Path, n_seeds: int = 1, resume:
               "timesteps_per_seed": done * config.updates_per_chunk * config.batch_steps,
               "wall_time_s": wall, "setup_and_compile_s_this_call": setup_s,
               "validation_s": val_s, "train_wall_s": wall - val_s,
+              "validation_backend": config.validation_backend,
+              "validation_compile_s_this_call": getattr(validator.scorer, "compile_s", None),
+              "validation_wait_s_this_call": getattr(validator.scorer, "wait_s", None),
               "loop_time_s_this_call": loop_s,
               "env_steps_per_s": (ran * config.updates_per_chunk * config.batch_steps * n_seeds
                                   / loop_s) if loop_s else None,
