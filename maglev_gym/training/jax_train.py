@@ -7,7 +7,7 @@ the last chunk, arrays only) with ``checkpoints/state.json`` (what ``--resume`` 
 and the exported policies: one seed, the run folder itself is the policy folder; K seeds,
 ``seed-<s>/`` each. Each seed exports the chunk whose policy scored best on the validation
 envs (never a leaderboard scenario): ``validation_backend: jax`` scores every seed in one
-compiled program (``training.jax_validation``, compiled in a thread from the run's start),
+compiled program (``training.jax_validation``, compiled in a thread during the first chunks),
 ``numpy`` through the SB3 recipes' ``training.validation``; ``<policy>/last/`` holds the last
 validated candidate. Exports are weights only
 (``agents.npz_policy``) and run through the ``sb3`` agent's numpy actor.
@@ -200,26 +200,35 @@ _VALIDATIONS: dict[tuple[str, int], tuple[Any, Any, Any]] = {}
 
 class JaxScorer:
     """``validation_backend: jax``: every seed at once in ``training.jax_validation``'s compiled
-    program, which compiles in a thread from the start of the run (``wait_s``: how long the first
-    validation waited for it; ``compile_s``: how long the draws and compilation took)."""
+    program, which ``start`` compiles in a thread while the first chunks train (``wait_s``: how
+    long the first validation waited for it; ``compile_s``: how long the draws and compilation
+    took in the thread)."""
 
     def __init__(self, config: JaxTrainConfig, n_seeds: int) -> None:
-        """Build the validation envs (``ConfigError`` for one the JAX backend refuses), then
-        start drawing the episodes and compiling (cached per config and seed count)."""
+        """Build the validation envs (``ConfigError`` for one the JAX backend refuses)."""
         import concurrent.futures
 
         from maglev_gym.training.jax_validation import JaxValidation
 
+        self.config, self.n_seeds = config, n_seeds
         self.key = (program_key(config), n_seeds)
         self.compile_s = self.wait_s = 0.0
         self._pool = concurrent.futures.ThreadPoolExecutor(1)
         self._future: Any = None
+        self._validation: Any = None
         if self.key not in _VALIDATIONS:
             try:
-                validation = JaxValidation(config)
+                self._validation = JaxValidation(config)
             except ValueError as exc:
                 raise ConfigError(f"validation env: {exc}") from None
-            self._future = self._pool.submit(self._prepare, validation, config, n_seeds)
+
+    def start(self) -> None:
+        """Start drawing the episodes and compiling in the thread (cached per config and seed
+        count). Called after the training program compiled: beside that compilation (two
+        already, on a 2-core machine) it slowed both (``docs/jax-training.md``)."""
+        if self._validation is not None and self._future is None:
+            self._future = self._pool.submit(self._prepare, self._validation, self.config,
+                                             self.n_seeds)
 
     def _prepare(self, validation: Any, config: JaxTrainConfig, n_seeds: int) -> None:
         import jax
@@ -241,6 +250,7 @@ class JaxScorer:
         """Each seed's ``validation_score`` dict, all seeds in one call."""
         from maglev_gym.training.jax_validation import summarize
 
+        self.start()
         if self._future is not None:
             t = time.perf_counter()
             self._future.result()
@@ -266,6 +276,11 @@ class Validator:
         self.scorer: Any = (JaxScorer(config, len(seeds)) if config.validation_backend == "jax"
                             else NumpyScorer(config))
         self.best: dict[str, Any] = dict(best or {})
+
+    def start(self) -> None:
+        """Start preparing the scorer in the background where it needs it (``JaxScorer``)."""
+        if isinstance(self.scorer, JaxScorer):
+            self.scorer.start()
 
     def __call__(self, states: Any, record: dict[str, Any]) -> list[dict[str, Any]]:
         """Validate every seed (each exported to ``<policy>/last/``), export the new bests."""
@@ -312,13 +327,14 @@ def train_jax(config: JaxTrainConfig, out: str | Path, n_seeds: int = 1, resume:
         write_run_record(out, {**config_dict, "n_seeds": n_seeds}, argv)
         atomic_write_text(out / "config.yaml", yaml.safe_dump(config_dict, sort_keys=False))
     start = time.perf_counter()
-    validator = Validator(config, out, seeds)  # (the JAX validation compiles from here, in a thread)
+    validator = Validator(config, out, seeds)
     try:
         envs, states, step_chunk = start_training(config, seeds)
     except BaseException:
         validator.close()
         raise
     setup_s = time.perf_counter() - start
+    validator.start()  # (the JAX validation compiles in a thread while the first chunks train)
     n_chunks = -(-config.n_updates // config.updates_per_chunk)
     with envs.scope():
         meta: dict[str, Any] = {"chunks": 0, "wall_s": 0.0, "best": {}, "history": []}
