@@ -7,8 +7,8 @@ policy's deterministic action, and the same score (per episode the peak |gap - z
 episode ``FAILURE_VALUE_MM``; the mean over episodes). Here each validation env is a float64
 ``maglev_gym.jax`` env (the numpy envs' precision), the episodes run as one ``lax.scan`` over the
 steps of every validation env at once, vmapped over the episodes and over the K seeds, in one
-program compiled once per run (``compile_program``, which a run starts in a thread beside the
-training program's compilation).
+program compiled once per run (``compile_program``, which a run starts in a thread once the
+training program has compiled).
 
 The actor is the export's (``agents.sb3_policy.SB3Policy.act_batch``, step for step: float32
 observations, the saved float64 normalization, the result rounded to float32, the float32
