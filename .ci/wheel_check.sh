@@ -91,7 +91,7 @@ grep -q '`ppo-fd`' results/leaderboard/leaderboard.md
 test -s results/leaderboard/rejection_curve.png
 
 log "maglev-bench leaderboard (the default suite in an empty folder: the shipped entries reused)"
-start=$(date +%s)
+board_start=$(date +%s)
 maglev-bench leaderboard --out shipped-board > shipped-board.log
 grep -q 'reused from the installed package' shipped-board.log
 if grep -q 're-run (' shipped-board.log; then
@@ -99,7 +99,7 @@ if grep -q 're-run (' shipped-board.log; then
     grep 're-run (' shipped-board.log >&2; exit 1
 fi
 test -s shipped-board/entries/pid.json && test -s shipped-board/index.html
-log "default leaderboard from the shipped entries: $(( $(date +%s) - start )) s"
+log "default leaderboard from the shipped entries: $(( $(date +%s) - board_start )) s"
 
 written="$(find "$site" -newer "$tmp/stamp" -type f -not -name '*.pyc')"
 if [ -n "$written" ]; then echo "written inside the installed package: $written" >&2; exit 1; fi
