@@ -74,8 +74,12 @@ class JaxSteppedEnv(gym.Env):
         self.dt_s = core.dt_s
         self.observation_space = core.observation_space()
         self.action_space = core.action_space()
-        self._floats = [k for k in core.info_keys if k not in FLAG_KEYS]
-        self._flags = [k for k in core.info_keys if k in FLAG_KEYS]
+        floats = [k for k in core.info_keys if k not in FLAG_KEYS]
+        flags = [k for k in core.info_keys if k in FLAG_KEYS]
+        n = self.observation_space.shape[0]
+        where = {k: n + 2 + j for j, k in enumerate([*floats, *flags])}  # pack's layout
+        self._info_slots = [(k, where[k], np.bool_ if k in FLAG_KEYS else np.float64)
+                            for k in core.info_keys]  # the numpy env's order and scalar types
         self._noisy = core.sensor is not None and core.sensor.noisy
         self._n_obs = self.observation_space.shape[0]
         self._state: Any = None
@@ -84,15 +88,8 @@ class JaxSteppedEnv(gym.Env):
     def _unpack(self, packed: Any) -> tuple[np.ndarray, float, bool, dict[str, Any]]:
         v = np.asarray(packed)
         n = self._n_obs
-        obs = v[:n].astype(np.float32)
-        info: dict[str, Any] = {}
-        floats = v[n + 2: n + 2 + len(self._floats)]
-        flags = v[n + 2 + len(self._floats):]
-        values = dict(zip(self._floats, floats.tolist()))
-        values.update((k, bool(x)) for k, x in zip(self._flags, flags.tolist()))
-        for k in self.core.info_keys:  # the numpy env's order and scalar types
-            info[k] = np.bool_(values[k]) if k in FLAG_KEYS else np.float64(values[k])
-        return obs, float(v[n]), bool(v[n + 1]), info
+        info = {k: kind(v[i]) for k, i, kind in self._info_slots}
+        return v[:n].astype(np.float32), float(v[n]), bool(v[n + 1]), info
 
     def reset(self, *, seed: int | None = None, options: dict | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
