@@ -282,3 +282,12 @@ def test_seed_spread_against_closed_form(tmp_path):
     assert "| x | 3 | 0.200 ± " in (tmp_path / "out" / "seeds.md").read_text()
     with pytest.raises(UserInputError, match=r"--group z: no --leaderboard holds all of"):
         spread([a, b], [("z", "x,y")], tmp_path / "out2", ["t"])
+    # two folders with the same agent names (each recipe's seeds named seed-0, seed-1, ...):
+    # @DIR picks the folder, without it the first that holds them
+    c = board(tmp_path / "c", {"x": (5.0, 6.0), "x-s1": (7.0, 8.0), "x-s2": (9.0, 9.5)})
+    res = spread([a, c], [("x", "x,x-s1,x-s2"), ("x-again", f"x,x-s1,x-s2@{c}")],
+                 tmp_path / "out3", ["t"])
+    assert res["groups"]["x"]["main"]["values"] == [0.1, 0.3, 0.2]
+    assert res["groups"]["x-again"]["main"]["values"] == [5.0, 7.0, 9.0]
+    with pytest.raises(UserInputError, match=r"--group w: --leaderboard .*b holds all of"):
+        spread([a, b], [("w", f"x@{b}")], tmp_path / "out4", ["t"])

@@ -75,6 +75,44 @@ def test_a_bad_stress_report_is_one_line(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def test_the_page_shows_each_learned_recipes_spread_over_training_seeds(board, tmp_path, capsys):
+    """A ``seeds.json`` of ``training.curves spread`` (here two toy agents as one "recipe"'s
+    seeds), found beside the output folder by default or given by ``--seed-spread``."""
+    from maglev_gym.cli.main import main
+    from maglev_gym.training.curves import main as curves
+
+    seeds = tmp_path / "training" / "seeds"
+    assert curves(["spread", "--leaderboard", str(board), "--group",
+                   "toy-recipe=toy_agents:PID,toy_agents:Measured", "--out", str(seeds)]) == 0
+    out = tmp_path / "board"
+    shutil.copytree(board / "entries", out / "entries")  # the entries are reused: no episode
+    assert main(["leaderboard", "--out", str(out), *QUICK]) == 0
+    page = (out / "index.html").read_text()
+    assert "spread over training seeds" in page
+    table = embedded(page)["tables"]["seed_spread"]
+    ranking = {e["agent"]: e["score"]["mean"] for e in
+               json.loads((board / "leaderboard.json").read_text())["entries"]}
+    scores = [ranking["toy_agents:PID"], ranking["toy_agents:Measured"]]
+    (row,) = table["rows"]
+    assert row["agent"] == "toy-recipe" and row["seeds"] == 2 and row["information"] == "n/a"
+    assert math.isclose(row["main"]["mean"], sum(scores) / 2, rel_tol=1e-8)  # JSON: 9 digits
+    assert row["main"]["ci95"] > 0 and row["failures"]["text"] == "0 / 0"
+    assert row["main_range"]["text"] == f"{min(scores):.3f}-{max(scores):.3f}"
+    # without the report (the default place empty, none given) the section is not there
+    shutil.rmtree(tmp_path / "training")
+    assert main(["leaderboard", "--out", str(out), *QUICK]) == 0
+    assert "spread over training seeds" not in (out / "index.html").read_text()
+    # a file that is not such a report: one line, nothing written
+    bad = tmp_path / "seeds.json"
+    bad.write_text('{"groups": {"x": {"agents": ["a"]}}}')
+    capsys.readouterr()
+    before = (out / "index.html").read_bytes()
+    assert main(["leaderboard", "--out", str(out), "--seed-spread", str(bad), *QUICK]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--seed-spread" in err and "not a seed-spread report" in err
+    assert (out / "index.html").read_bytes() == before
+
+
 def test_extra_ranking_columns_appear_without_code_changes(tmp_path):
     result = run_leaderboard(load_suite(), agents=["toy_agents:PID"], only=True, seeds=[0, 1],
                              scenarios=["paper-steady"], robustness=[], curve=[], steps=40,

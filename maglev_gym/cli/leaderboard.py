@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +35,8 @@ from maglev_gym.leaderboard.suite import MIN_SEEDS, fresh_entry_files, load_suit
 HELP = "rank every registered baseline (and --agent SPECs) on the leaderboard suite"
 README_MARK = "leaderboard-table"
 MAX_STRESS_BYTES = 64 * 2**20
-"""The largest ``--stress`` report read (64 MiB; the committed stress.json has under 1 MiB)."""
+"""The largest ``--stress`` or ``--seed-spread`` report read (64 MiB; the committed stress.json
+has under 1 MiB)."""
 
 
 def _names(text: str) -> list[str]:
@@ -51,6 +53,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stress", metavar="FILE", default=None,
                         help="a maglev-bench stress report whose breaking points the page shows "
                              "(default: stress/stress.json beside the output folder, if there)")
+    parser.add_argument("--seed-spread", metavar="FILE", action="append", default=[],
+                        help="the training-seed spread of the learned recipes that the page shows "
+                             "(a seeds.json of `python -m maglev_gym.training.curves spread`; "
+                             "repeatable; default: every training/*/seeds.json beside the output "
+                             "folder)")
     parser.add_argument("--agent", dest="agents", action="append", default=[], metavar="SPEC",
                         help=f"also rank this agent ({SPEC_FORMS}); repeatable")
     parser.add_argument("--only", action="store_true",
@@ -74,23 +81,52 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"rewrite the '{README_MARK}' marked section of FILE with the table")
 
 
+def _load_report(option: str, path: str | None, default: Path, what: str,
+                 valid: Callable[[Any], bool], shape: str) -> dict[str, Any] | None:
+    """A report another command wrote, for the page: ``path`` (it must exist and pass
+    ``valid``), else ``default`` if it exists (else none); one ``UsageError`` line otherwise."""
+    if path is None:
+        if not default.is_file():
+            return None
+        path = str(default)
+    try:  # a regular file within the size limit (a FIFO or /dev/zero is refused unread)
+        data = read_json_limited(path, MAX_STRESS_BYTES, what)
+    except UnsafeFileError as exc:
+        raise UsageError(f"{option} {exc}") from None
+    if not valid(data):
+        raise UsageError(f"{option} {path}: not {shape}")
+    return data
+
+
 def load_stress(path: str | None, out: Path) -> dict[str, Any] | None:
     """The stress report for the page: ``path`` (it must exist and be a ``stress.json``), else
     ``stress/stress.json`` beside ``out`` if it exists (else none)."""
-    if path is None:
-        candidate = out.parent / "stress" / "stress.json"
-        if not candidate.is_file():
-            return None
-        path = str(candidate)
-    try:  # a regular file within the size limit (a FIFO or /dev/zero is refused unread)
-        data = read_json_limited(path, MAX_STRESS_BYTES, "stress report")
-    except UnsafeFileError as exc:
-        raise UsageError(f"--stress {exc}") from None
-    if not (isinstance(data, dict) and isinstance(data.get("axes"), dict)
-            and isinstance(data.get("agents"), dict)):
-        raise UsageError(f"--stress {path}: not a maglev-bench stress report (stress.json with "
-                         "'axes' and 'agents')")
-    return data
+    return _load_report(
+        "--stress", path, out.parent / "stress" / "stress.json", "stress report",
+        lambda d: isinstance(d, dict) and isinstance(d.get("axes"), dict)
+        and isinstance(d.get("agents"), dict),
+        "a maglev-bench stress report (stress.json with 'axes' and 'agents')")
+
+
+def load_seed_spread(paths: list[str], out: Path) -> dict[str, Any] | None:
+    """The training-seed spread for the page: the ``seeds.json`` reports of ``python -m
+    maglev_gym.training.curves spread`` in ``paths``, else every ``training/*/seeds.json``
+    beside ``out`` (none there: none), their recipes merged in order (a recipe in two of them
+    is refused)."""
+    found = paths or [str(p) for p in sorted((out.parent / "training").glob("*/seeds.json"))]
+    groups: dict[str, Any] = {}
+    for path in found:
+        data = _load_report(
+            "--seed-spread", path, Path(path), "seed-spread report", webpage.is_seed_spread,
+            "a seed-spread report (seeds.json of `python -m maglev_gym.training.curves spread`, "
+            "with 'groups' holding each recipe's 'agents' and 'main' score)")
+        assert data is not None
+        for name, group in data["groups"].items():
+            if name in groups:
+                raise UsageError(f"--seed-spread {path}: recipe {name!r} is also in an earlier "
+                                 "report (each recipe once)")
+            groups[name] = group
+    return {"groups": groups} if groups else None
 
 
 def kept_screenshot(out: Path, page: str) -> dict[str, bytes]:
@@ -109,6 +145,7 @@ def run(args: argparse.Namespace) -> int:
     backend = backend_options(args)
     check_entries_folder(args.out)
     stress = load_stress(args.stress, Path(args.out))
+    spread = load_seed_spread(args.seed_spread, Path(args.out))
     if args.update_readme:
         check_marked_section(args.update_readme, README_MARK)
     with ProgressBar("leaderboard") as bar:
@@ -118,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
             recovery=args.recovery, steps=args.steps, workers=args.workers, progress=bar.start,
             entries_dir=Path(args.out) / ENTRIES_DIR, rerun=args.rerun,
             suite_name=Path(args.suite).stem if args.suite else "leaderboard", **backend)
-    files = report.leaderboard_files(result, stress)
+    files = report.leaderboard_files(result, stress, spread)
     if args.screenshot:
         files["screenshot.png"] = webpage.screenshot(files["index.html"])
     else:

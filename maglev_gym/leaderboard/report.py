@@ -302,10 +302,11 @@ def entries_markdown(result: LeaderboardResult) -> str:
     return "\n".join(lines) + "\n"
 
 
-def leaderboard_files(result: LeaderboardResult,
-                      stress: dict[str, Any] | None = None) -> dict[str, Any]:
+def leaderboard_files(result: LeaderboardResult, stress: dict[str, Any] | None = None,
+                      spread: dict[str, Any] | None = None) -> dict[str, Any]:
     """File name -> content (JSON object, text or PNG bytes) of a leaderboard run; ``stress`` (a
-    ``stress.json`` report) adds the breaking points to the page. They hold nothing of the
+    ``stress.json`` report) adds the breaking points to the page, ``spread`` (a training-seed
+    ``seeds.json``) the learned recipes' spread over training seeds. They hold nothing of the
     machine or command that renders them (``run.json`` does): from the same entries they are
     the same bytes."""
     report = {"entries": result.entries, "rows": result.rows,
@@ -316,7 +317,8 @@ def leaderboard_files(result: LeaderboardResult,
               "env": env_info(), "measured_on": measured_on(result),
               "entry_status": result.entry_status}
     files: dict[str, Any] = {"leaderboard.md": leaderboard_markdown(result) + entries_markdown(result),
-                             "leaderboard.json": report, "index.html": webpage.page_html(result, stress)}
+                             "leaderboard.json": report,
+                             "index.html": webpage.page_html(result, stress, spread)}
     if result.curve is not None:
         files["rejection_curve.json"] = {**result.curve, "seeds": result.curve_seeds,
                                          "env": env_info()}

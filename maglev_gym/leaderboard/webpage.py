@@ -189,6 +189,42 @@ def stress_table(stress: Mapping[str, Any]) -> dict[str, Any]:
             "seeds": stress.get("seeds"), "created": (stress.get("run") or {}).get("created")}
 
 
+def is_seed_spread(data: Any) -> bool:
+    """Whether ``data`` has the shape of a training-seed ``seeds.json`` (``training.curves``)."""
+    groups = data.get("groups") if isinstance(data, dict) else None
+    return isinstance(groups, dict) and all(
+        isinstance(g, dict) and isinstance(g.get("agents"), list)
+        and isinstance(g.get("main"), dict) and isinstance(g["main"].get("mean"), (int, float))
+        for g in groups.values())
+
+
+def spread_table(spread: Mapping[str, Any], result: LeaderboardResult) -> dict[str, Any]:
+    """The learned recipes' spread over training seeds (a ``seeds.json``): per recipe the seeds,
+    the main and robustness scores' mean and 95 % CI over them, the seeds' range, failures."""
+    columns = [{"key": "agent", "head": "recipe", "kind": "text"},
+               {"key": "information", "head": "information", "kind": "text"},
+               {"key": "seeds", "head": "training seeds", "kind": "number"},
+               {"key": "main", "head": "main score (mm)", "kind": "ci"},
+               {"key": "main_range", "head": "seeds' main scores, min-max (mm)", "kind": "keyed"},
+               {"key": "robustness", "head": "robustness score (mm)", "kind": "ci"},
+               {"key": "failures", "head": "failures (main / robust)", "kind": "keyed"}]
+    rows = []
+    for name, group in spread["groups"].items():
+        values = [float(v) for v in group["main"].get("values", [])]
+        fails = group.get("failures", {})
+        f_main = sum(int(f[0]) - int(f[1]) for f in fails.values())
+        f_rob = sum(int(f[1]) for f in fails.values())
+        stored = result.stored.get(name)
+        rows.append({
+            "agent": name, "information": stored["information"] if stored else "n/a",
+            "seeds": len(group["agents"]), "main": group["main"],
+            "main_range": {"text": f"{min(values):.3f}-{max(values):.3f}" if values else "n/a",
+                           "sort": min(values) if values else None},
+            "robustness": group.get("robustness"),
+            "failures": {"text": f"{f_main} / {f_rob}", "sort": f_main + f_rob}})
+    return {"columns": columns, "rows": rows, "verified": [False] * len(rows)}
+
+
 def page_colors(result: LeaderboardResult) -> dict[str, str]:
     """Every agent's colour on the page: the ranked ones in rank order, then the rest."""
     labels = [e["agent"] for e in result.entries]
@@ -197,9 +233,11 @@ def page_colors(result: LeaderboardResult) -> dict[str, str]:
     return agent_colors(labels)
 
 
-def page_data(result: LeaderboardResult, stress: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def page_data(result: LeaderboardResult, stress: Mapping[str, Any] | None = None,
+              spread: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Everything the page shows, as one JSON-ready dict (embedded in the page); ``stress``: a
-    ``maglev-bench stress`` report to show beside the tables."""
+    ``maglev-bench stress`` report to show beside the tables, ``spread``: a training-seed
+    ``seeds.json`` (``spread_table``)."""
     metric = result.suite.score.metric
     names = [s.name for s in result.scenarios]
     robust_names = [s.name for s in result.robustness]
@@ -234,6 +272,7 @@ def page_data(result: LeaderboardResult, stress: Mapping[str, Any] | None = None
                                  chosen=MAIN_COLUMNS),
             "recovery": _table(result.recovery_entries, result),
             "stress": stress_table(stress) if stress else {"columns": [], "rows": []},
+            "seed_spread": spread_table(spread, result) if spread else {"columns": [], "rows": []},
         },
         "curve": result.curve,
         "provenance": provenance,
@@ -403,10 +442,11 @@ def trace_svgs(result: LeaderboardResult, colors: Mapping[str, str]) -> dict[str
     return out
 
 
-def page_html(result: LeaderboardResult, stress: Mapping[str, Any] | None = None) -> str:
+def page_html(result: LeaderboardResult, stress: Mapping[str, Any] | None = None,
+              spread: Mapping[str, Any] | None = None) -> str:
     """``index.html``: the self-contained leaderboard page of ``result`` (and the breaking points
-    of a ``stress`` report)."""
-    data = page_data(result, stress)
+    of a ``stress`` report, the training-seed ``spread`` of the learned recipes)."""
+    data = page_data(result, stress, spread)
     blob = json.dumps(data, ensure_ascii=False, allow_nan=False).replace("</", "<\\/")
     s = data["suite"]
     esc = html.escape
@@ -446,6 +486,14 @@ def page_html(result: LeaderboardResult, stress: Mapping[str, Any] | None = None
         parts.append("<h2>Recovery from a start offset (not ranked)</h2>"
                      f"<p class=\"note\">Scenarios: {esc(', '.join(s.name for s in result.recovery))}"
                      "; no load change, the start gap drawn per seed.</p><div id=\"recovery\"></div>")
+    if data["tables"]["seed_spread"]["rows"]:
+        parts.append("<h2>Learned recipes: spread over training seeds</h2><p class=\"note\">From "
+                     "<code>python -m maglev_gym.training.curves spread</code> "
+                     "(<code>results/training/seeds/seeds.json</code>): each recipe trained "
+                     "again with several seeds, each seed's policy scored on this suite by "
+                     "<code>maglev-bench leaderboard</code>; the mean &plusmn; 95 % Student-t "
+                     "half-width over the seeds. The ranked entry of a recipe is one of its "
+                     "seeds (the committed policy).</p><div id=\"seed_spread\"></div>")
     if data["tables"]["stress"]["rows"]:
         st = data["tables"]["stress"]
         parts.append("<h2>Stress curves: breaking points</h2><p class=\"note\">From "

@@ -6,7 +6,8 @@ with ``learning_curves.json`` and ``learning_curves.md`` (best and last score of
 steps and wall time). ``spread``: from ``maglev-bench leaderboard`` folders (``--leaderboard``,
 repeatable) whose agents include the policies of several training seeds, the mean and 95 %
 Student-t interval over training seeds of each group's main and robustness scores (``--group
-NAME=AGENT,AGENT,...``; a group's agents from one folder), written as ``seeds.md`` /
+NAME=AGENT,AGENT,...``; a group's agents from one folder: the first that holds them all, or
+the one named by ``@DIR``), written as ``seeds.md`` /
 ``seeds.json``. Both write ``run.json`` beside.
 """
 
@@ -129,11 +130,15 @@ def spread(leaderboards: list[Path], groups: list[tuple[str, str]], out: Path,
           "| config | seeds | main score (mm) | robustness score (mm) | failures (main / robust) |",
           "|---|---|---|---|---|"]
     for name, agents_csv in groups:
+        agents_csv, at, chosen = agents_csv.rpartition("@") if "@" in agents_csv \
+            else (agents_csv, "", "")
         agents = agents_csv.split(",")
-        held = [b for b in boards if all(a in b[1] for a in agents)]
+        held = [b for b in boards if all(a in b[1] for a in agents)
+                and (not at or b[0].parent.resolve() == Path(chosen).resolve())]
         if not held:
             there = "; ".join(f"{b[0]}: {sorted(b[1])}" for b in boards)
-            raise UserInputError(f"--group {name}: no --leaderboard holds all of {agents} "
+            where = f"--leaderboard {chosen}" if at else "no --leaderboard"
+            raise UserInputError(f"--group {name}: {where} holds all of {agents} "
                                  f"(there: {there})")
         path, main, robust, rows_all = held[0]
         m = _mean_ci([main[a]["score"]["mean"] for a in agents])
@@ -170,7 +175,9 @@ def main(argv: list[str] | None = None) -> int:
     s = sub.add_parser("spread", help="seed spread of leaderboard scores")
     s.add_argument("--leaderboard", type=Path, action="append", required=True, metavar="DIR",
                    help="a maglev-bench leaderboard output folder (repeatable)")
-    s.add_argument("--group", action="append", required=True, metavar="NAME=AGENT,AGENT")
+    s.add_argument("--group", action="append", required=True, metavar="NAME=AGENT,AGENT[@DIR]",
+                   help="a recipe and its seeds' agents, read from the first --leaderboard "
+                        "that holds them all (@DIR: from that --leaderboard); repeatable")
     s.add_argument("--out", type=Path, default=Path("results/training/seeds"))
     args = parser.parse_args(argv)
     command = [sys.executable, "-m", "maglev_gym.training.curves", *(argv or sys.argv[1:])]

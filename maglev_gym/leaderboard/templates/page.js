@@ -88,7 +88,7 @@ function render(id,table){var root=document.getElementById(id);if(!root)return;
  var wrap=el('div','wrap');wrap.appendChild(tbl);root.appendChild(wrap);}
 render('main',data.tables.main);render('per_scenario',data.tables.per_scenario);
 render('robustness',data.tables.robustness);render('recovery',data.tables.recovery);
-render('stress',data.tables.stress);
+render('stress',data.tables.stress);render('seed_spread',data.tables.seed_spread);
 var prov=document.getElementById('provenance');
 if(prov){var t=el('table','prov'),h=el('tr');
  ['agent','status','tier','spec','agent hash','created','commit','env version',
