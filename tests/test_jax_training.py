@@ -341,3 +341,38 @@ def _folder_actor(folder):
         actor = [(w[n + ".weight"].T[None].copy(), w[n + ".bias"][None].copy()) for n in names]
     norm = json.loads((folder / "obs_normalization.json").read_text())
     return actor, np.asarray(norm["mean"], np.float32)[None], np.asarray(norm["var"], np.float32)[None]
+
+
+def test_the_speed_script_trains_one_and_k_seeds_and_times_both_loops(tmp_path):
+    """``python -m maglev_gym.speed.jax_training`` on a tiny recipe: the 1-seed and the
+    "K seeds" run (K = 1 here: the K-seed trainer has its own CLI test above) in fresh
+    processes, the throughput against the SB3 recipe (its repetition in a fresh process),
+    every output written; a bad count is one line."""
+    import yaml
+
+    config = tmp_path / "tiny.yaml"
+    config.write_text(yaml.safe_dump({**TINY, "n_timesteps": 2 * 16 * 16}))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "maglev_gym.speed.jax_training", "--config", str(config),
+           "--seeds", "1", "--repeats", "1", "--out", str(out), "--keep", str(tmp_path / "runs")]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    result = json.loads((out / "jax_speed.json").read_text())
+    one, two = result["runs"]["1 seed"], result["runs"]["1 seeds"]
+    assert one["seeds"] == two["seeds"] == 1 and two["seed_list"] == [0]
+    assert one["timesteps_per_seed"] == two["timesteps_per_seed"] == 2 * 16 * 16
+    assert result["many_over_one_wall"] == pytest.approx(two["train_wall_s"] / one["train_wall_s"])
+    t = result["throughput"]
+    assert t["jax_steps_per_s"] > 0 and t["sb3_steps_per_s"] > 0
+    assert t["ratio"] == pytest.approx(t["jax_steps_per_s"] / t["sb3_steps_per_s"])
+    assert (out / "jax_speed.png").read_bytes()[:4] == b"\x89PNG"
+    assert "| 1 seeds | 1 |" in (out / "jax_speed.md").read_text()
+    assert (out / "jax_speed" / "run.json").is_file()
+    assert (tmp_path / "runs" / "many" / "policy.npz").is_file()
+    r = subprocess.run([*cmd[:2], "maglev_gym.speed.jax_training", "--render",
+                        str(out / "jax_speed.json"), "--out", str(tmp_path / "again")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and (tmp_path / "again" / "jax_speed.md").read_text() == \
+        (out / "jax_speed.md").read_text()
+    r = subprocess.run([*cmd[:6], "0"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "--seeds must be in [1, 1024]" in r.stderr

@@ -5,7 +5,8 @@
    the training loop and checkpoints; the validation runs reported apart).
 2. Throughput: env steps/s of the whole JAX loop (one compiled chunk of updates, warm) against
    the committed SB3 batched recipe (``speed.sb3_training``: collection and update of
-   ``configs/train/ppo.yaml``), interleaved repetitions, best of each, and the ratio.
+   ``configs/train/ppo.yaml``, each repetition in a fresh process without JAX), interleaved
+   repetitions, best of each, and the ratio.
 3. With ``--score``: the leaderboard's main and robustness suites (20 seeds) for every exported
    policy, through the harness: each seed's main score, failures, the mean and 95 % interval.
 4. Learning curves (validation score against wall time) of the JAX runs and of the committed
@@ -52,21 +53,35 @@ def train_run(config: Path, out: Path, seeds: int) -> dict[str, Any]:
                                           sorted(out.glob("seed-*"), key=lambda p: int(p.name[5:])))]}
 
 
-def throughput(config_path: Path, repeats: int) -> dict[str, Any]:
-    """Best-of-``repeats`` env steps/s of a warm JAX chunk (one seed) and of the SB3 batched
-    recipe's PPO (2 rollouts + updates), interleaved."""
-    import jax
-    import torch
+SB3_ONE_RUN = ("import json, sys, torch; torch.set_num_threads(1); "
+               "from maglev_gym.speed.sb3_training import time_learn; "
+               "from maglev_gym.training.pipeline import load_train_config; "
+               "wall, steps = time_learn(load_train_config(sys.argv[1]), 2); "
+               "print(json.dumps([wall, steps]))")
+"""One repetition of the SB3 recipe's timing in a fresh process: no JAX in it (XLA's thread
+pool, idle or not, shares nothing with torch), as ``speed.sb3_training`` measures it."""
 
-    from maglev_gym.speed.sb3_training import time_learn
+
+def sb3_once(config_path: Path) -> float:
+    """Env steps/s of 2 rollouts plus updates of the SB3 recipe in a fresh process."""
+    proc = subprocess.run([sys.executable, "-c", SB3_ONE_RUN, str(config_path)],
+                          capture_output=True, text=True, check=True)
+    wall, steps = json.loads(proc.stdout.strip().splitlines()[-1])
+    return steps / wall
+
+
+def throughput(config_path: Path, repeats: int) -> dict[str, Any]:
+    """Best-of-``repeats`` env steps/s of a warm JAX chunk (one seed, this process) and of the
+    SB3 batched recipe's PPO (2 rollouts + updates, each repetition in a fresh process:
+    ``sb3_once``), interleaved."""
+    import jax
+
     from maglev_gym.training.jax_config import load_jax_train_config
     from maglev_gym.training.jax_train import programs
-    from maglev_gym.training.pipeline import load_train_config
 
-    torch.set_num_threads(1)
     config = load_jax_train_config(config_path)
     envs, init, step = programs(config)
-    sb3 = load_train_config(config_dir() / "train" / "ppo.yaml")
+    sb3_config = config_dir() / "train" / "ppo.yaml"
     with envs.scope():
         states = init([config.seed])
         states, _ = step(states)  # compile
@@ -78,10 +93,10 @@ def throughput(config_path: Path, repeats: int) -> dict[str, Any]:
             jax.block_until_ready(states)
             best_jax = max(best_jax, config.updates_per_chunk * config.batch_steps
                            / (time.perf_counter() - t))
-            wall, steps = time_learn(sb3, 2)
-            best_sb3 = max(best_sb3, steps / wall)
+            best_sb3 = max(best_sb3, sb3_once(sb3_config))
     return {"jax_steps_per_s": best_jax, "sb3_steps_per_s": best_sb3,
-            "ratio": best_jax / best_sb3, "repeats": repeats}
+            "ratio": best_jax / best_sb3, "repeats": repeats,
+            "sb3": "each repetition in a fresh process (no JAX imported)"}
 
 
 def score(policies: list[str], label: str) -> dict[str, Any]:
@@ -119,8 +134,8 @@ def plot(runs: dict[str, dict[str, Any]], path: Path) -> bytes:
         rows = [r for r in run["history"] if "validation" in r]
         wall = [r["wall_s"] for r in rows]
         vals = np.array([r["validation"] for r in rows])
-        for j in range(vals.shape[1]):
-            ax.plot(wall, vals[:, j], "o-" if vals.shape[1] == 1 else "-", alpha=0.8 if j == 0 else 0.3,
+        for j in range(vals.shape[1]):  # (a recipe that validates once: one point per seed)
+            ax.plot(wall, vals[:, j], "o-", alpha=0.8 if j == 0 else 0.4,
                     color="C0" if run["seeds"] == 1 else "C1", label=name if j == 0 else None)
     sb3_file = SB3_RUN / "eval" / "validation.json"
     if sb3_file.is_file():
@@ -153,7 +168,8 @@ def markdown(result: dict[str, Any]) -> str:
     if t:
         lines += ["", f"Throughput (best of {t['repeats']} interleaved): JAX loop "
                   f"{t['jax_steps_per_s']:.0f} env steps/s, SB3 batched ppo {t['sb3_steps_per_s']:.0f}: "
-                  f"**{t['ratio']:.2f}x**."]
+                  f"**{t['ratio']:.2f}x** (SB3 timed "
+                  f"{t.get('sb3', 'in the measuring process, beside JAX')})."]
     for s in result.get("scores", []):
         lines += ["", f"Leaderboard suites of `{s['label']}` (20 seeds each):", "",
                   "| policy | main (mm) | main failures | robustness (mm) | robustness failures |",
@@ -168,6 +184,22 @@ def markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def render(source: Path, out: Path) -> int:
+    """``--render``: the Markdown and the plot of a ``jax_speed.json`` written again."""
+    try:
+        result = json.loads(source.read_text())
+        runs = result["runs"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        print(f"error: --render {source}: not a jax_speed.json ({exc})", file=sys.stderr)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "jax_speed.md", markdown(result))
+    if runs:
+        atomic_write_bytes(out / "jax_speed.png", plot(runs, out / "jax_speed.png"))
+    print(markdown(result))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: measure, write the outputs, print the Markdown."""
     parser = argparse.ArgumentParser(prog="python -m maglev_gym.speed.jax_training",
@@ -180,7 +212,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--keep", type=Path, default=None,
                         help="keep the run folders here (default: a temporary folder)")
     parser.add_argument("--out", type=Path, default=Path("results/training"))
+    parser.add_argument("--render", type=Path, default=None, metavar="JSON",
+                        help="measure nothing: write jax_speed.md and .png again from this "
+                             "jax_speed.json (into --out)")
     args = parser.parse_args(argv)
+    if args.render is not None:
+        return render(args.render, args.out)
     if not args.config.is_file():
         parser.error(f"--config {args.config}: no such file")
     if not 1 <= args.seeds <= 1024 or not 1 <= args.repeats <= 100:
