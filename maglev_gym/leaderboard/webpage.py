@@ -489,11 +489,11 @@ def page_html(result: LeaderboardResult, stress: Mapping[str, Any] | None = None
     if data["tables"]["seed_spread"]["rows"]:
         parts.append("<h2>Learned recipes: spread over training seeds</h2><p class=\"note\">From "
                      "<code>python -m maglev_gym.training.curves spread</code> "
-                     "(<code>results/training/seeds/seeds.json</code>): each recipe trained "
-                     "again with several seeds, each seed's policy scored on this suite by "
+                     "(<code>results/training/*/seeds.json</code>): each recipe trained again "
+                     "with several seeds, each seed's policy scored on this suite by "
                      "<code>maglev-bench leaderboard</code>; the mean &plusmn; 95 % Student-t "
-                     "half-width over the seeds. The ranked entry of a recipe is one of its "
-                     "seeds (the committed policy).</p><div id=\"seed_spread\"></div>")
+                     "half-width over the seeds. A recipe's ranked entry is its committed "
+                     "policy, one training run of the recipe.</p><div id=\"seed_spread\"></div>")
     if data["tables"]["stress"]["rows"]:
         st = data["tables"]["stress"]
         parts.append("<h2>Stress curves: breaking points</h2><p class=\"note\">From "

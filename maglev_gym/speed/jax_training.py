@@ -158,8 +158,9 @@ def markdown(result: dict[str, Any]) -> str:
     load = result["load_average_1min"]
     lines = [f"JAX trainer targets ({result['config']}; machine in run.json, 1-min load average "
              f"{load[0]} before, {load[1]} after on {os.cpu_count()} cores)", ""]
-    lines += ["| run | seeds | steps per seed | wall (s) | of it validation (s) | training wall (s) "
-              "| best validation (mm) |", "|---|---|---|---|---|---|---|"]
+    if result["runs"]:
+        lines += ["| run | seeds | steps per seed | wall (s) | of it validation (s) "
+                  "| training wall (s) | best validation (mm) |", "|---|---|---|---|---|---|---|"]
     for name, r in result["runs"].items():
         best = ", ".join(f"{v['score']:.3f}" for v in r["best"].values())
         lines.append(f"| {name} | {r['seeds']} | {r['timesteps_per_seed']} | {r['process_wall_s']:.1f} "
