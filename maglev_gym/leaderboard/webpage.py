@@ -198,6 +198,13 @@ def is_seed_spread(data: Any) -> bool:
         for g in groups.values())
 
 
+def failure_totals(failures: Mapping[str, Sequence[int]]) -> tuple[int, int]:
+    """(main, robustness) failed episodes of a ``seeds.json`` group's ``failures`` (per agent:
+    [all failed episodes, of them robustness ones])."""
+    return (sum(int(f[0]) - int(f[1]) for f in failures.values()),
+            sum(int(f[1]) for f in failures.values()))
+
+
 def spread_table(spread: Mapping[str, Any], result: LeaderboardResult) -> dict[str, Any]:
     """The learned recipes' spread over training seeds (a ``seeds.json``): per recipe the seeds,
     the main and robustness scores' mean and 95 % CI over them, the seeds' range, failures."""
@@ -211,9 +218,7 @@ def spread_table(spread: Mapping[str, Any], result: LeaderboardResult) -> dict[s
     rows = []
     for name, group in spread["groups"].items():
         values = [float(v) for v in group["main"].get("values", [])]
-        fails = group.get("failures", {})
-        f_main = sum(int(f[0]) - int(f[1]) for f in fails.values())
-        f_rob = sum(int(f[1]) for f in fails.values())
+        f_main, f_rob = failure_totals(group.get("failures", {}))
         stored = result.stored.get(name)
         rows.append({
             "agent": name, "information": stored["information"] if stored else "n/a",

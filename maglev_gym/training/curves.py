@@ -23,6 +23,7 @@ from typing import Any
 from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.files import write_outputs
 from maglev_gym.evaluation.metrics import mean_ci95
+from maglev_gym.leaderboard.webpage import failure_totals
 
 
 def _pairs(items: list[str], what: str) -> list[tuple[str, str]]:
@@ -147,8 +148,7 @@ def spread(leaderboards: list[Path], groups: list[tuple[str, str]], out: Path,
         fails = {a: [sum(1 for row in rows_all if row["agent"] == a and row["failed"]
                          and row["scenario"].startswith(p)) for p in ("", "robust-")]
                  for a in agents}
-        f_main = sum(f[0] - f[1] for f in fails.values())
-        f_rob = sum(f[1] for f in fails.values())
+        f_main, f_rob = failure_totals(fails)
         result["groups"][name] = {"agents": agents, "leaderboard": str(path.parent), "main": m,
                                   "robustness": r, "failures": fails}
 
