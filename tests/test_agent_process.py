@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from maglev_gym.common import agent_protocol as wire
-from maglev_gym.evaluation.agent_process import control_spec_json
+from maglev_gym.evaluation.agent_process import LIMITS, control_spec_json
 from maglev_gym.evaluation.agent_spec import AgentSpec, AgentSpecError
 from maglev_gym.evaluation.harness import EpisodeTask, agent_seed, check_agent, run_episodes
 from maglev_gym.evaluation.runner import control_spec_from_json
@@ -197,3 +197,39 @@ def test_a_worker_keeps_at_most_max_children(monkeypatch):
     results = run_episodes(tasks, workers=1, progress=lambda r: seen.append(len(harness._children)))
     assert seen == [1, 1, 1] and not harness._children  # stopped at the end of the run
     assert not any(r.row["failed"] for r in results)
+
+
+def test_agents_start_from_a_process_running_jax_without_python_between_fork_and_exec():
+    """A harness that runs JAX (threads, an at-fork handler) starts agents through the exec
+    wrapper: no fork warning, no deadlock, and the sandbox's limits still reach the agent."""
+    pytest.importorskip("jax")
+    script = textwrap.dedent("""
+        import warnings
+        warnings.simplefilter("error")
+        import jax.numpy as jnp
+        jnp.ones(1000).sum().block_until_ready()
+        from maglev_gym.evaluation.agent_process import AgentProcess, LIMITS
+        from maglev_gym.evaluation.agent_spec import AgentSpec
+        from maglev_gym.evaluation.harness import check_agent
+        from maglev_gym.evaluation.scenarios import load_scenario
+        for _ in range(3):
+            assert check_agent(AgentSpec("pid"), load_scenario("nonlinear-step")).information == "none"
+        probe = "import resource; print(resource.getrlimit(resource.RLIMIT_NOFILE)[0])"
+        import subprocess, sys
+        from maglev_gym.evaluation.agent_process import sandboxed_command
+        out = subprocess.run(sandboxed_command([sys.executable, "-c", probe], LIMITS),
+                             capture_output=True, text=True, timeout=60)
+        print(out.stdout.strip(), out.returncode)
+    """)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert "fork" not in done.stderr, done.stderr
+    assert done.stdout.split() == [str(LIMITS["RLIMIT_NOFILE"]), "0"]
+
+
+def test_a_missing_executable_fails_to_start_with_its_name():
+    from maglev_gym.evaluation.agent_process import AgentFailure, AgentProcess
+
+    with pytest.raises(AgentFailure, match="cannot start the agent process '/no/such/agent'"):
+        AgentProcess(["/no/such/agent"], {}).start()

@@ -8,10 +8,11 @@ ERROR, an act slower than ``ACT_TIMEOUT_S`` or a start-up slower than ``START_TI
 raises ``AgentFailure`` with the reason; the harness fails that episode and starts a new child.
 
 Sandbox (Linux; ``docs/agent-protocol.md`` says what it does not cover): a clean environment
-(``clean_environment``), a temporary working folder removed on close, ``resource.setrlimit``
-(``LIMITS``), its own network namespace (no network) and user namespace (no capabilities over
-the harness), ``PR_SET_PDEATHSIG`` (it dies with its parent), and ``PR_SET_DUMPABLE = 0`` in the
-harness process so that the child cannot read its memory (``/proc/<ppid>/mem``, ptrace).
+(``clean_environment``), a temporary working folder removed on close, and, set by the exec
+wrapper ``sandbox_exec.py`` before it becomes the agent, ``resource.setrlimit`` (``LIMITS``),
+its own network namespace (no network) and user namespace (no capabilities over the harness)
+and ``PR_SET_PDEATHSIG`` (it dies with its parent); ``PR_SET_DUMPABLE = 0`` in the harness
+process so that the child cannot read its memory (``/proc/<ppid>/mem``, ptrace).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import dataclasses
+import json
 import os
 import shutil
 import signal
@@ -26,17 +28,12 @@ import struct
 import subprocess
 import sys
 import tempfile
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from maglev_gym.common import agent_protocol as wire
-
-try:
-    import resource
-except ImportError:  # pragma: no cover - Windows: no resource limits
-    resource = None  # type: ignore[assignment]
 from maglev_gym.envs.spec import OBSERVATION_FIELDS, ControlSpec
 
 ACT_TIMEOUT_S = 2.0
@@ -54,8 +51,7 @@ LIMITS: dict[str, int] = {
 }
 """The child's ``resource.setrlimit`` limits (soft = hard)."""
 
-CLONE_NEWUSER, CLONE_NEWNET = 0x10000000, 0x40000000
-PR_SET_PDEATHSIG, PR_SET_DUMPABLE = 1, 4
+PR_SET_DUMPABLE = 4
 STDERR_TAIL = 3
 """Lines of the child's stderr quoted in a failure reason."""
 
@@ -114,22 +110,17 @@ def protect_harness() -> None:
         _libc().prctl(PR_SET_DUMPABLE, 0)
 
 
-def _sandbox(limits: Mapping[str, int]) -> Callable[[], None]:
-    """The child's ``preexec_fn`` (runs after fork, before exec): die with the parent, the
-    resource limits, then a user and network namespace (network only, or nothing, where the OS
-    refuses)."""
-    libc = _libc() if sys.platform == "linux" else None
-    pairs = [(getattr(resource, name), value) for name, value in limits.items()
-             if resource is not None and hasattr(resource, name)]
+SANDBOX_EXEC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "sandbox_exec.py")
 
-    def apply() -> None:
-        if libc is not None:
-            libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL))
-        for which, value in pairs:
-            resource.setrlimit(which, (value, value))
-        if libc is not None and libc.unshare(CLONE_NEWUSER | CLONE_NEWNET) != 0:
-            libc.unshare(CLONE_NEWNET)
-    return apply
+
+def sandboxed_command(command: Sequence[str], limits: Mapping[str, int]) -> list[str]:
+    """``command`` behind the exec wrapper ``sandbox_exec.py`` (POSIX), which sets the limits and
+    namespaces, then becomes ``command``: no Python code runs between the harness's fork and
+    exec (a ``preexec_fn`` would, and could deadlock where JAX's threads hold locks)."""
+    if os.name != "posix":
+        return list(command)
+    return [sys.executable, "-I", "-S", SANDBOX_EXEC, str(os.getpid()),
+            json.dumps(dict(limits)), *command]
 
 
 def _describe_exit(code: int) -> str:
@@ -162,10 +153,11 @@ class AgentProcess:
         self.workdir = tempfile.mkdtemp(prefix="maglev-agent-")
         fd, self.stderr_path = tempfile.mkstemp(prefix="maglev-agent-", suffix=".stderr")
         try:
+            if shutil.which(self.command[0]) is None:
+                raise OSError("no such executable")
             self.process = subprocess.Popen(
-                self.command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=fd,
-                cwd=self.workdir, env=clean_environment(self.workdir),
-                preexec_fn=_sandbox(self.limits) if os.name == "posix" else None,
+                sandboxed_command(self.command, self.limits), stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE, stderr=fd, cwd=self.workdir, env=clean_environment(self.workdir),
                 close_fds=True, bufsize=0)
         except OSError as exc:
             self.close()
