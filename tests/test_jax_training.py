@@ -376,3 +376,26 @@ def test_the_speed_script_trains_one_and_k_seeds_and_times_both_loops(tmp_path):
         (out / "jax_speed.md").read_text()
     r = subprocess.run([*cmd[:6], "0"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "--seeds must be in [1, 1024]" in r.stderr
+
+
+def test_validation_score_command_takes_a_jax_recipe(tmp_path):
+    """``python -m maglev_gym.cli.validation_score`` scores an exported policy on a ``backend:
+    jax`` recipe's validation envs, as it does on an SB3 recipe's (numpy validation)."""
+
+    from maglev_gym.common.paths import policy_dir
+    from maglev_gym.training.validation import policy_folder_act, validation_score
+
+    cfg = tmp_path / "jax.yaml"
+    cfg.write_text(json.dumps(PARITY))  # (JSON is YAML, without the anchors safe_dump writes)
+    folder = str(policy_dir() / "ppo-jax")
+    res = subprocess.run([sys.executable, "-m", "maglev_gym.cli.validation_score", "--config",
+                          str(cfg), "--policy", folder, "--episodes", "2"],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)[folder]
+    config = dataclasses.replace(load_any_train_config(cfg), n_eval_episodes=2)
+    expected = validation_score(policy_folder_act(folder, config), config)
+    assert len(out["per_env"]) == len(PARITY["validation"])
+    assert out["failures"] == expected["failures"]
+    assert out["per_env"] == pytest.approx(expected["per_env"], rel=1e-12)
+    assert out["score"] == pytest.approx(np.mean(out["per_env"]), rel=1e-12)

@@ -19,11 +19,12 @@ def main(argv: list[str] | None = None) -> int:
     validation score of exported policies on a config's validation envs, as JSON."""
     from maglev_gym.common.arguments import bounded_int
     from maglev_gym.common.errors import UserInputError
-    from maglev_gym.training.pipeline import load_train_config
+    from maglev_gym.training.jax_config import load_any_train_config
 
     parser = argparse.ArgumentParser(prog="python -m maglev_gym.cli.validation_score",
                                      description="validation score of exported policies")
-    parser.add_argument("--config", type=Path, required=True, help="training YAML")
+    parser.add_argument("--config", type=Path, required=True,
+                        help="training YAML (SB3 or backend: jax)")
     parser.add_argument("--policy", action="append", required=True, metavar="DIR")
     parser.add_argument("--episodes", type=bounded_int(1, 1000), default=None, metavar="N",
                         help="episodes per validation env, 1 to 1000 (default: the config's "
@@ -32,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="first episode seed (default: the config's eval_seed)")
     args = parser.parse_args(argv)
     try:
-        config = load_train_config(args.config)
+        config = load_any_train_config(args.config)  # SB3 or JAX recipe
         overrides = {k: v for k, v in (("n_eval_episodes", args.episodes),
                                        ("eval_seed", args.eval_seed)) if v is not None}
         config = dataclasses.replace(config, **overrides)
