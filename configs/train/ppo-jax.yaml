@@ -3,9 +3,14 @@
 # Env and learner in one jit (maglev_gym.training.jax_ppo); each env_variant is one group of
 # the n_envs envs (its structural options are compiled in: each variant adds compile time, so
 # the 60-s recipe keeps two), ranged options drawn per episode. Chosen on the validation envs
-# below only (the SB3 ppo recipe's, configs/train/ppo.yaml): tried/ppo-jax-r2-2var-lr5e-4.yaml
-# scored 0.776 mm after 80 updates, 0.292 after 160, 2.27 after 240 (LQR: 0.572 on the same
-# episodes), so this recipe stops at 160 updates and validates once, at the end.
+# below only (the SB3 ppo recipe's, configs/train/ppo.yaml):
+# - round 2 (tried/ppo-jax-r2-2var-lr5e-4.yaml) scored 0.776 mm after 80 updates, 0.292 after
+#   160, 2.27 after 240 (LQR: 0.572 on the same episodes), so the recipe stops at 160 updates
+#   and validates once, at the end (tried/ppo-jax-r2-2var-160.yaml);
+# - round 3 (this recipe): the mismatched nonlinear variant driven through the 200 Hz current
+#   loop (voltage_loop) instead of directly. At 16 validation episodes per env, seeds 0-7 of
+#   round 2 failed 15 episodes (4 seeds) and scored 0.48 mm on average; round 3's seeds 0-7
+#   failed none and scored 0.31 mm (the voltage-loop env 0.16-0.25 mm against 0.59-1.97).
 backend: jax
 algo: ppo
 n_timesteps: 2621440      # 160 updates
@@ -32,7 +37,7 @@ env_kwargs:
   reward_effort_weight: 0.02
 env_variants:
   - {plant: linear}
-  - {plant: nonlinear, mismatch: {mass_factor: [0.85, 1.15], pole_area_factor: [0.9, 1.1], turns_factor: [0.95, 1.05], load_share: [0.8, 1.2]}}
+  - {plant: nonlinear, actuator: voltage_loop, current_loop_bandwidth_hz: 200.0, mismatch: {mass_factor: [0.85, 1.15], pole_area_factor: [0.9, 1.1], turns_factor: [0.95, 1.05], load_share: [0.8, 1.2]}}
 max_episode_steps: 10000
 validation:
   - {plant: nonlinear, load: steady, load_kwargs: {magnitude_n: [5000.0, 9500.0], ramp_time_s: [0.5, 2.0]}, initial_gap_offset_m: 0.0}

@@ -1,11 +1,8 @@
-# PPO on the JAX backend without disturbance information (issue 23; compare with LQR and ppo).
-# maglev-bench train --backend jax --config configs/train/ppo-jax.yaml [--seeds 16] --out DIR
-# Env and learner in one jit (maglev_gym.training.jax_ppo); each env_variant is one group of
-# the n_envs envs (its structural options are compiled in: each variant adds compile time, so
-# the 60-s recipe keeps two), ranged options drawn per episode. Chosen on the validation envs
-# below only (the SB3 ppo recipe's, configs/train/ppo.yaml): tried/ppo-jax-r2-2var-lr5e-4.yaml
-# scored 0.776 mm after 80 updates, 0.292 after 160, 2.27 after 240 (LQR: 0.572 on the same
-# episodes), so this recipe stops at 160 updates and validates once, at the end.
+# Tried (round 2, the recipe of stops 25-28): linear + mismatched nonlinear, current drive only,
+# 160 updates. Main score 0.225 +- 0.051 mm over 16 seeds (results/training/jax_seeds at stop 28),
+# but 6 of 16 seeds lost levitation on robust-voltage; on the validation envs at 16 episodes each
+# (python -m maglev_gym.cli.validation_score --episodes 16), 4 of seeds 0-7 failed (15 episodes in all,
+# the voltage-loop env at 0.59-1.97 mm). Replaced by round 3 (configs/train/ppo-jax.yaml).
 backend: jax
 algo: ppo
 n_timesteps: 2621440      # 160 updates
@@ -32,7 +29,7 @@ env_kwargs:
   reward_effort_weight: 0.02
 env_variants:
   - {plant: linear}
-  - {plant: nonlinear, actuator: voltage_loop, current_loop_bandwidth_hz: 200.0, mismatch: {mass_factor: [0.85, 1.15], pole_area_factor: [0.9, 1.1], turns_factor: [0.95, 1.05], load_share: [0.8, 1.2]}}
+  - {plant: nonlinear, mismatch: {mass_factor: [0.85, 1.15], pole_area_factor: [0.9, 1.1], turns_factor: [0.95, 1.05], load_share: [0.8, 1.2]}}
 max_episode_steps: 10000
 validation:
   - {plant: nonlinear, load: steady, load_kwargs: {magnitude_n: [5000.0, 9500.0], ramp_time_s: [0.5, 2.0]}, initial_gap_offset_m: 0.0}
