@@ -284,8 +284,15 @@ def chunk(state: TrainState, config: JaxTrainConfig, envs: Envs) -> tuple[TrainS
 
 
 def jitted_init(config: JaxTrainConfig, envs: Envs) -> Any:
-    """The jitted ``seeds (uint32 array) ->`` their stacked fresh states (axis 0: the seed)."""
-    return jax.jit(jax.vmap(lambda s: init_state(s, config, envs)))
+    """The jitted ``seeds (uint32 array) ->`` their stacked fresh states (axis 0: the seed).
+
+    The seeds are initialized one after the other (``lax.map``), not vmapped: vmapped, the
+    orthogonal initialization's QR factorizations (and the linear plant's expm) become batched
+    LAPACK calls, which XLA's CPU runtime runs several at once, each fanning its batch out into
+    the same intra-op thread pool and waiting for it. With as many such calls as pool threads
+    (2 on a 2-core machine) every thread waits and the program deadlocks: a K-seed run hung at
+    its start, all threads in ``jax::ParallelBatchMap`` under ``lapack_sgeqrf_ffi``."""
+    return jax.jit(lambda seeds: jax.lax.map(lambda s: init_state(s, config, envs), seeds))
 
 
 def compiled_init(config: JaxTrainConfig, envs: Envs) -> Callable[[list[int]], TrainState]:
