@@ -204,10 +204,12 @@ def test_committed_jax_policy_comes_from_its_recipe(name):
     record = json.loads((folder / "training.json").read_text())
     config = load_any_train_config(config_dir() / "train" / f"{name}.yaml")
     recipe = dataclasses.asdict(config)
-    # validation_backend came after these exports; it cannot change them: the recipe validates
-    # once, after its last chunk, so the export is the last chunk's policy on either backend
+    # validation_backend came after the ppo-jax-fd export; it cannot change it: the recipe
+    # validates once, after its last chunk, so the export is the last chunk's policy on either
     assert -(-config.n_updates // config.updates_per_chunk) <= config.eval_every_chunks
-    assert recipe.pop("validation_backend") == "jax" and "validation_backend" not in record["config"]
+    assert recipe["validation_backend"] == "jax"
+    if "validation_backend" not in record["config"]:
+        recipe.pop("validation_backend")
     assert record["seed"] == 0 and record["config"] == json.loads(json.dumps(recipe))
     import gymnasium as gym
 

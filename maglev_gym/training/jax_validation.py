@@ -97,7 +97,10 @@ class JaxValidation:
         tree = jax.tree_util.tree_map
         states, obs = [], []
         for (env, p), (draws, _) in zip(self.groups, inputs):
-            o, s = jax.vmap(env.start, in_axes=(0, None))(draws, p)
+            # one episode after the other: a linear env's start computes its expm, and vmapped
+            # starts of several groups would be batched LAPACK calls that can deadlock XLA's CPU
+            # thread pool (jax_ppo.jitted_init)
+            o, s = jax.lax.map(lambda d, env=env, p=p: env.start(d, p), draws)
             states.append(tree(lambda a: jnp.broadcast_to(a, (n_seeds, *a.shape)), s))
             obs.append(jnp.broadcast_to(o, (n_seeds, *o.shape)))
         sizes = [o.shape[1] for o in obs]
