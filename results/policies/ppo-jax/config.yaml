@@ -40,6 +40,8 @@ env_kwargs:
 env_variants:
 - plant: linear
 - plant: nonlinear
+  actuator: voltage_loop
+  current_loop_bandwidth_hz: 200.0
   mismatch:
     mass_factor:
     - 0.85
@@ -181,6 +183,7 @@ eval_env_kwargs: null
 eval_max_episode_steps: 8000
 n_eval_episodes: 2
 eval_seed: 700000
+validation_backend: jax
 updates_per_chunk: 20
 eval_every_chunks: 8
 seed: 0

@@ -40,6 +40,8 @@ env_kwargs:
 env_variants:
 - plant: linear
 - plant: nonlinear
+  actuator: voltage_loop
+  current_loop_bandwidth_hz: 200.0
   mismatch:
     mass_factor:
     - 0.85
