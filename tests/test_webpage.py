@@ -290,8 +290,14 @@ def _check_reader_points(driver, data, ranking):
     heads = {c["key"]: c["head"] for c in columns}
     assert heads["score"] == "score: peak gap deviation mm"
     assert len(set(heads.values())) == len(heads)
-    values = [json.dumps([r.get(k) for r in data["tables"]["main"]["rows"]]) for k in keys]
-    assert len(set(values)) == len(values)  # no two columns show the same values
+    rows = data["tables"]["main"]["rows"]
+    values = [json.dumps([r.get(k) for r in rows]) for k in keys]
+    # no two columns show the same values (columns equal by construction, such as the score and
+    # the peak gap deviation); a column constant over the toy agents (e.g. both deadline-miss
+    # counts 0 for every row on an idle machine) says nothing about the page
+    varying = [v for k, v in zip(keys, values) if len({json.dumps(r.get(k)) for r in rows}) > 1]
+    same = [k for k, v in zip(keys, values) if v in varying and varying.count(v) > 1]
+    assert not same, same
     text = driver.find_element(By.TAG_NAME, "body").text
     assert "``" not in text and "ScoreRule" in text
     # the chosen columns are shown; the rest after a click on the button, and back
