@@ -30,17 +30,8 @@ def test_quick_run_writes_the_tables(tmp_path) -> None:
     assert not (tmp_path / "run.json").exists()  # the numpy benchmark's record is left alone
 
 
-def _first_device_platform() -> str:
-    """JAX's first device's platform, asked in a subprocess: ``jax.devices()`` here, at
-    collection, would start JAX's backends in the test process, whose at-fork handler then
-    runs in every later ``preexec_fn`` spawn (the agent processes) of the whole session."""
-    return subprocess.run([sys.executable, "-c", "import jax; print(jax.devices()[0].platform)"],
-                          capture_output=True, text=True, timeout=120).stdout.strip()
-
-
+@pytest.mark.skipif(bool(jax.devices()[0].platform == "gpu"), reason="a GPU is present")
 def test_device_gpu_without_a_gpu_is_one_line_and_exit_2(tmp_path) -> None:
-    if _first_device_platform() == "gpu":
-        pytest.skip("a GPU is present")
     proc = bench("--device", "gpu", "--quick", "--out", str(tmp_path))
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "sees no gpu" in proc.stderr

@@ -17,8 +17,6 @@ process so that the child cannot read its memory (``/proc/<ppid>/mem``, ptrace).
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import dataclasses
 import json
 import os
@@ -35,6 +33,7 @@ import numpy as np
 
 from maglev_gym.common import agent_protocol as wire
 from maglev_gym.envs.spec import OBSERVATION_FIELDS, ControlSpec
+from maglev_gym.evaluation.sandbox_exec import libc
 
 ACT_TIMEOUT_S = 2.0
 """The wall-time limit of one act round trip (and of RESET / DIAGNOSTICS)."""
@@ -99,15 +98,11 @@ def clean_environment(workdir: str) -> dict[str, str]:
     return env
 
 
-def _libc() -> Any:
-    return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-
-
 def protect_harness() -> None:
     """``prctl(PR_SET_DUMPABLE, 0)`` in this process (Linux): no process without privileges over
     it can read its memory or ptrace it."""
     if sys.platform == "linux":
-        _libc().prctl(PR_SET_DUMPABLE, 0)
+        libc().prctl(PR_SET_DUMPABLE, 0)
 
 
 SANDBOX_EXEC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "sandbox_exec.py")

@@ -15,21 +15,26 @@ from __future__ import annotations
 import json
 import os
 import sys
+from typing import Any
 
 CLONE_NEWUSER, CLONE_NEWNET = 0x10000000, 0x40000000
 PR_SET_PDEATHSIG = 1
 SIGKILL = 9
 
 
+def libc() -> Any:
+    """The C library through ``ctypes`` (Linux), errno kept."""
+    import ctypes
+    import ctypes.util
+
+    return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+
+
 def apply(limits: dict[str, int], parent_pid: int) -> None:
     """Die with ``parent_pid``, apply ``limits``, unshare the user and network namespaces."""
-    libc = None
-    if sys.platform == "linux":
-        import ctypes
-        import ctypes.util
-
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, SIGKILL)
+    c = libc() if sys.platform == "linux" else None
+    if c is not None:
+        c.prctl(PR_SET_PDEATHSIG, SIGKILL)
         if os.getppid() != parent_pid:  # the harness died before the prctl took effect
             os._exit(1)
     try:
@@ -40,8 +45,8 @@ def apply(limits: dict[str, int], parent_pid: int) -> None:
         for name, value in limits.items():
             if hasattr(resource, name):
                 resource.setrlimit(getattr(resource, name), (value, value))
-    if libc is not None and libc.unshare(CLONE_NEWUSER | CLONE_NEWNET) != 0:
-        libc.unshare(CLONE_NEWNET)
+    if c is not None and c.unshare(CLONE_NEWUSER | CLONE_NEWNET) != 0:
+        c.unshare(CLONE_NEWNET)
 
 
 def main(argv: list[str]) -> None:
