@@ -173,3 +173,49 @@ def test_from_scenario_takes_the_scenarios_options_and_length() -> None:
     assert params.mismatch_low["mass_factor"] == 0.85 and params.load_high["magnitude_n"] == 6000.0
     _, (_, (obs, *_)) = rollout(env, params, 2, 10)
     assert np.isfinite(np.asarray(obs)).all()
+
+
+def full_draw(env, key, params) -> dict:
+    """``draw_episode``'s values from the whole ``uniform`` call, written out independently."""
+    low, high = params.load_low, params.load_high
+    mlow, mhigh = params.mismatch_low, params.mismatch_high
+    k = 0 if env.core.track is None else env.core.track.n_components
+    u = jax.random.uniform(key, (1 + len(low) + len(mlow) + 2 * k,), env.dtype)
+    load = {n: low[n] + (high[n] - low[n]) * u[1 + j] for j, n in enumerate(low)}
+    factors = {n: mlow[n] + (mhigh[n] - mlow[n]) * u[1 + len(low) + j]
+               for j, n in enumerate(mlow)}
+    return {"gap_uniform": u[0], "load_params": load, "factors": factors}
+
+
+@pytest.mark.parametrize("options", [
+    {}, {"initial_gap_offset_m": 0.0}, {"plant": "linear"},
+    {"mismatch": {"mass_factor": (0.9, 1.1)}}, {"load": "mixed"},
+    {"load": "step", "load_kwargs": {"time_s": (1.0, 2.0)}}, {"dtype": "float32"},
+    {"track": {"n_components": 5}, "mismatch": {}}])
+def test_a_reset_draws_only_what_varies_and_the_same_numbers(options) -> None:
+    """``draw_episode`` computes the uniforms up to the last one that varies; the values are
+    the whole call's, traced params draw the whole call, and so does a non-partitionable
+    threefry (each time equal to the independent computation)."""
+    env, params = mj.make(**options)
+    key = jax.random.key(11)
+    with mj.x64():
+        want = full_draw(env, key, params)
+        got = env.draw_episode(key, params)
+        traced = jax.jit(env.draw_episode)(key, params)
+    for draw in (got, traced):
+        if env._draws_gap:
+            assert np.asarray(draw["gap_uniform"]) == np.asarray(want["gap_uniform"])
+        for part in ("load_params", "factors"):
+            for name, value in want[part].items():
+                assert np.asarray(draw[part][name]) == np.asarray(value), (part, name)
+                assert np.asarray(draw[part][name]).dtype == env.dtype
+    if env.core.track is not None:
+        assert got["track"][0].shape == (5,)
+    assert mj.env._prefix_consistent(key)
+    assert not mj.env._prefix_consistent(jax.random.key(0, impl="rbg"))
+    with jax.threefry_partitionable(False):
+        assert not mj.env._prefix_consistent(key)
+        with mj.x64():
+            want, got = full_draw(env, key, params), env.draw_episode(key, params)
+        for name, value in want["load_params"].items():
+            assert np.asarray(got["load_params"][name]) == np.asarray(value)

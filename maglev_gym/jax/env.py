@@ -158,6 +158,33 @@ class JaxCore(Core):
                                             self.dt_s, self._alpha)
 
 
+def _prefix_consistent(key: Any) -> bool:
+    """Whether ``jax.random.uniform(key, (n,))[:m]`` equals ``uniform(key, (m,))``: threefry
+    keys under ``jax_threefry_partitionable`` (JAX's default since 0.5), whose bits at an index
+    depend on the key and that index alone."""
+    return bool(jax.config.jax_threefry_partitionable) \
+        and str(jax.random.key_impl(key)) == "threefry2x32"
+
+
+def _varies(low: Any, high: Any) -> bool:
+    """False only for a range known at trace time to have equal ends (a fixed value)."""
+    known = (int, float, np.number, np.ndarray)
+    return not (isinstance(low, known) and isinstance(high, known)
+                and np.ndim(low) == 0 and float(low) == float(high))
+
+
+def _drawn(draws_gap: bool, params: EnvParams, names: tuple, n_track: int) -> int:
+    """How many of ``draw_episode``'s uniforms are needed: up to the last entry that varies
+    (the gap's, then the load's and the factors' in ``names``' order, then the guideway's
+    ``n_track``, which always do)."""
+    if n_track:
+        return 1 + len(names) + n_track
+    ranges = {"load": (params.load_low, params.load_high),
+              "factor": (params.mismatch_low, params.mismatch_high)}
+    varying = [draws_gap] + [_varies(ranges[p][0][n], ranges[p][1][n]) for p, n in names]
+    return max((i + 1 for i, v in enumerate(varying) if v), default=0)
+
+
 F = TypeVar("F", bound=Callable[..., Any])
 
 
@@ -261,26 +288,43 @@ class MaglevJaxEnv:
         """One reset's draws from ``key``: the initial-gap uniform, the load's parameters, the
         mismatch factors and the guideway's frequencies and phases (each uniform on its range,
         as the numpy env's ``rng.uniform``), all from one call of ``jax.random.uniform`` (the
-        cheapest on the CPU: one pass of the key's generator)."""
-        k = 0 if self._track_edges is None else len(self._track_edges) - 1
-        n_load, n_mis = len(params.load_low), len(params.mismatch_low)
-        u = jax.random.uniform(key, (1 + n_load + n_mis + 2 * k,), self.dtype)
+        cheapest on the CPU: one pass of the key's generator).
 
-        def scaled(first: int, low: dict, high: dict) -> dict[str, Any]:
-            return {name: low[name] + (high[name] - low[name]) * u[first + j]
-                    for j, name in enumerate(low)}
+        Only the prefix of that call up to the last entry that varies is computed (``_drawn``):
+        with JAX's partitionable threefry each entry depends on its index alone, so the prefix
+        is the full call's, and an entry whose range has equal ends is its low end either way
+        (``low + 0 u``). Other generators draw the full call."""
+        k = 0 if self._track_edges is None else len(self._track_edges) - 1
+        names = self._draw_names(params)
+        size = 1 + len(names) + 2 * k
+        if _prefix_consistent(key):
+            size = _drawn(self._draws_gap, params, names, 2 * k)
+        u = jax.random.uniform(key, (size,), self.dtype)
+
+        def scaled(part: str, low: dict, high: dict) -> dict[str, Any]:
+            return {name: low[name] + (high[name] - low[name]) * u[j]
+                    if j < size else self._f(low[name])
+                    for j, (p, name) in enumerate(names, start=1) if p == part}
 
         track: tuple = ()
         if k:
             edges = self._f(self._track_edges)
-            rest = u[1 + n_load + n_mis:]
+            rest = u[1 + len(names):]
             omega = edges[:-1] + (edges[1:] - edges[:-1]) * rest[:k]
             phase = 2.0 * math.pi * rest[k:]
             track = (omega, phase)
-        return {"gap_uniform": u[0],
-                "load_params": scaled(1, params.load_low, params.load_high),
-                "factors": scaled(1 + n_load, params.mismatch_low, params.mismatch_high),
+        return {"gap_uniform": u[0] if size else self._f(0.0),
+                "load_params": scaled("load", params.load_low, params.load_high),
+                "factors": scaled("factor", params.mismatch_low, params.mismatch_high),
                 "track": track}
+
+    def _draw_names(self, params: EnvParams) -> tuple[tuple[str, str], ...]:
+        """(part, name) of ``draw_episode``'s uniforms after the gap's, in the options' order
+        (the load's fields, then ``MISMATCH_FIELDS``), whatever order ``params``' dicts have
+        (a pytree through a ``jit`` boundary comes back with its dict keys sorted)."""
+        load = tuple(("load", f.name) for f in fields(self.core.load))
+        factors = tuple(("factor", n) for n in MISMATCH_FIELDS) if params.mismatch_low else ()
+        return load + factors
 
     @staticmethod
     def numpy_draw(draw: EpisodeDraw) -> dict[str, Any]:
