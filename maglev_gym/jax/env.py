@@ -162,8 +162,8 @@ def _prefix_consistent(key: Any) -> bool:
     """Whether ``jax.random.uniform(key, (n,))[:m]`` equals ``uniform(key, (m,))``: threefry
     keys under ``jax_threefry_partitionable`` (JAX's default since 0.5), whose bits at an index
     depend on the key and that index alone."""
-    return bool(jax.config.jax_threefry_partitionable) \
-        and str(jax.random.key_impl(key)) == "threefry2x32"
+    partitionable = bool(jax.config.jax_threefry_partitionable)  # type: ignore[attr-defined]
+    return partitionable and str(jax.random.key_impl(key)) == "threefry2x32"
 
 
 def _varies(low: Any, high: Any) -> bool:
@@ -183,6 +183,23 @@ def _drawn(draws_gap: bool, params: EnvParams, names: tuple, n_track: int) -> in
               "factor": (params.mismatch_low, params.mismatch_high)}
     varying = [draws_gap] + [_varies(ranges[p][0][n], ranges[p][1][n]) for p, n in names]
     return max((i + 1 for i, v in enumerate(varying) if v), default=0)
+
+
+class _Settled:
+    """A plant whose ``step`` result passes ``lax.optimization_barrier``: XLA computes the
+    period's integration once and reads it, instead of computing it again inside the fusion of
+    each value that depends on it (the state's entries, the reward, the flags, the auto-reset's
+    selects): 1.1-1.4x the scan, the same numbers (research log, "Settled integration")."""
+
+    def __init__(self, plant: Plant) -> None:
+        self.plant = plant
+
+    def step(self, *args: Any) -> tuple:
+        """``plant.step(*args)``, behind the barrier."""
+        return jax.lax.optimization_barrier(self.plant.step(*args))
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.plant, name)
 
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -446,7 +463,8 @@ class MaglevJaxEnv:
     def _core_state(self, state: EnvState, params: EnvParams, core: Core) -> State:
         values = {name: getattr(state, name) for name in (*_STATE_FLOATS, "steps")}
         share = state.factors["load_share"] if core.mismatch is not None else None
-        return State(**values, plant=self._plant(state, params), load_share=share,
+        plant = _Settled(self._plant(state, params))
+        return State(**values, plant=plant, load_share=share,
                      sensor_line=state.sensor_line)
 
     def _pack(self, s: State, like: EnvState) -> EnvState:
