@@ -120,7 +120,7 @@ def score(policies: list[str], label: str) -> dict[str, Any]:
     return {"label": label, "rows": rows, "main_spread": spread}
 
 
-def plot(runs: dict[str, dict[str, Any]], path: Path) -> bytes:
+def plot(runs: dict[str, dict[str, Any]]) -> bytes:
     """Validation score against wall time: each JAX run's seeds and the SB3 ppo run."""
     import io
 
@@ -196,7 +196,7 @@ def render(source: Path, out: Path) -> int:
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "jax_speed.md", markdown(result))
     if runs:
-        atomic_write_bytes(out / "jax_speed.png", plot(runs, out / "jax_speed.png"))
+        atomic_write_bytes(out / "jax_speed.png", plot(runs))
     print(markdown(result))
     return 0
 
@@ -243,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write_json(args.out / "jax_speed.json", result)
     atomic_write_text(args.out / "jax_speed.md", markdown(result))
     if runs:
-        atomic_write_bytes(args.out / "jax_speed.png", plot(runs, args.out / "jax_speed.png"))
+        atomic_write_bytes(args.out / "jax_speed.png", plot(runs))
     atomic_write_json(args.out / "jax_speed" / "run.json",
                       {"command": [sys.executable, *sys.argv], "hardware": hardware(),
                        "work": str(work)})
