@@ -208,7 +208,7 @@ def test_agents_start_from_a_process_running_jax_without_python_between_fork_and
         warnings.simplefilter("error")
         import jax.numpy as jnp
         jnp.ones(1000).sum().block_until_ready()
-        from maglev_gym.evaluation.agent_process import AgentProcess, LIMITS
+        from maglev_gym.evaluation.agent_process import LIMITS, sandboxed_command
         from maglev_gym.evaluation.agent_spec import AgentSpec
         from maglev_gym.evaluation.harness import check_agent
         from maglev_gym.evaluation.scenarios import load_scenario
@@ -216,7 +216,6 @@ def test_agents_start_from_a_process_running_jax_without_python_between_fork_and
             assert check_agent(AgentSpec("pid"), load_scenario("nonlinear-step")).information == "none"
         probe = "import resource; print(resource.getrlimit(resource.RLIMIT_NOFILE)[0])"
         import subprocess, sys
-        from maglev_gym.evaluation.agent_process import sandboxed_command
         out = subprocess.run(sandboxed_command([sys.executable, "-c", probe], LIMITS),
                              capture_output=True, text=True, timeout=60)
         print(out.stdout.strip(), out.returncode)

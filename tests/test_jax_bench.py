@@ -30,7 +30,7 @@ def test_quick_run_writes_the_tables(tmp_path) -> None:
     assert not (tmp_path / "run.json").exists()  # the numpy benchmark's record is left alone
 
 
-@pytest.mark.skipif(bool(jax.devices()[0].platform == "gpu"), reason="a GPU is present")
+@pytest.mark.skipif(jax.devices()[0].platform == "gpu", reason="a GPU is present")
 def test_device_gpu_without_a_gpu_is_one_line_and_exit_2(tmp_path) -> None:
     proc = bench("--device", "gpu", "--quick", "--out", str(tmp_path))
     assert proc.returncode == 2

@@ -321,7 +321,7 @@ class MaglevJaxEnv:
         def scaled(part: str, low: dict, high: dict) -> dict[str, Any]:
             return {name: low[name] + (high[name] - low[name]) * u[j]
                     if j < size else self._f(low[name])
-                    for j, (p, name) in enumerate(names, start=1) if p == part}
+                    for j, (of, name) in enumerate(names, start=1) if of == part}
 
         track: tuple = ()
         if k:
