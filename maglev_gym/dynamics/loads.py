@@ -9,6 +9,7 @@ drawn parameters ``p`` may be floats or arrays of one shape (the batched env use
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields
 from typing import ClassVar
@@ -56,13 +57,15 @@ class Load:
             if f.name in self.positive and _bounds(value)[0] <= 0:
                 raise ValueError(f"{cls}.{f.name} must be > 0, got {value!r}")
 
+    @functools.cached_property
+    def ranges(self) -> tuple[tuple[str, float, float], ...]:
+        """(name, low, high) of each parameter in field order (equal ends: fixed)."""
+        return tuple((f.name, *_bounds(getattr(self, f.name))) for f in fields(self))
+
     def draw(self, rng: np.random.Generator) -> dict[str, float]:
         """The episode's parameters: fixed ones as given, ranged ones drawn uniformly."""
-        out = {}
-        for f in fields(self):
-            lo, hi = _bounds(getattr(self, f.name))
-            out[f.name] = float(rng.uniform(lo, hi)) if hi > lo else lo
-        return out
+        return {name: float(rng.uniform(lo, hi)) if hi > lo else lo
+                for name, lo, hi in self.ranges}
 
     def force_n(self, t_s, p: dict, xp=np):  # pragma: no cover - abstract
         """The force [N] at times ``t_s`` for the drawn parameters ``p`` (array module ``xp``)."""

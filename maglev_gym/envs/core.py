@@ -92,8 +92,9 @@ class FloatOps:
         """``a or b``."""
         return a or b
 
-    # info values: numpy scalars of stable dtypes (bound C methods: the cheapest conversions)
-    as_float = np.float64(1.0).__rmul__  # x -> np.float64(x), -0.0 kept
+    # info values: numpy scalars of stable dtypes (the type itself and a bound C method: the
+    # cheapest conversions on numpy 2)
+    as_float = np.float64  # x -> np.float64(x), -0.0 kept
     as_bool = (np.False_, np.True_).__getitem__
 
     @staticmethod
@@ -295,7 +296,8 @@ class Core:
         self._as_float, self._as_bool = ops.as_float, ops.as_bool
         self._z0_band = (c(p.nominal_gap_m), c(p.gap_band_m))
         layout = spec.observation
-        self._scaling = tuple((1.0 / s, float(b)) for s, b in zip(layout.scales, layout.bounds))
+        self._scaling = tuple((1.0 / float(s), float(b))
+                              for s, b in zip(layout.scales, layout.bounds))
         self._observe = (observe_disturbance, observe_integral)
         self.n_force_samples = plant.n_force_samples
         # the stages, chosen once
