@@ -6,6 +6,7 @@ from __future__ import annotations
 import functools
 import subprocess
 import sys
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -93,6 +94,41 @@ def test_float32_env_runs_in_the_callers_mode() -> None:
             obs, state = jax.jit(env.reset)(jax.random.PRNGKey(0), params)
             obs, *_ = jax.jit(env.step)(jax.random.PRNGKey(1), state, jnp.zeros(1), params)
         assert obs.dtype == jnp.float32
+
+
+@pytest.mark.parametrize("plant, options", [
+    ("nonlinear", {}), ("linear", {}),
+    ("nonlinear", {"sensor": {"delay_steps": 2, "gap_noise_std_m": 1e-5}}),
+    ("nonlinear", {"actuator": "voltage_loop", "mismatch": {"mass_factor": (0.9, 1.1)},
+                   "track": {"n_components": 8}, "observe_integral": True}),
+    ("linear", {"mismatch": {"mass_factor": (0.9, 1.1)}, "track": {"n_components": 8}})])
+def test_float32_env_gives_the_same_numbers_in_either_mode(plant: str, options: dict) -> None:
+    """A float32 env computes in float32 under the 64-bit mode too: no float64 constant of the
+    magnet or the guideway promotes its physics, and its delay line's write raises no dtype
+    warning (JAX's FutureWarning would become an error)."""
+    env, params = mj.make(plant=plant, dtype="float32", **options)
+
+    def run(key):
+        obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(key, 8), params)
+
+        def body(state, key):
+            k_act, k_step = jax.random.split(key)
+            a = jax.random.uniform(k_act, (8, 1), jnp.float32, -0.5, 0.5)
+            obs, state, r, done, info = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+                jax.random.split(k_step, 8), state, a, params)
+            return state, (obs, r, done, info["gap_m"])
+
+        return jax.lax.scan(body, state, jax.random.split(key, 60))[1]
+
+    outs = []
+    for scope in (lambda: jax.enable_x64(False), mj.x64):
+        with scope(), warnings.catch_warnings():
+            warnings.simplefilter("error")
+            outs.append([np.asarray(x) for x in jax.jit(run)(jax.random.PRNGKey(3))])
+    assert outs[0][0].dtype == outs[1][0].dtype == np.float32
+    for a, b in zip(*outs):
+        assert a.tobytes() == b.tobytes()
+    assert np.ptp(outs[0][3]) > 0  # (the gap moved: the comparison is not of constants)
 
 
 def test_float32_on_request_is_close_to_float64() -> None:

@@ -240,7 +240,8 @@ class MaglevJaxEnv:
     transformed call (``jit``, ``scan``, ``vmap``, ``grad``: traced, then compiled when called)
     must be run inside ``with maglev_gym.jax.x64():`` (or with the global mode on), because JAX
     compiles a traced program in the mode of the call site; traced without it, the env refuses
-    in one line. A float32 env runs in whatever mode the caller has.
+    in one line. A float32 env runs in whatever mode the caller has, in float32 either way
+    (the same numbers).
     """
 
     def __init__(self, options: EnvOptions, max_episode_steps: int = MAX_EPISODE_STEPS,
@@ -450,7 +451,11 @@ class MaglevJaxEnv:
     def _plant(self, state: EnvState, params: EnvParams) -> Plant:
         core = self.core
         if not self._linear:
-            return with_params(core.plant, self._magnet(params, state.factors))
+            # unit factors of the env's dtype: numpy's float64 ones would promote a float32
+            # env's integration in x64 mode (the linear plant's coefficients, computed once at
+            # reset in float64 and then rounded, keep them)
+            ones = {name: self._f(1.0) for name in MISMATCH_FIELDS}
+            return with_params(core.plant, self._magnet(params, state.factors or ones))
         mass, ki, kz, *c = state.linear
         m = core.plant.model
         model = LinearModel(mass, ki, kz, m.operating_current_a, m.operating_gap_m)
@@ -477,7 +482,7 @@ class MaglevJaxEnv:
         assert self.core.track is not None
         omega, phase = state.track
         return TrackProfile(self._f(self._track_amp), omega, phase,
-                            float(self.core.track.speed_m_s), np.asarray(0.0), fast_cos)
+                            float(self.core.track.speed_m_s), self._f(0.0), fast_cos)
 
     def _samples(self, state: EnvState) -> tuple[list, tuple | None]:
         """The period's load samples and the guideway's (acceleration samples, end offset)."""
