@@ -12,7 +12,6 @@ generator ahead without changing what it draws.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import fields
 from typing import Any
 
 import numpy as np
@@ -48,13 +47,7 @@ frequent resets cheap)."""
 def draws_nothing(load: Load) -> bool:
     """True when ``load.draw`` is the base class's and no parameter is a range: then every
     episode has the same parameters and no random number is drawn for them."""
-    if type(load).draw is not Load.draw:
-        return False
-    for f in fields(load):
-        value = getattr(load, f.name)
-        if isinstance(value, tuple) and value[0] != value[1]:
-            return False
-    return True
+    return type(load).draw is Load.draw and all(low == high for _, low, high in load.ranges)
 
 
 class FixedLoadTable:

@@ -27,7 +27,6 @@ import numpy as np
 
 from maglev_gym.dynamics.integrate import ZOHStep
 from maglev_gym.dynamics.loads import LOADS
-from maglev_gym.dynamics.loads import _bounds as load_bounds
 from maglev_gym.dynamics.magnet import LinearModel
 from maglev_gym.dynamics.mismatch import BatchParams, Mismatch
 from maglev_gym.dynamics.mismatch import _bounds as factor_bounds
@@ -284,7 +283,7 @@ class MaglevJaxEnv:
         core = self.core
         p = core.params
         load = core.load
-        bounds = {f.name: load_bounds(getattr(load, f.name)) for f in fields(load)}
+        bounds = {name: (low, high) for name, low, high in load.ranges}
         factors = {} if core.mismatch is None else \
             {name: factor_bounds(name, getattr(core.mismatch, name)) for name in MISMATCH_FIELDS}
         return EnvParams(
@@ -340,7 +339,7 @@ class MaglevJaxEnv:
         """(part, name) of ``draw_episode``'s uniforms after the gap's, in the options' order
         (the load's fields, then ``MISMATCH_FIELDS``), whatever order ``params``' dicts have
         (a pytree through a ``jit`` boundary comes back with its dict keys sorted)."""
-        load = tuple(("load", f.name) for f in fields(self.core.load))
+        load = tuple(("load", name) for name, _, _ in self.core.load.ranges)
         factors = tuple(("factor", n) for n in MISMATCH_FIELDS) if params.mismatch_low else ()
         return load + factors
 
