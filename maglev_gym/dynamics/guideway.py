@@ -160,9 +160,11 @@ class Guideway:
         """Modal coordinates: n_spans x N (0 when rigid)."""
         return 0 if self.beam is None else self.n_spans * self.beam.n_modes
 
-    def positions_m(self, offsets_m: np.ndarray, t_s: float) -> np.ndarray:
-        """xi_j = xi_0 + v t + x_j of the magnets at longitudinal offsets ``offsets_m`` [m]."""
-        return (self.start_position_m + self.speed_m_s * t_s) + np.asarray(offsets_m, dtype=float)
+    def positions_m(self, offsets_m: np.ndarray, t_s: Any) -> np.ndarray:
+        """xi_j = xi_0 + v t + x_j of the magnets at longitudinal offsets ``offsets_m`` [m]
+        (``t_s`` a float, or an array of per-env times: a leading batch shape)."""
+        t = t_s if np.ndim(t_s) == 0 else np.asarray(t_s, dtype=float)[..., None]
+        return (self.start_position_m + self.speed_m_s * t) + np.asarray(offsets_m, dtype=float)
 
     def _span_and_local(self, offsets_m: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         assert self.beam is not None
@@ -171,43 +173,38 @@ class Guideway:
         index = np.minimum(np.floor(xi / span).astype(int), self.n_spans - 1)
         return index, xi - index * span
 
-    def shape_matrix(self, offsets_m: np.ndarray, t_s: float) -> np.ndarray:
-        """Phi (K, n_states): w_j = (Phi q)_j, and the modal loads are Phi^T F / M_n."""
+    def shape_matrix(self, offsets_m: np.ndarray, t_s: Any) -> np.ndarray:
+        """Phi (..., K, n_states): w_j = (Phi q)_j, and the modal loads are Phi^T F / M_n (the
+        leading shape that of ``t_s``: per-env times give one matrix per env)."""
+        return self._placed(offsets_m, t_s, False)
+
+    def shape_rate_matrix(self, offsets_m: np.ndarray, t_s: Any) -> np.ndarray:
+        """d Phi / dt (..., K, n_states) = v d phi / dx at the magnets (the moving load's term
+        of the deflection rate) [1/s]."""
+        return self._placed(offsets_m, t_s, True)
+
+    def _placed(self, offsets_m: np.ndarray, t_s: Any, rate: bool) -> np.ndarray:
+        """Magnet j's N mode shapes (or v times their slopes) in the columns of its span."""
         offsets = np.asarray(offsets_m, dtype=float)
-        out = np.zeros((offsets.size, self.n_states))
-        if self.beam is None:
+        out = np.zeros(np.shape(t_s) + (offsets.size, self.n_states))
+        if self.beam is None or (rate and self.speed_m_s == 0.0):
             return out
         index, local = self._span_and_local(offsets, t_s)
-        rows, cols = self._columns(index)
-        out[rows, cols] = self.beam.shapes(local)
-        return out
-
-    def _columns(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(rows, columns) of magnet j's N modes on span ``index[j]`` in a (K, n_states) matrix."""
-        assert self.beam is not None
         n = self.beam.n_modes
-        return np.arange(index.size)[:, None], index[:, None] * n + np.arange(n)
-
-    def shape_rate_matrix(self, offsets_m: np.ndarray, t_s: float) -> np.ndarray:
-        """d Phi / dt (K, n_states) = v d phi / dx at the magnets (the moving load's term of
-        the deflection rate) [1/s]."""
-        offsets = np.asarray(offsets_m, dtype=float)
-        out = np.zeros((offsets.size, self.n_states))
-        if self.beam is None or self.speed_m_s == 0.0:
-            return out
-        index, local = self._span_and_local(offsets, t_s)
-        rows, cols = self._columns(index)
-        out[rows, cols] = self.speed_m_s * self.beam.slopes_1_m(local)
+        values = self.speed_m_s * self.beam.slopes_1_m(local) if rate else self.beam.shapes(local)
+        np.put_along_axis(out, index[..., None] * n + np.arange(n), values, axis=-1)
         return out
 
     def modal_acceleration(self, q: np.ndarray, q_rate: np.ndarray, forces_n: np.ndarray,
-                           offsets_m: np.ndarray, t_s: float) -> np.ndarray:
-        """q'' = -2 zeta w q' - w^2 q + Phi^T F / M_n under the magnet forces ``forces_n`` (K,)
-        at ``offsets_m`` [1/s^2 x m]."""
+                           offsets_m: np.ndarray, t_s: Any, phi: np.ndarray | None = None
+                           ) -> np.ndarray:
+        """q'' = -2 zeta w q' - w^2 q + Phi^T F / M_n under the magnet forces ``forces_n``
+        (..., K) at ``offsets_m`` [1/s^2 x m]; ``phi``: ``shape_matrix`` at t, if known."""
         if self.beam is None:
-            return np.zeros(0)
+            return np.zeros(np.shape(q))
         w2, c2 = self._modal
-        load = self.shape_matrix(offsets_m, t_s).T @ np.asarray(forces_n, dtype=float)
+        shape = self.shape_matrix(offsets_m, t_s) if phi is None else phi
+        load = modal_load_n(shape, np.asarray(forces_n, dtype=float))
         return load / self.beam.modal_mass_kg - c2 * q_rate - w2 * q
 
     def modal_stiffness(self) -> tuple[np.ndarray, np.ndarray]:
@@ -258,3 +255,22 @@ class Guideway:
         if not profiles:
             return np.zeros(len(offsets_m))
         return np.array([p.rate_m_s(t_s) for p in profiles])
+
+
+def deflection_m(phi: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """w_j = sum_s Phi_js q_s: ``phi`` (..., K, S), ``q`` (..., S) -> (..., K), summed term by
+    term in a fixed order (so one env in a batch gets the numbers it gets alone)."""
+    out = np.zeros(np.broadcast_shapes(phi.shape[:-1], q.shape[:-1] + (1,)))
+    for s in range(phi.shape[-1]):
+        out = out + phi[..., s] * q[..., None, s]
+    return out
+
+
+def modal_load_n(phi: np.ndarray, forces_n: np.ndarray) -> np.ndarray:
+    """sum_j Phi_js F_j: ``phi`` (..., K, S), ``forces_n`` (..., K) -> (..., S), in a fixed
+    order (as ``deflection_m``)."""
+    out = np.zeros(np.broadcast_shapes(phi.shape[:-2] + phi.shape[-1:],
+                                       forces_n.shape[:-1] + (1,)))
+    for j in range(phi.shape[-2]):
+        out = out + phi[..., j, :] * forces_n[..., j, None]
+    return out

@@ -16,9 +16,10 @@ magnet's one definition), dF_j = F_j - (m_f + m_b) g / K its deviation from its 
 (the air spring's preload carries the body's weight), f_j a downward disturbance at magnet j and
 f_b the load on the car body (passengers). Magnets sit at x_j = +-L/2 (front first) and, for
 K = 4, y_j = +-b/2; K = 1 is the single magnet on a frame of its own. The coil currents are the
-inputs (current-driven, as ``plants.NonlinearPlant``); the voltage drive through the coil's
-L(z) (``coil``) is not wired in yet. The step is the project's one RK4 (``integrate.rk4``) with
-the loads sampled as ``integrate`` says.
+inputs (current-driven, as ``plants.NonlinearPlant``: ``step``), or each coil is driven by its
+voltage through L(z) (``coil_step``: ``coil.current_rate_a_s``, Eq. 2, one more state per
+magnet). The step is the project's one RK4 (``integrate.rk4``) with the loads sampled as
+``integrate`` says. Every method takes a leading batch axis (N vehicles, per-env times).
 
 Parameters (``VehicleParams``; two-point unit of Wang, Xu, Ni et al., J. Vibration Engineering
 39(5), 2026, Eq. 3, as reproduced in the open MaglevCoupledDynamics project):
@@ -52,7 +53,8 @@ from typing import Any
 import numpy as np
 
 from maglev_gym.common.validate import check_int, check_nonnegative, check_positive
-from maglev_gym.dynamics.guideway import Guideway
+from maglev_gym.dynamics.coil import current_rate_a_s
+from maglev_gym.dynamics.guideway import Guideway, deflection_m
 from maglev_gym.dynamics.integrate import rk4
 from maglev_gym.dynamics.magnet import equilibrium_current_a, linear_coefficients, magnet_force_n
 from maglev_gym.dynamics.params import MagnetParams
@@ -78,8 +80,15 @@ Loads = Any
 downward load on the car body [N]."""
 
 State = tuple[np.ndarray, np.ndarray]
-"""(positions, velocities), each of shape (n_dof,): the frame's (z_f[, theta[, phi]]), the
-body's z_b, then the guideway's modal coordinates (SI: m, rad, m)."""
+"""(positions, velocities), each of shape (n_dof,), or (N, n_dof) for N vehicles (every method
+takes a leading batch axis): the frame's (z_f[, theta[, phi]]), the body's z_b, then the
+guideway's modal coordinates (SI: m, rad, m)."""
+
+CoilState = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""(positions, velocities, coil currents (..., K) [A]): the state under the voltage drive."""
+
+Irregularity = tuple[Any, Any]
+"""(r, r'): each magnet's irregularity [m] and its rate [m/s] at one time, (..., K)."""
 
 
 def _air_spring(body_kg: float) -> tuple[float, float]:
@@ -248,65 +257,132 @@ class Vehicle:
 
     def _split(self, q: np.ndarray) -> tuple[np.ndarray, Any, np.ndarray]:
         nf = self.params.n_frame_dofs
-        return q[:nf], q[nf], q[nf + 1:]
+        return q[..., :nf], q[..., nf], q[..., nf + 1:]
 
-    def gaps_m(self, state: State, t_s: float) -> np.ndarray:
-        """delta_j = delta_0 + (P p)_j - w(xi_j, t) - r(xi_j) of each magnet [m]."""
-        frame, _, modes = self._split(state[0])
-        p, g = self.params, self.guideway
-        gap = p.magnet.nominal_gap_m + p.layout @ frame - g.irregularity_m(self._x, t_s)
-        if g.n_states:
-            gap = gap - g.shape_matrix(self._x, t_s) @ modes
-        return gap
+    def _frame_gaps(self, frame: np.ndarray) -> np.ndarray:
+        """(P p)_j for the frame poses ``frame`` (..., nf) -> (..., K), term by term."""
+        layout = self.params.layout
+        out = layout[:, 0] * frame[..., 0, None]
+        for d in range(1, layout.shape[1]):
+            out = out + layout[:, d] * frame[..., d, None]
+        return out
 
-    def gap_rates_m_s(self, state: State, t_s: float) -> np.ndarray:
-        """d delta_j / dt [m/s] (with the moving load's term v phi' q of a flexible span)."""
+    def _kinematics(self, state: State, t_s: Any, irregularity: Irregularity | None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(gaps, gap rates, the guideway's shape matrix or None when rigid) at ``state``."""
         frame, _, modes = self._split(state[0])
         frame_v, _, modes_v = self._split(state[1])
         p, g = self.params, self.guideway
-        rate = p.layout @ frame_v - g.irregularity_rate_m_s(self._x, t_s)
+        if irregularity is None:
+            irregularity = g.irregularity_m(self._x, t_s), g.irregularity_rate_m_s(self._x, t_s)
+        gap = p.magnet.nominal_gap_m + self._frame_gaps(frame) - irregularity[0]
+        rate = self._frame_gaps(frame_v) - irregularity[1]
+        phi = None
         if g.n_states:
-            rate = rate - g.shape_matrix(self._x, t_s) @ modes_v \
-                - g.shape_rate_matrix(self._x, t_s) @ modes
-        return rate
+            phi = g.shape_matrix(self._x, t_s)
+            gap = gap - deflection_m(phi, modes)
+            rate = rate - deflection_m(phi, modes_v)
+            if g.speed_m_s:
+                rate = rate - deflection_m(g.shape_rate_matrix(self._x, t_s), modes)
+        return gap, rate, phi
 
-    def magnet_forces_n(self, state: State, currents_a: Any, t_s: float) -> np.ndarray:
+    def gaps_m(self, state: State, t_s: Any, irregularity: Irregularity | None = None
+               ) -> np.ndarray:
+        """delta_j = delta_0 + (P p)_j - w(xi_j, t) - r(xi_j) of each magnet [m]: (..., K)
+        for states (..., n_dof); ``irregularity`` (r, r') of each magnet (None: the
+        guideway's own)."""
+        return self._kinematics(state, t_s, irregularity)[0]
+
+    def gap_rates_m_s(self, state: State, t_s: Any, irregularity: Irregularity | None = None
+                      ) -> np.ndarray:
+        """d delta_j / dt [m/s] (with the moving load's term v phi' q of a flexible span)."""
+        return self._kinematics(state, t_s, irregularity)[1]
+
+    def magnet_forces_n(self, state: State, currents_a: Any, t_s: Any,
+                        irregularity: Irregularity | None = None) -> np.ndarray:
         """F(i_j, delta_j) of Eq. 4 (``magnet.magnet_force_n``) of each magnet [N]."""
         return np.asarray(magnet_force_n(np.asarray(currents_a, dtype=float),
-                                         self.gaps_m(state, t_s), self.params.magnet))
+                                         self.gaps_m(state, t_s, irregularity), self.params.magnet))
 
-    def derivatives(self, state: State, currents_a: Any, forces_n: Loads, t_s: float) -> State:
-        """(positions', velocities') at ``state`` under the coil currents (K,) and the loads
-        ``forces_n`` (K + 1,: the K magnets' then the body's) at time ``t_s``."""
+    def derivatives(self, state: State, currents_a: Any, forces_n: Loads, t_s: Any,
+                    irregularity: Irregularity | None = None) -> State:
+        """(positions', velocities') at ``state`` under the coil currents (..., K) and the
+        loads ``forces_n`` (..., K + 1: the K magnets' then the body's) at time ``t_s``."""
+        return self._derivatives(state, currents_a, forces_n, t_s, irregularity)[0]
+
+    def _derivatives(self, state: State, currents_a: Any, forces_n: Loads, t_s: Any,
+                     irregularity: Irregularity | None) -> tuple[State, np.ndarray, np.ndarray]:
+        """(``derivatives``, the gaps, the gap rates)."""
         p, g = self.params, self.guideway
         positions, velocities = state
         frame, body, modes = self._split(positions)
         frame_v, body_v, modes_v = self._split(velocities)
         loads = np.asarray(forces_n, dtype=float)
-        force = self.magnet_forces_n(state, currents_a, t_s)
-        spring = p.air_spring_stiffness_n_m * (body - frame[0]) \
-            + p.air_spring_damping_n_s_m * (body_v - frame_v[0])
-        generalized = p.layout.T @ (loads[:-1] - (force - p.static_share_n))
-        generalized[0] += spring
-        acc = np.empty(self.n_dof)
-        acc[:p.n_frame_dofs] = generalized / p.frame_inertia
-        acc[self.body_index] = (loads[-1] - spring) / p.body_mass_kg
+        gap, rate, phi = self._kinematics(state, t_s, irregularity)
+        force = np.asarray(magnet_force_n(np.asarray(currents_a, dtype=float), gap, p.magnet))
+        spring = p.air_spring_stiffness_n_m * (body - frame[..., 0]) \
+            + p.air_spring_damping_n_s_m * (body_v - frame_v[..., 0])
+        net = loads[..., :-1] - (force - p.static_share_n)
+        acc = np.empty(np.shape(positions))
+        layout, inertia = p.layout, p.frame_inertia
+        for d in range(p.n_frame_dofs):  # P^T (f - dF), term by term
+            generalized = layout[0, d] * net[..., 0]
+            for j in range(1, p.n_magnets):
+                generalized = generalized + layout[j, d] * net[..., j]
+            if d == 0:
+                generalized = generalized + spring
+            acc[..., d] = generalized / inertia[d]
+        acc[..., self.body_index] = (loads[..., -1] - spring) / p.body_mass_kg
         if g.n_states:
-            acc[self.body_index + 1:] = g.modal_acceleration(modes, modes_v, force, self._x, t_s)
-        return velocities, acc
+            acc[..., self.body_index + 1:] = g.modal_acceleration(modes, modes_v, force, self._x,
+                                                                  t_s, phi)
+        return (velocities, acc), gap, rate
 
-    def step(self, state: State, currents_a: Any, forces_n: Sequence[Loads], t_s: float,
-             dt_s: float) -> State:
+    def coil_derivatives(self, state: CoilState, voltages_v: Any, forces_n: Loads, t_s: Any,
+                         irregularity: Irregularity | None = None) -> CoilState:
+        """(positions', velocities', currents') with each magnet's coil driven by its voltage
+        (..., K) through L(z) (``coil.current_rate_a_s``, Eq. 2; currents held >= 0)."""
+        positions, velocities, currents = state
+        current = np.maximum(currents, 0.0)
+        (dq, dv), gap, rate = self._derivatives((positions, velocities), current, forces_n, t_s,
+                                                irregularity)
+        m = self.params.magnet
+        di = current_rate_a_s(gap, rate, current, voltages_v, m.coil_resistance_ohm, m)
+        return dq, dv, np.asarray(di)
+
+    def step(self, state: State, currents_a: Any, forces_n: Sequence[Loads], t_s: Any,
+             dt_s: float, irregularity: Sequence[Irregularity] | None = None) -> State:
         """``state`` after ``dt_s`` with the currents held, by (len(forces_n) - 1) / 2 RK4
-        substeps (``integrate.rk4``), the loads sampled at t + j dt / (2 n), j = 0..2n."""
+        substeps (``integrate.rk4``), the loads (and ``irregularity``, one (r, r') a sample;
+        None: the guideway's own) sampled at t + j dt / (2 n), j = 0..2n."""
+        currents = np.asarray(currents_a, dtype=float)
+        return rk4(lambda s, x: self.derivatives(s, currents, x[1], x[0], x[2]), state,
+                   self._samples(forces_n, t_s, dt_s, irregularity), dt_s)
+
+    def coil_step(self, state: State, currents_a: Any, voltages_v: Any,
+                  forces_n: Sequence[Loads], t_s: Any, dt_s: float,
+                  irregularity: Sequence[Irregularity] | None = None) -> tuple[State, np.ndarray]:
+        """(``state``, the currents) after ``dt_s`` with the coil voltages held (the voltage
+        drive: ``coil_derivatives``; samples as ``step``)."""
+        voltages = np.asarray(voltages_v, dtype=float)
+        q, v, i = rk4(lambda s, x: self.coil_derivatives(s, voltages, x[1], x[0], x[2]),
+                      (state[0], state[1], np.asarray(currents_a, dtype=float)),
+                      self._samples(forces_n, t_s, dt_s, irregularity), dt_s,
+                      lambda s: (s[0], s[1], np.maximum(s[2], 0.0)))
+        return (q, v), i
+
+    @staticmethod
+    def _samples(forces_n: Sequence[Loads], t_s: Any, dt_s: float,
+                 irregularity: Sequence[Irregularity] | None) -> list[tuple]:
         n = (len(forces_n) - 1) // 2
         if n < 1 or len(forces_n) != 2 * n + 1:
             raise ValueError(f"a step needs 2 n + 1 load samples (n >= 1), got {len(forces_n)}")
-        currents = np.asarray(currents_a, dtype=float)
+        if irregularity is not None and len(irregularity) != len(forces_n):
+            raise ValueError(f"a step needs as many irregularity samples as load samples "
+                             f"({len(forces_n)}), got {len(irregularity)}")
         half = dt_s / (2 * n)
-        samples = [(t_s + j * half, f) for j, f in enumerate(forces_n)]
-        return rk4(lambda s, sample: self.derivatives(s, currents, sample[1], sample[0]),
-                   state, samples, dt_s)
+        return [(t_s + j * half, f, None if irregularity is None else irregularity[j])
+                for j, f in enumerate(forces_n)]
 
     def balanced_state(self, t_s: float = 0.0) -> State:
         """The static equilibrium at the nominal gap and the balance current, at rest: the
