@@ -96,7 +96,7 @@ def test_export_runs_as_the_jax_policy(programs, tmp_path):
     policy = SB3Policy(env, SB3PolicySettings(path=str(tmp_path / "p")))
     obs = np.random.default_rng(0).normal(0.0, 2.0, (200, 3)).astype(np.float32)
     jax_actions = np.asarray(deterministic_actions(s.params, s.stats, obs, tiny()))
-    np.testing.assert_allclose(policy.act_batch(obs), jax_actions, atol=2e-6)
+    np.testing.assert_allclose(policy.policy_actions(obs), jax_actions, atol=2e-6)
     assert np.std(jax_actions) > 1e-4  # not a constant policy
     from maglev_gym.evaluation.agent_spec import AgentSpec
 

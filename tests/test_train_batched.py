@@ -182,7 +182,7 @@ def test_act_batch_equals_act_at_a_reset():
         obs.append(o)
         infos.append(info)
     policy = SB3Policy(env, SB3PolicySettings(path=str(folder)))
-    batch = policy.act_batch(np.stack(obs))
+    batch = policy.policy_actions(np.stack(obs))
     for j, o in enumerate(obs):
         policy.reset()
         np.testing.assert_allclose(batch[j], policy.act(o, infos[j]), rtol=1e-6, atol=1e-7)

@@ -116,6 +116,9 @@ class BatchPID(PID):
             out[j] = self.spec.current_to_action(self.spec.operating_current_a + di)[0]
         return out
 
+    def diagnostics(self, slot: int | None = None) -> dict:
+        return {"kp": self.kp}
+
 
 class FailsInItsSecondInstance(PID):
     """``PID`` whose second instance in a process raises in its fourth act (a batch's slot 1;

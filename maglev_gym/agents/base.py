@@ -11,6 +11,11 @@ A non-finite reading (NaN or infinite gap error, rate or measured load: a sensor
 handled alike by every agent (``ObservationGuard``): it clears its episode state, holds its last
 action for that period and counts the reading (``bad_observations`` in its diagnostics); the next
 finite reading restarts it from the cleared state.
+
+A batch of episodes (the evaluation harness's protocol version 2) is served by an agent class
+that defines ``reset_batch(seeds)``, ``act_batch(obs (n, n_obs), info)`` and ``diagnostics(slot)``
+(``BatchAgent``): the same law on (n,) arrays, one state per slot, the same floats as ``act``
+episode by episode (``StateReader.batch``, ``CurrentCommand.actions``, ``BatchGuard``).
 """
 
 from __future__ import annotations
@@ -63,6 +68,21 @@ class Agent(Protocol):
         """Counters since the last reset (QP solves, iterations, failures, fallbacks, ...)."""
 
 
+@runtime_checkable
+class BatchAgent(Protocol):
+    """An agent that also acts on a batch of episodes at once (module docstring)."""
+
+    def reset_batch(self, seeds: list[int]) -> None:
+        """Start ``len(seeds)`` episodes, slots 0..n-1, each cleared as ``reset`` clears one."""
+
+    def act_batch(self, obs: np.ndarray, info: Mapping[str, Any]) -> np.ndarray:
+        """The (n,) actions of the slots ``info["slot"]`` for their (n, n_obs) observations
+        (``info``'s other keys: the tier's values, (n,) each)."""
+
+    def diagnostics(self, slot: int | None = None) -> dict[str, float | int]:
+        """A slot's counters since ``reset_batch`` (None: the single episode's, as ``Agent``)."""
+
+
 def control_spec_of(env: Any) -> ControlSpec:
     """The ``ControlSpec`` of an env (wrapped or not), or ``env`` itself if it is one."""
     if isinstance(env, ControlSpec):
@@ -92,6 +112,11 @@ class StateReader:
         """(gap error [m], gap rate [m/s]) of ``obs``."""
         return float(obs[self._i_gap]) * self._s_gap, float(obs[self._i_rate]) * self._s_rate
 
+    def batch(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(gap errors [m], gap rates [m/s]), (n,) each, of (n, n_obs) observations."""
+        return (obs[:, self._i_gap].astype(np.float64) * self._s_gap,
+                obs[:, self._i_rate].astype(np.float64) * self._s_rate)
+
 
 class CurrentCommand:
     """Maps a coil-current deviation from the operating current [A] to an env action."""
@@ -110,6 +135,15 @@ class CurrentCommand:
         """float32 (1,) action commanding i_op + du_a, clipped to the current range."""
         a = self.clip(du_a) * self._inv_scale
         return np.array([-1.0 if a < -1.0 else (1.0 if a > 1.0 else a)], dtype=np.float32)
+
+    def clip_batch(self, du_a: np.ndarray) -> np.ndarray:
+        """``clip`` of each entry of an (n,) array."""
+        return np.where(du_a < self.min_a, self.min_a, np.where(du_a > self.max_a, self.max_a, du_a))
+
+    def actions(self, du_a: np.ndarray) -> np.ndarray:
+        """``action`` of each entry: the (n,) float32 actions."""
+        a = self.clip_batch(du_a) * self._inv_scale
+        return np.where(a < -1.0, -1.0, np.where(a > 1.0, 1.0, a)).astype(np.float32)
 
 
 class ObservationGuard:
@@ -144,6 +178,60 @@ class ObservationGuard:
         return self._last.copy()
 
 
+class BatchGuard:
+    """``ObservationGuard`` for a batch of episodes, one per slot.
+
+    In ``act_batch``: ``bad = guard.rejects(slots, e, rate)`` (the inputs of the bad slots are
+    then to be replaced by zeros and their state cleared), and ``return guard.hold(slots,
+    actions, bad)``: the bad slots' last actions, the others' new ones.
+    """
+
+    def __init__(self, n_slots: int) -> None:
+        self.bad_observations = np.zeros(n_slots, dtype=np.int64)
+        self._last = np.zeros(n_slots, dtype=np.float32)
+
+    def rejects(self, slots: np.ndarray, *values: np.ndarray) -> np.ndarray:
+        """The (n,) mask of the slots whose reading is NaN or infinite (and counted)."""
+        bad = ~np.isfinite(values[0])
+        for v in values[1:]:
+            bad |= ~np.isfinite(v)
+        self.bad_observations[slots] += bad
+        return bad
+
+    def hold(self, slots: np.ndarray, actions: np.ndarray, bad: np.ndarray) -> np.ndarray:
+        """The actions with each bad slot's last one, remembered for the next bad reading."""
+        out = np.where(bad, self._last[slots], actions).astype(np.float32)
+        self._last[slots] = out
+        return out
+
+
+def finite_or_zero(bad: np.ndarray, *values: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``values`` with the entries of the ``bad`` slots set to 0 (so that no NaN or infinity
+    reaches the law's arithmetic; those slots' actions are held anyway)."""
+    if not bad.any():
+        return values
+    return tuple(np.where(bad, 0.0, v) for v in values)
+
+
+class BatchState:
+    """A batch agent's per-slot state: float arrays (``values``, zeros at the start), integer
+    counters and a ``BatchGuard``."""
+
+    def __init__(self, n_slots: int, values: tuple[str, ...], counters: tuple[str, ...]) -> None:
+        self.guard = BatchGuard(n_slots)
+        self.values = {k: np.zeros(n_slots) for k in values}
+        self.counters = {k: np.zeros(n_slots, dtype=np.int64) for k in counters}
+
+    def count(self, name: str, slots: np.ndarray, mask: np.ndarray) -> None:
+        """Add the (n,) mask to counter ``name`` of ``slots``."""
+        self.counters[name][slots] += mask
+
+    def diagnostics(self, slot: int) -> dict[str, float | int]:
+        """One slot's counters, then its rejected readings (``bad_observations``)."""
+        return {**{k: int(v[slot]) for k, v in self.counters.items()},
+                "bad_observations": int(self.guard.bad_observations[slot])}
+
+
 def measured_disturbance_n(info: dict[str, Any]) -> float:
     """The measured disturbance force [N] a privileged agent reads from ``info``."""
     try:
@@ -153,7 +241,8 @@ def measured_disturbance_n(info: dict[str, Any]) -> float:
                        "(pass the env's info to act)") from None
 
 
-def integrator_held(du_a: float, limited_a: float, error: float) -> bool:
+def integrator_held(du_a: Any, limited_a: Any, error: Any) -> Any:
     """Conditional-integration anti-windup: True if the output is saturated and integrating
-    ``error`` (with a positive integral gain) would drive it further out of range."""
-    return limited_a != du_a and (du_a - limited_a) * error > 0
+    ``error`` (with a positive integral gain) would drive it further out of range (floats, or
+    (n,) arrays: a mask)."""
+    return (limited_a != du_a) & ((du_a - limited_a) * error > 0)

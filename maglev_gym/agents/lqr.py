@@ -20,10 +20,12 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from maglev_gym.agents.base import (
+    BatchState,
     CurrentCommand,
     Information,
     ObservationGuard,
     StateReader,
+    finite_or_zero,
     integrator_held,
     measured_disturbance_n,
 )
@@ -114,13 +116,44 @@ class LQR:
         self._steps += 1
         return self._guard.hold(self._command.action(limited))
 
-    def diagnostics(self) -> dict[str, float | int]:
-        """Steps, steps with the integrator held (anti-windup), rejected readings."""
+    def diagnostics(self, slot: int | None = None) -> dict[str, float | int]:
+        """Steps, steps with the integrator held (anti-windup), rejected readings (of a batch's
+        ``slot``, or of the single episode)."""
+        if slot is not None:
+            return self._batch.diagnostics(slot)
         return {"steps": self._steps, "integrator_held_steps": self._held,
                 "bad_observations": self._guard.bad_observations}
 
+    def reset_batch(self, seeds: list[int]) -> None:
+        """Start ``len(seeds)`` episodes, each cleared as ``reset`` clears one."""
+        self._batch = BatchState(len(seeds), ("integral_m_s",), ("steps", "integrator_held_steps"))
+
+    def act_batch(self, obs: np.ndarray, info: Any) -> np.ndarray:
+        """``act``'s law for the slots ``info["slot"]`` at once (the same floats)."""
+        b = self._batch
+        slots = np.asarray(info["slot"])
+        e, rate = self._read.batch(obs)
+        feedforward_a = self._feedforward_batch_a(info, len(slots))
+        bad = b.guard.rejects(slots, e, rate, feedforward_a)
+        e, rate, feedforward_a = finite_or_zero(bad, e, rate, feedforward_a)
+        good = ~bad
+        k0, k1, k2 = self._k
+        integral = b.values["integral_m_s"][slots]
+        du = (-k0 * e - k1 * rate + feedforward_a) - k2 * integral
+        limited = self._command.clip_batch(du)
+        held = (integrator_held(du, limited, -e) & good if self.settings.integral_action
+                else np.zeros(len(slots), dtype=bool))
+        b.count("integrator_held_steps", slots, held)
+        b.values["integral_m_s"][slots] = np.where(bad, 0.0, np.where(held, integral,
+                                                                     integral + e * self.dt_s))
+        b.count("steps", slots, good)
+        return b.guard.hold(slots, self._command.actions(limited), bad)
+
     def _feedforward_a(self, info: dict[str, Any]) -> float:
         return 0.0
+
+    def _feedforward_batch_a(self, info: Any, n: int) -> np.ndarray:
+        return np.zeros(n)
 
 
 class LQRFd(LQR):
@@ -130,3 +163,6 @@ class LQRFd(LQR):
 
     def _feedforward_a(self, info: dict[str, Any]) -> float:
         return measured_disturbance_n(info) * self._inv_ki
+
+    def _feedforward_batch_a(self, info: Any, n: int) -> np.ndarray:
+        return np.asarray(info["disturbance_n"], dtype=np.float64) * self._inv_ki

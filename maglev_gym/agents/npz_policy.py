@@ -1,5 +1,5 @@
 """A policy's actor weights as ``policy.npz`` (numpy arrays only, no pickle): the format the JAX
-trainer exports (``maglev-bench train --backend jax``).
+trainer exports (``maglev-bench train --trainer jax``).
 
 A policy folder holds ``policy.npz`` (the actor's layers under the names SB3's PPO uses:
 ``mlp_extractor.policy_net.{0,2,..}.weight`` (out, in) and ``.bias``, then ``action_net``),

@@ -122,8 +122,3 @@ class DisturbanceObserver:
         """The load estimate f_d [N] (float, or (N,) array)."""
         f = self.state[2]
         return float(f) if np.ndim(f) == 0 else f
-
-    def update_from_obs(self, obs, current_a) -> np.ndarray:
-        """``update`` reading the gap error (and rate) from an env observation."""
-        d = self.spec.observation.decode(obs)
-        return self.update(current_a, d["gap_error"], d["gap_rate"] if self.use_gap_rate else None)

@@ -14,10 +14,12 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 
 from maglev_gym.agents.base import (
+    BatchState,
     CurrentCommand,
     Information,
     ObservationGuard,
     StateReader,
+    finite_or_zero,
     integrator_held,
 )
 from maglev_gym.agents.settings import check_nonnegative
@@ -87,8 +89,37 @@ class PID:
         self._steps += 1
         return self._guard.hold(self._command.action(du))
 
-    def diagnostics(self) -> dict[str, float | int]:
-        """Steps, saturated steps, steps with the integrator held, rejected readings."""
+    def diagnostics(self, slot: int | None = None) -> dict[str, float | int]:
+        """Steps, saturated steps, steps with the integrator held, rejected readings (of a
+        batch's ``slot``, or of the single episode)."""
+        if slot is not None:
+            return self._batch.diagnostics(slot)
         return {"steps": self._steps, "saturated_steps": self._saturated_steps,
                 "integrator_held_steps": self._held_steps,
                 "bad_observations": self._guard.bad_observations}
+
+    def reset_batch(self, seeds: list[int]) -> None:
+        """Start ``len(seeds)`` episodes, each cleared as ``reset`` clears one."""
+        self._batch = BatchState(len(seeds), ("integral_m_s",),
+                                 ("steps", "saturated_steps", "integrator_held_steps"))
+
+    def act_batch(self, obs: np.ndarray, info: Any) -> np.ndarray:
+        """``act``'s law for the slots ``info["slot"]`` at once (the same floats)."""
+        s, b = self.settings, self._batch
+        slots = np.asarray(info["slot"])
+        e, rate = self._read.batch(obs)
+        bad = b.guard.rejects(slots, e, rate)
+        e, rate = finite_or_zero(bad, e, rate)
+        good = ~bad
+        integral = b.values["integral_m_s"][slots]
+        pd = s.kp_a_m * e + s.kd_a_s_m * rate
+        candidate = integral + e * self.dt_s
+        du = pd + s.ki_a_m_s * candidate
+        limited = self._command.clip_batch(du)
+        b.count("saturated_steps", slots, (limited != du) & good)
+        held = integrator_held(du, limited, e) & good & (s.anti_windup == "conditional")
+        b.count("integrator_held_steps", slots, held)
+        du = np.where(held, pd + s.ki_a_m_s * integral, du)
+        b.values["integral_m_s"][slots] = np.where(bad, 0.0, np.where(held, integral, candidate))
+        b.count("steps", slots, good)
+        return b.guard.hold(slots, self._command.actions(du), bad)

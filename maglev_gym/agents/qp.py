@@ -75,12 +75,6 @@ class BoxQP:
         G, h = self.one_sided()
         return qpsolvers.Problem(self.H, self.g, G, h, lb=self.lb, ub=self.ub)
 
-    def max_violation(self, z: np.ndarray) -> float:
-        """The largest constraint violation of ``z`` (0 if feasible)."""
-        cz = self.C @ z
-        return float(max(0.0, np.max(self.l - cz), np.max(cz - self.u),
-                         np.max(self.lb - z), np.max(z - self.ub)))
-
 
 def unconstrained_minimizer(H: np.ndarray, g: np.ndarray) -> np.ndarray:
     """The closed form z* = -H^{-1} g of an unconstrained strictly convex QP."""

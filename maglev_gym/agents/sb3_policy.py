@@ -25,7 +25,14 @@ from typing import Any
 
 import numpy as np
 
-from maglev_gym.agents.base import ObservationGuard, StateReader, control_spec_of, measured_disturbance_n
+from maglev_gym.agents.base import (
+    BatchState,
+    ObservationGuard,
+    StateReader,
+    control_spec_of,
+    finite_or_zero,
+    measured_disturbance_n,
+)
 from maglev_gym.agents.npz_policy import WEIGHTS_FILE, has_npz_weights, read_actor_weights
 from maglev_gym.agents.policy_format import POLICY_DESCRIPTION, read_policy_description
 from maglev_gym.common.errors import UserInputError
@@ -36,7 +43,7 @@ from maglev_gym.envs.spec import OBSERVATION_FIELDS
 @dataclass(frozen=True)
 class SB3PolicySettings:
     """``path``: a policy folder written by ``maglev-bench train`` (``policy.zip``, or
-    ``policy.npz`` from ``--backend jax``: ``agents.npz_policy``) or its ``policy.zip``."""
+    ``policy.npz`` from ``--trainer jax``: ``agents.npz_policy``) or its ``policy.zip``."""
 
     path: str
 
@@ -227,20 +234,55 @@ class SB3Policy:
         if x is None:
             return self._guard.held()
         self._steps += 1
-        return self._guard.hold(self.act_batch(x[None])[0])
+        return self._guard.hold(self.policy_actions(x[None])[0])
 
-    def act_batch(self, features: np.ndarray) -> np.ndarray:
+    def policy_actions(self, features: np.ndarray) -> np.ndarray:
         """Deterministic actions (N, 1) for a batch of the policy's own observation vectors
         (N, len(names)), e.g. a batched env's observations with the same ``observe_*`` options:
-        the saved normalization and the actor, without the per-episode state of ``act``."""
+        the saved normalization and the actor, without the per-episode state of ``act``. Each
+        row's action is the same floats whatever N (one matrix-vector product per row)."""
         x = np.asarray(features, dtype=np.float64)
         if self._norm is not None:
             c = self._norm["clip_obs"]
             x = np.clip((x - self._mean) / self._std, -c, c).astype(np.float32).astype(np.float64)
+        x = x[:, None, :]
         for layer in self._layers:
-            x = x @ layer[0] + layer[1] if isinstance(layer, tuple) else layer(x)
-        return np.clip(x, -1.0, 1.0).astype(np.float32).reshape(len(x), 1)
+            x = np.matmul(x, layer[0]) + layer[1] if isinstance(layer, tuple) else layer(x)
+        return np.clip(x[:, 0, :], -1.0, 1.0).astype(np.float32).reshape(len(x), 1)
 
-    def diagnostics(self) -> dict[str, float | int]:
-        """Steps and rejected readings since the reset."""
+    def diagnostics(self, slot: int | None = None) -> dict[str, float | int]:
+        """Steps and rejected readings since the reset (of a batch's ``slot``, or of the single
+        episode)."""
+        if slot is not None:
+            return self._batch.diagnostics(slot)
         return {"steps": self._steps, "bad_observations": self._guard.bad_observations}
+
+    def reset_batch(self, seeds: list[int]) -> None:
+        """Start ``len(seeds)`` episodes, each cleared as ``reset`` clears one."""
+        self._batch = BatchState(len(seeds), ("integral_m_s", "prev_error_m", "has_prev"),
+                                 ("steps",))
+
+    def act_batch(self, obs: np.ndarray, info: Any) -> np.ndarray:
+        """``act`` for the slots ``info["slot"]`` at once: their features (the same floats),
+        then one pass of the actor over the batch."""
+        b, v = self._batch, self._batch.values
+        slots = np.asarray(info["slot"])
+        error_m, rate_m_s = self._read.batch(obs)
+        observed = "disturbance" in self.names
+        disturbance_n = (np.asarray(info["disturbance_n"], dtype=np.float64) if observed
+                         else np.zeros(len(slots)))
+        bad = b.guard.rejects(slots, error_m, rate_m_s, disturbance_n)
+        error_m, rate_m_s, disturbance_n = finite_or_zero(bad, error_m, rate_m_s, disturbance_n)
+        integral = v["integral_m_s"][slots]
+        has_prev = v["has_prev"][slots] != 0.0
+        integral = np.where(has_prev, integral + 0.5 * (v["prev_error_m"][slots] + error_m)
+                            * self._dt_s, integral)
+        v["integral_m_s"][slots] = np.where(bad, 0.0, integral)
+        v["prev_error_m"][slots] = error_m
+        v["has_prev"][slots] = np.where(bad, 0.0, 1.0)
+        columns = {"gap_error": error_m, "gap_rate": rate_m_s, "gap_error_integral": integral,
+                   "disturbance": disturbance_n}
+        x = np.stack([columns[n] for n in self.names], axis=1) / self._scales
+        x = np.clip(x, -self._bounds, self._bounds).astype(np.float32)
+        b.count("steps", slots, ~bad)
+        return b.guard.hold(slots, self.policy_actions(x)[:, 0], bad)

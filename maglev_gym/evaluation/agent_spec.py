@@ -248,9 +248,10 @@ def _default_label(given: str, spec: str, kind: str) -> str:
     return path.stem
 
 
-def diagnostics(agent: Any) -> dict[str, Any]:
-    """``agent.diagnostics()`` if the agent has it, else an empty mapping."""
+def diagnostics(agent: Any, slot: int | None = None) -> dict[str, Any]:
+    """``agent.diagnostics()`` (a batch agent's ``diagnostics(slot)``) if the agent has it, else
+    an empty mapping."""
     fn = getattr(agent, "diagnostics", None)
-    out = fn() if callable(fn) else {}
+    out = (fn() if slot is None else fn(slot)) if callable(fn) else {}
     return dict(out) if isinstance(out, Mapping) else {"diagnostics": out}
 

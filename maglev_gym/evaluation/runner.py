@@ -8,7 +8,8 @@ the protocol version (2 where the harness offers it). Each ACT's info values are
 ``act`` as the tier's read-only view (``tiers.tier_view``), so reading a key the tier does not
 give fails with the same message as in the harness. A batch of B episodes (version 2) is served
 by the agent class's ``reset_batch(seeds)`` / ``act_batch(obs (n, n_obs), info)`` where it
-defines both (``info``: each tier key's (n,) values, and ``"slot"``: the n episodes' slots),
+defines both (``info``: each tier key's (n,) values, and ``"slot"``: the n episodes' slots; a
+slot's DIAGNOSTICS: ``diagnostics(slot)``, ``agents.base.BatchAgent``),
 else by B instances of the class (built as the first), each acting on its own episode. Whatever
 the agent prints goes to stderr: the protocol's stdout is a private file descriptor.
 """
@@ -143,7 +144,7 @@ class _Session:
                 agent.reset(seed=wire.unpack_seed(payload))
             elif kind == wire.DIAGNOSTICS:
                 slot = None if not payload or self.version < 2 else wire.unpack_slot(payload)
-                send(wire.pack_json(wire.DIAGNOSTICS, self.diagnostics(self._slot_agent(slot))))
+                send(wire.pack_json(wire.DIAGNOSTICS, self.slot_diagnostics(slot)))
             elif kind == wire.RESET_BATCH and self.version >= 2:
                 self.reset_batch(wire.unpack_seeds(payload))
             elif kind == wire.ACT_BATCH and self.version >= 2:
@@ -155,13 +156,16 @@ class _Session:
 
 
     # -- version 2: a batch of episodes ------------------------------------------------------
-    def _slot_agent(self, slot: int | None):
-        """The instance serving ``slot`` (the first for None, or for a batch-native class)."""
-        if slot is None or self.native:
-            return self.agent
+    def slot_diagnostics(self, slot: int | None) -> dict:
+        """The counters of ``slot`` (None: of the single episode): its instance's, or a
+        batch-native class's ``diagnostics(slot)``."""
+        if slot is None:
+            return self.diagnostics(self.agent)
         if slot >= self.n_slots:
             raise wire.ProtocolError(f"DIAGNOSTICS of slot {slot} (the batch has {self.n_slots})")
-        return self.agents[slot]
+        if self.native:
+            return self.diagnostics(self.agent, slot)
+        return self.diagnostics(self.agents[slot])
 
     def reset_batch(self, seeds: list[int]) -> None:
         """Start ``len(seeds)`` episodes: the class's ``reset_batch``, or one instance each."""

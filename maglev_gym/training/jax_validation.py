@@ -10,7 +10,7 @@ steps of every validation env at once, vmapped over the episodes and over the K 
 program compiled once per run (``compile_program``, which a run starts in a thread once the
 training program has compiled).
 
-The actor is the export's (``agents.sb3_policy.SB3Policy.act_batch``, step for step: float32
+The actor is the export's (``agents.sb3_policy.SB3Policy.policy_actions``, step for step: float32
 observations, the saved float64 normalization, the result rounded to float32, the float32
 weights in float64 arithmetic, the action clipped and rounded to float32), so a checkpoint is
 scored as the leaderboard will run its export.
@@ -74,7 +74,7 @@ class JaxValidation:
 
     def actions(self, actor: list[tuple[Any, Any]], mean: Any, var: Any, obs: Any) -> Any:
         """One seed's deterministic actions (N, 1) float32 for observations (N, n_obs): the
-        export's numpy actor (``SB3Policy.act_batch``) in JAX, float64 (x64 mode)."""
+        export's numpy actor (``SB3Policy.policy_actions``) in JAX, float64 (x64 mode)."""
         x = obs.astype(jnp.float32).astype(jnp.float64)
         if self.config.norm_obs:
             std = jnp.sqrt(var.astype(jnp.float64) + RMS_EPSILON)

@@ -110,4 +110,4 @@ def policy_folder_act(folder: str | Path, config: Any) -> Callable[[np.ndarray],
     env = gym.make(ENV_ID, **validation_envs(config)[0])
     policy = SB3Policy(env, SB3PolicySettings(path=str(folder)))
     env.close()
-    return policy.act_batch
+    return policy.policy_actions
