@@ -27,8 +27,9 @@ PACKAGE_DIR = Path(maglev_gym.__file__).resolve().parent
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("common", ("common",)),
     ("dynamics", ("dynamics",)),
-    # the JAX env is the envs' second backend (envs.make_vector_env(backend="jax") builds it)
-    ("envs", ("", "envs", "jax")),
+    # the JAX env is the envs' second backend (envs.make_vector_env(backend="jax") builds it);
+    # the vehicle envs (MaglevVehicle-v0) are envs of their own beside MaglevEMS-v0's
+    ("envs", ("", "envs", "jax", "vehicle")),
     ("agents", ("agents",)),
     ("evaluation", ("evaluation",)),
     ("leaderboard and stress", ("leaderboard", "stress")),

@@ -273,10 +273,12 @@ class Vehicle:
         frame, _, modes = self._split(state[0])
         frame_v, _, modes_v = self._split(state[1])
         p, g = self.params, self.guideway
-        if irregularity is None:
+        if irregularity is None and g.irregularity is not None:
             irregularity = g.irregularity_m(self._x, t_s), g.irregularity_rate_m_s(self._x, t_s)
-        gap = p.magnet.nominal_gap_m + self._frame_gaps(frame) - irregularity[0]
-        rate = self._frame_gaps(frame_v) - irregularity[1]
+        gap = p.magnet.nominal_gap_m + self._frame_gaps(frame)
+        rate = self._frame_gaps(frame_v)
+        if irregularity is not None:
+            gap, rate = gap - irregularity[0], rate - irregularity[1]
         phi = None
         if g.n_states:
             phi = g.shape_matrix(self._x, t_s)
@@ -285,6 +287,12 @@ class Vehicle:
             if g.speed_m_s:
                 rate = rate - deflection_m(g.shape_rate_matrix(self._x, t_s), modes)
         return gap, rate, phi
+
+    def gaps_and_rates(self, state: State, t_s: Any, irregularity: Irregularity | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """(``gaps_m``, ``gap_rates_m_s``) at once."""
+        gap, rate, _ = self._kinematics(state, t_s, irregularity)
+        return gap, rate
 
     def gaps_m(self, state: State, t_s: Any, irregularity: Irregularity | None = None
                ) -> np.ndarray:

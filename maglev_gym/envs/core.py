@@ -180,6 +180,18 @@ def checked_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
     return arr.astype(np.float64, copy=False)
 
 
+def gap_effort_reward(gap_error_m: Any, current_a: Any, operating_current_a: Any,
+                      action_scale_a: Any, gap_scale_m: Any, effort_weight: Any,
+                      cap1: Callable[[Any, Any], tuple[Any, Any]]) -> Any:
+    """The reward of one magnet, in [0, 1]: 1 - (1 - w) min(|e| / gap_scale, 1) - w min(((i -
+    i_op) / action_scale)^2, 1), with ``cap1`` a backend's (min(x, 1), min(y, 1))."""
+    w = effort_weight
+    effort = (current_a - operating_current_a) / action_scale_a
+    gap_term, effort = cap1(abs(gap_error_m) / gap_scale_m, effort * effort)
+    # Written as a weighted sum of two terms in [0, 1], so rounding never leaves [0, 1].
+    return (1.0 - w) * (1.0 - gap_term) + w * (1.0 - effort)
+
+
 class EpisodeDraw(NamedTuple):
     """What one reset draws from an env's generator, in this order: the initial-gap uniform
     (None when the offset is fixed), the load's parameters, the mismatch factors and the track
@@ -497,12 +509,10 @@ class Core:
         return self.backend.finite_pair(gap, xp.where(ended, 0.0, velocity_m_s))
 
     def reward(self, gap_error_m: Any, current_a: Any, p: StepParams) -> Any:
-        """1 - (1 - w) min(|e| / gap_scale, 1) - w min(((i - i_op) / 40 A)^2, 1), in [0, 1]."""
-        w = p.reward_effort_weight
-        effort = (current_a - self._i_op) / self._action_scale
-        gap_term, effort = self._cap1(abs(gap_error_m) / p.reward_gap_scale_m, effort * effort)
-        # Written as a weighted sum of two terms in [0, 1], so rounding never leaves [0, 1].
-        return (1.0 - w) * (1.0 - gap_term) + w * (1.0 - effort)
+        """1 - (1 - w) min(|e| / gap_scale, 1) - w min(((i - i_op) / 40 A)^2, 1), in [0, 1]
+        (``gap_effort_reward``)."""
+        return gap_effort_reward(gap_error_m, current_a, self._i_op, self._action_scale,
+                                 p.reward_gap_scale_m, p.reward_effort_weight, self._cap1)
 
     # -- what a state shows ------------------------------------------------------------------
     def observation(self, s: State) -> Any:

@@ -1,0 +1,26 @@
+"""The levitation frame on K magnets as environments: ``MaglevVehicle-v0`` (Gymnasium,
+centralised), its batched env and a PettingZoo ``ParallelEnv`` (one agent per magnet), on one
+core over the vehicle model of ``maglev_gym.dynamics.vehicle``.
+
+Modules: ``options`` (the constructor arguments, validated once), ``core`` (the functional core:
+one step over N vehicles as arrays), ``env`` (``MaglevVehicleEnv``), ``vector``
+(``MaglevVehicleVectorEnv``) and ``parallel`` (``MaglevVehicleParallelEnv``: the ``marl`` extra's
+PettingZoo, imported only by ``parallel_env``).
+
+May import: ``maglev_gym.envs``, ``maglev_gym.dynamics``, ``maglev_gym.common``, gymnasium, numpy
+and (``parallel`` only) pettingzoo; never a higher layer (``agents``, ``evaluation``,
+``leaderboard``, ``stress``, ``training``, ``speed``, ``cli``).
+"""
+
+from typing import Any
+
+
+def parallel_env(**options: Any) -> Any:
+    """The PettingZoo ``ParallelEnv`` of ``MaglevVehicle-v0``: one agent per magnet
+    (``parallel.MaglevVehicleParallelEnv``; needs ``pip install 'maglev-gym[marl]'``)."""
+    try:
+        from maglev_gym.vehicle.parallel import MaglevVehicleParallelEnv
+    except ImportError as exc:
+        raise ValueError(f"parallel_env needs PettingZoo: pip install 'maglev-gym[marl]' ({exc})"
+                         ) from None
+    return MaglevVehicleParallelEnv(**options)
