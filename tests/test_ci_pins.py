@@ -58,3 +58,16 @@ def test_ci_installs_with_the_constraints_and_logs_versions():
     assert installs and all(" -c .ci/constraints.txt " in line for line in installs)
     assert 'PIP_CONSTRAINT="$PWD/.ci/constraints.txt"' in run  # the wheel check's pip too
     assert "pip freeze" in run
+
+
+def test_ci_installs_gymnax_beside_with_every_package_pinned():
+    """gymnax declares gymnasium<1.4: .ci/run installs it and its needed imports with --no-deps,
+    each pinned, the same list .ci/freeze_constraints.py groups."""
+    run = (ROOT / ".ci" / "run").read_text()
+    (line,) = [x for x in run.splitlines() if re.search(r"\bpip install\b.*--no-deps", x)]
+    words = line.split()
+    names = sorted(canonicalize_name(w) for w in words[words.index("--no-deps") + 1:])
+    assert "gymnax" in names and all(n in _pins() for n in names), names
+    freeze = (ROOT / ".ci" / "freeze_constraints.py").read_text()
+    beside = re.search(r"^BESIDE = \(([^)]*)\)", freeze, re.M)
+    assert beside and sorted(re.findall(r'"([^"]+)"', beside.group(1))) == names

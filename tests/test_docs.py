@@ -147,7 +147,7 @@ PY_BLOCKS = [(p, i, b) for p in PAGES for i, b in enumerate(_blocks(p, ("python"
                          ids=[f"{p.name}:{i}" for p, i, _ in PY_BLOCKS])
 def test_python_examples_run(page, index, source, tmp_path):
     """Each example runs alone, as a reader copies it: complete, with its imports."""
-    for module in ("jax", "torchrl"):
+    for module in ("jax", "torchrl", "gymnax"):
         if re.search(rf"^\s*(import|from) {module}\b", source, re.M):
             pytest.importorskip(module)
     # as `python -c`, as typed into an interpreter: the harness's spawned workers (workers=2)
