@@ -48,6 +48,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -166,12 +167,12 @@ class VehicleParams:
                     air_spring_damping_n_s_m=c)
         return cls(**{**base, **overrides})
 
-    @property
+    @cached_property
     def weight_n(self) -> float:
         """(m_f + m_b) g: what the magnets carry statically [N]."""
         return (self.frame_mass_kg + self.body_mass_kg) * self.magnet.gravity_m_s2
 
-    @property
+    @cached_property
     def static_share_n(self) -> float:
         """Each magnet's static force, (m_f + m_b) g / K (the layout is symmetric) [N]."""
         return self.weight_n / self.n_magnets
@@ -182,12 +183,12 @@ class VehicleParams:
         m = self.magnet
         return equilibrium_current_a(m, m.nominal_gap_m, self.static_share_n - m.weight_n)
 
-    @property
+    @cached_property
     def n_frame_dofs(self) -> int:
         """1 (heave) for K = 1, 2 (heave, pitch) for K = 2, 3 (and roll) for K = 4."""
         return {1: 1, 2: 2, 4: 3}[self.n_magnets]
 
-    @property
+    @cached_property
     def offsets_m(self) -> np.ndarray:
         """(x_j, y_j) of each magnet relative to the frame's centre, shape (K, 2), front first."""
         half_l, half_b = 0.5 * self.magnet_spacing_m, 0.5 * self.lateral_spacing_m
@@ -196,27 +197,27 @@ class VehicleParams:
                          4: [(half_l, half_b), (half_l, -half_b), (-half_l, half_b),
                              (-half_l, -half_b)]}[self.n_magnets])
 
-    @property
+    @cached_property
     def pitch_inertia(self) -> float:
         """J_f [kg m^2]: the given one, else a uniform frame's m_f L^2 / 12."""
         if self.pitch_inertia_kg_m2 is not None:
             return self.pitch_inertia_kg_m2
         return self.frame_mass_kg * self.magnet_spacing_m**2 / 12.0
 
-    @property
+    @cached_property
     def roll_inertia(self) -> float:
         """J_r [kg m^2]: the given one, else m_f b^2 / 12."""
         if self.roll_inertia_kg_m2 is not None:
             return self.roll_inertia_kg_m2
         return self.frame_mass_kg * self.lateral_spacing_m**2 / 12.0
 
-    @property
+    @cached_property
     def frame_inertia(self) -> np.ndarray:
         """(m_f[, J_f[, J_r]]): the frame's generalized masses."""
         return np.array([self.frame_mass_kg, self.pitch_inertia, self.roll_inertia]
                         [:self.n_frame_dofs])
 
-    @property
+    @cached_property
     def layout(self) -> np.ndarray:
         """P (K, frame dofs): magnet j's gap moves by (P p)_j for the frame pose p."""
         xy = self.offsets_m
@@ -247,7 +248,7 @@ class Vehicle:
         """The car body's index in the positions."""
         return self.params.n_frame_dofs
 
-    @property
+    @cached_property
     def _x(self) -> np.ndarray:
         return self.params.offsets_m[:, 0]
 

@@ -5,7 +5,8 @@ Modules: ``bench`` (``maglev-bench bench``: env, vector-env and agent speed), ``
 bench --env-backend jax``: the JAX env against gymnax and Gymnasium), ``isolation``
 (``python -m maglev_gym.speed.isolation``: the cost of the agent's own process), ``ray_scale``
 (``python -m maglev_gym.speed.ray_scale``: the Ray backend's overhead), ``sb3_training`` and
-``jax_training`` (the trainers' env steps/s).
+``jax_training`` (the trainers' env steps/s), ``vehicle`` (``python -m
+maglev_gym.speed.vehicle``: the batched ``MaglevVehicle-v0`` against ``MaglevEMS-v0``'s).
 
 May import every layer below ``cli``.
 """

@@ -19,6 +19,7 @@ parameters, the track profile, in that order) and gives each period's samples.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -26,7 +27,7 @@ from gymnasium import spaces
 
 from maglev_gym.dynamics.sensors import difference_rate_m_s, noisy_quantized
 from maglev_gym.dynamics.track import TrackProfile
-from maglev_gym.envs.backend import ARRAYS, all_finite
+from maglev_gym.envs.backend import ARRAYS
 from maglev_gym.envs.core import gap_effort_reward
 from maglev_gym.envs.spec import OBSERVATION_FIELDS
 from maglev_gym.vehicle.options import VehicleOptions
@@ -181,7 +182,7 @@ class VehicleCore:
             state, current = vehicle.coil_step(state, s.current_a, applied, forces, t, dt,
                                                irregularity)
         positions, velocities = state
-        if not (all_finite(positions.ravel()) and all_finite(velocities.ravel())):
+        if not math.isfinite(positions.sum() + velocities.sum()):  # (else all are finite)
             bad = ~(np.isfinite(positions).all(axis=1) & np.isfinite(velocities).all(axis=1))
             positions[bad], velocities[bad] = self._balanced[0], 0.0
             positions[bad, 0] = self.magnet.gap_max_m  # (rests past the catcher: ended)
