@@ -208,8 +208,9 @@ def test_committed_jax_policy_comes_from_its_recipe(name):
     # validates once, after its last chunk, so the export is the last chunk's policy on either
     assert -(-config.n_updates // config.updates_per_chunk) <= config.eval_every_chunks
     assert recipe["validation_backend"] == "jax"
-    if "validation_backend" not in record["config"]:
-        recipe.pop("validation_backend")
+    for later in ("validation_backend", "return_window_steps"):  # (a log's window: no effect)
+        if later not in record["config"]:
+            recipe.pop(later)
     assert record["seed"] == 0 and record["config"] == json.loads(json.dumps(recipe))
     import gymnasium as gym
 

@@ -33,6 +33,9 @@ class JaxTrainConfig:
     and after the last, and the best-scoring policy is exported. ``validation_backend``: ``jax``
     (``training.jax_validation``: every seed in one compiled program) or ``numpy``
     (``training.validation``, the SB3 recipes' loop, one seed at a time).
+    ``return_window_steps``: the progress log's windowed return sums each env's rewards over
+    its last ``window_updates`` rollouts (that many steps rounded up to whole updates), an
+    episode statistic long before a 10 000-step episode ends.
     """
 
     backend: str
@@ -67,6 +70,7 @@ class JaxTrainConfig:
     validation_backend: str = "jax"
     updates_per_chunk: int = 10
     eval_every_chunks: int = 1
+    return_window_steps: int = 1000
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -76,7 +80,7 @@ class JaxTrainConfig:
             raise ValueError(f"field 'algo': the JAX backend trains 'ppo' only, got {self.algo!r}")
         for name in ("n_timesteps", "n_envs", "n_steps", "n_minibatches", "n_epochs",
                      "max_episode_steps", "eval_max_episode_steps", "n_eval_episodes",
-                     "updates_per_chunk", "eval_every_chunks"):
+                     "updates_per_chunk", "eval_every_chunks", "return_window_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"field '{name}' must be >= 1, got {getattr(self, name)}")
         if (self.n_envs * self.n_steps) % self.n_minibatches:
@@ -113,6 +117,11 @@ class JaxTrainConfig:
     def batch_steps(self) -> int:
         """Env steps per update (all envs)."""
         return self.n_envs * self.n_steps
+
+    @property
+    def window_updates(self) -> int:
+        """Rollouts in the windowed return: ``return_window_steps`` rounded up to whole updates."""
+        return -(-self.return_window_steps // self.n_steps)
 
     @property
     def n_updates(self) -> int:

@@ -5,7 +5,8 @@ One update (``update``): ``n_steps`` steps of every env by ``lax.scan`` over the
 policy on running-normalized observations; GAE (a truncated episode bootstraps with the value
 of its final observation, as SB3 does); ``n_epochs`` passes over the shuffled batch in
 minibatches (clipped objective, per-minibatch advantage normalization, value loss, gradient
-norm clip, Adam from optax). ``chunk`` runs ``updates_per_chunk`` updates in one ``lax.scan``;
+norm clip, Adam from optax); each env's rollout return goes into the windowed return
+(``windowed_return``). ``chunk`` runs ``updates_per_chunk`` updates in one ``lax.scan``;
 K seeds run together under ``jax.vmap`` (``compiled_init`` / ``compiled_chunk``). The actor and
 critic are separate tanh MLPs with orthogonal initialization (SB3's defaults).
 
@@ -52,6 +53,8 @@ class TrainState(NamedTuple):
     obs: Any
     key: Any
     update: Any
+    recent_returns: Any
+    """(``window_updates``, n_envs): each env's summed reward over each of its last rollouts."""
 
 
 class Envs:
@@ -181,7 +184,16 @@ def init_state(seed: Any, config: JaxTrainConfig, envs: Envs) -> TrainState:
     stats = RunningStats(jnp.zeros(n_obs, jnp.float32), jnp.ones(n_obs, jnp.float32),
                          jnp.asarray(1e-4, jnp.float32))
     return TrainState(params, optimizer(config).init(params), stats, env_states, obs, key,
-                      jnp.asarray(0, jnp.int32))
+                      jnp.asarray(0, jnp.int32),
+                      jnp.zeros((config.window_updates, config.n_envs), jnp.float32))
+
+
+def windowed_return(recent: Any, update: Any, rollout_return: Any) -> tuple[Any, Any]:
+    """(``recent`` with update ``update``'s per-env rollout returns in its ring slot, the mean
+    over envs of each env's reward summed over its last ``len(recent)`` rollouts, or over all
+    of them while fewer have run)."""
+    recent = recent.at[update % recent.shape[0]].set(rollout_return)
+    return recent, recent.sum(0).mean()
 
 
 class Transition(NamedTuple):
@@ -194,6 +206,7 @@ class Transition(NamedTuple):
     value: Any
     reward: Any
     done: Any
+    env_reward: Any
 
 
 def _loss(params: Params, batch: tuple, config: JaxTrainConfig) -> tuple[Any, tuple]:
@@ -228,9 +241,9 @@ def update(state: TrainState, config: JaxTrainConfig, envs: Envs) -> tuple[Train
             k_env, env_states, jnp.clip(action, -1.0, 1.0))
         truncated = jnp.logical_and(done, jnp.logical_not(terminated))
         final_value = mlp(params["critic"], normalize(final, stats, config), act)[:, 0]
-        reward = reward + config.gamma * jnp.where(truncated, final_value, 0.0)
-        t = Transition(x, obs, action, log_prob(action, mean, params["log_std"]), value, reward,
-                       done.astype(jnp.float32))
+        boot = reward + config.gamma * jnp.where(truncated, final_value, 0.0)
+        t = Transition(x, obs, action, log_prob(action, mean, params["log_std"]), value, boot,
+                       done.astype(jnp.float32), reward)
         return (params, stats, env_states, obs2, key), t
 
     carry = (state.params, state.stats, state.env_states, state.obs, state.key)
@@ -271,10 +284,13 @@ def update(state: TrainState, config: JaxTrainConfig, envs: Envs) -> tuple[Train
                                                     config.n_epochs)
     if config.norm_obs:
         stats = update_stats(stats, traj.raw_obs.reshape(n, -1))
+    recent, window = windowed_return(state.recent_returns, state.update, traj.env_reward.sum(0))
     metrics = {"reward_per_step": traj.reward.mean(), "loss": losses[0].mean(),
                "policy_loss": losses[1].mean(), "value_loss": losses[2].mean(),
-               "episodes_ended": traj.done.sum(), "log_std": params["log_std"][0]}
-    return TrainState(params, opt_state, stats, env_states, obs, key, state.update + 1), metrics
+               "episodes_ended": traj.done.sum(), "log_std": params["log_std"][0],
+               "windowed_return": window}
+    return (TrainState(params, opt_state, stats, env_states, obs, key, state.update + 1, recent),
+            metrics)
 
 
 def chunk(state: TrainState, config: JaxTrainConfig, envs: Envs) -> tuple[TrainState, dict]:

@@ -1,8 +1,8 @@
 """``maglev-bench train --trainer jax``: run ``training.jax_ppo`` in chunks, K seeds at once.
 
 A run folder holds ``run.json`` (command, config, versions, hardware), ``config.yaml``,
-``progress.json`` (per chunk: updates, env steps, wall time, each seed's mean reward per step
-and validation score), ``checkpoints/state.npz`` (the whole training state of every seed after
+``progress.json`` (per chunk: updates, env steps, wall time, each seed's mean reward per step,
+windowed return and validation score), ``checkpoints/state.npz`` (the whole training state of every seed after
 the last chunk, arrays only) with ``checkpoints/state.json`` (what ``--resume`` needs besides),
 and the exported policies: one seed, the run folder itself is the policy folder; K seeds,
 ``seed-<s>/`` each. Each seed exports the chunk whose policy scored best on the validation
@@ -358,12 +358,17 @@ def train_jax(config: JaxTrainConfig, out: str | Path, n_seeds: int = 1, resume:
                 loop_s += chunk_s
                 done += 1
                 ran += 1
-                bar.update(config.updates_per_chunk)
                 updates = done * config.updates_per_chunk
+                window = np.asarray(metrics["windowed_return"])[:, -1].tolist()
+                window_steps = min(updates, config.window_updates) * config.n_steps
+                bar.set_postfix_str(f"return of the last {window_steps} steps "
+                                    + ", ".join(f"{w:.1f}" for w in window), refresh=False)
+                bar.update(config.updates_per_chunk)
                 row: dict[str, Any] = {
                     "chunk": done, "updates": updates, "timesteps": updates * config.batch_steps,
                     "chunk_s": chunk_s,
                     "reward_per_step": np.asarray(metrics["reward_per_step"])[:, -1].tolist(),
+                    "windowed_return": window, "return_window_steps": window_steps,
                     "log_std": np.asarray(metrics["log_std"])[:, -1].tolist()}
                 if done % config.eval_every_chunks == 0 or done == n_chunks:
                     rec = {"backend": "jax", "algo": "ppo", "config": config_dict,
