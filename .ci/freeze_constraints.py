@@ -41,7 +41,7 @@ def main() -> None:
     missing = [n for n in (*TOOLS, *MAIN, *BESIDE) if n not in pins and not n.startswith("pytest-")]
     if missing:
         sys.exit(f"freeze_constraints: {missing} are not installed in this venv; install as .ci/run "
-                 "does first (pip install -e '.[rl,dev,test,jax,docs]', then pip install --no-deps "
+                 "does first (pip install -e '.[rl,dev,test,jax,docs,marl]', then pip install --no-deps "
                  f"{' '.join(BESIDE)})")
     tools = sorted(n for n in pins if n in TOOLS or n.startswith("pytest-"))
     main_ = sorted(n for n in pins if n in MAIN)
