@@ -8,8 +8,9 @@ the protocol version (2 where the harness offers it). Each ACT's info values are
 ``act`` as the tier's read-only view (``tiers.tier_view``), so reading a key the tier does not
 give fails with the same message as in the harness. A batch of B episodes (version 2) is served
 by the agent class's ``reset_batch(seeds)`` / ``act_batch(obs (n, n_obs), info)`` where it
-defines both (``info``: each tier key's (n,) values, and ``"slot"``: the n episodes' slots; a
-slot's DIAGNOSTICS: ``diagnostics(slot)``, ``agents.base.BatchAgent``),
+defines both and the batch has more than one episode (``info``: each tier key's (n,) values,
+and ``"slot"``: the n episodes' slots; a slot's DIAGNOSTICS: ``diagnostics(slot)``,
+``agents.base.BatchAgent``),
 else by B instances of the class (built as the first), each acting on its own episode. Whatever
 the agent prints goes to stderr: the protocol's stdout is a private file descriptor.
 """
@@ -73,6 +74,10 @@ class _Session:
         self.native = all(callable(getattr(self.agent, name, None))
                           for name in ("reset_batch", "act_batch"))
         self.n_slots = 0
+        self.batched = False
+        """Whether the batch now served goes to the class's ``act_batch``: a batch-native class
+        and more than one slot (a batch of one, e.g. the timing pass's, takes ``act``: the
+        same floats, without the batch form's fixed cost per call)."""
         self.tier = information_tier(self.agent)
         self.n_obs = len(control.observation.names)
         self.keys = TIER_KEYS[self.tier]
@@ -163,14 +168,15 @@ class _Session:
             return self.diagnostics(self.agent)
         if slot >= self.n_slots:
             raise wire.ProtocolError(f"DIAGNOSTICS of slot {slot} (the batch has {self.n_slots})")
-        if self.native:
+        if self.batched:
             return self.diagnostics(self.agent, slot)
         return self.diagnostics(self.agents[slot])
 
     def reset_batch(self, seeds: list[int]) -> None:
         """Start ``len(seeds)`` episodes: the class's ``reset_batch``, or one instance each."""
         self.n_slots = len(seeds)
-        if self.native:
+        self.batched = self.native and len(seeds) > 1
+        if self.batched:
             self.agent.reset_batch(seeds)  # type: ignore[attr-defined]
             return
         while len(self.agents) < len(seeds):
@@ -186,7 +192,7 @@ class _Session:
         n_obs, keys, cpu, wall = self.n_obs, self.keys, time.thread_time_ns, time.perf_counter_ns
         actions = np.full(len(slots), np.nan)
         cpu_ns = wall_ns = 0
-        if self.native:
+        if self.batched:
             info = batch_view(self.tier, {k: values[:, n_obs + j] for j, k in enumerate(keys)},
                               slots)
             obs = values[:, :n_obs].astype(np.float32)
