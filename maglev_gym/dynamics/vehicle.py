@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from maglev_gym.common.validate import check_int, check_nonnegative, check_positive
-from maglev_gym.dynamics.coil import current_rate_a_s
+from maglev_gym.dynamics.coil import current_rate_a_s, inductance_constant_h_m
 from maglev_gym.dynamics.guideway import Guideway, deflection_m
 from maglev_gym.dynamics.integrate import rk4
 from maglev_gym.dynamics.magnet import equilibrium_current_a, linear_coefficients, magnet_force_n
@@ -418,10 +418,7 @@ class Vehicle:
         p, g = self.params, self.guideway
         ki, kz = linear_coefficients(p.magnet, p.balance_current_a, p.magnet.nominal_gap_m)
         nf, n, k = p.n_frame_dofs, self.n_dof, p.n_magnets
-        # d delta = D x_positions (irregularity excluded: an input of its own)
-        d = np.zeros((k, n))
-        d[:, :nf] = p.layout
-        d[:, self.body_index + 1:] = -g.shape_matrix(self._x, t_s)
+        d = self.gap_matrix(t_s)
         # generalized force of the magnets' dF: frame -P^T dF, guideway +Phi^T dF / M_n
         e = np.zeros((n, k))
         e[:nf] = -p.layout.T / p.frame_inertia[:, None]
@@ -447,6 +444,37 @@ class Vehicle:
         gmat[n:n + nf, :k] = p.layout.T / p.frame_inertia[:, None]
         gmat[n + b, k] = 1.0 / p.body_mass_kg
         return a, bmat, gmat
+
+    def gap_matrix(self, t_s: float = 0.0) -> np.ndarray:
+        """D (K, n_dof): d delta = D dq, the gaps' change with the positions at ``t_s`` (the
+        frame's layout, minus the guideway's shapes; irregularity excluded)."""
+        p = self.params
+        d = np.zeros((p.n_magnets, self.n_dof))
+        d[:, :p.n_frame_dofs] = p.layout
+        d[:, self.body_index + 1:] = -self.guideway.shape_matrix(self._x, t_s)
+        return d
+
+    def magnet_velocities_m_s(self, state: State) -> np.ndarray:
+        """Each magnet's inertial (absolute) vertical velocity (P p')_j [m/s], downward
+        positive: what an accelerometer on the magnet gives once integrated, (..., K)."""
+        return self._frame_gaps(self._split(state[1])[0])
+
+    def linearize_coil(self, t_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(A, B) of x' = A x + B du under the voltage drive (``coil_derivatives``) about
+        ``balanced_state(t_s)`` and the balance current: x = (positions, velocities, the K
+        current deviations), du the K voltage deviations from R i_op. The mechanics are
+        ``linearize``'s; each coil, from di/dt = (u - R i) delta / c + i delta' / delta,
+        is di' = (du - R di) / L(delta_0) + (i_op / delta_0) d delta' (the back-EMF term; at
+        balance u - R i = 0, so the gap itself drops out)."""
+        a, b, _ = self.linearize(t_s)
+        m, k, n2 = self.params.magnet, self.params.n_magnets, 2 * self.n_dof
+        inductance_h = float(inductance_constant_h_m(m)) / m.nominal_gap_m
+        out = np.zeros((n2 + k, n2 + k))
+        out[:n2, :n2], out[:n2, n2:] = a, b
+        out[n2:, self.n_dof:n2] = self.params.balance_current_a / m.nominal_gap_m \
+            * self.gap_matrix(t_s)
+        out[n2:, n2:] = -m.coil_resistance_ohm / inductance_h * np.eye(k)
+        return out, np.vstack([np.zeros((n2, k)), np.eye(k) / inductance_h])
 
     def with_guideway(self, guideway: Guideway) -> Vehicle:
         """This vehicle on another guideway."""

@@ -5,11 +5,15 @@ core over the vehicle model of ``maglev_gym.dynamics.vehicle``.
 Modules: ``options`` (the constructor arguments, validated once), ``core`` (the functional core:
 one step over N vehicles as arrays), ``env`` (``MaglevVehicleEnv``), ``vector``
 (``MaglevVehicleVectorEnv``) and ``parallel`` (``MaglevVehicleParallelEnv``: the ``marl`` extra's
-PettingZoo, imported only by ``parallel_env``).
+PettingZoo, imported only by ``parallel_env``), and ``selfexcitation`` (the standstill
+vehicle-girder self-excitation: an inertial-feedback law through a slow current loop, its
+sampled closed-loop eigenvalues and nonlinear check, ``python -m
+maglev_gym.vehicle.selfexcitation``).
 
-May import: ``maglev_gym.envs``, ``maglev_gym.dynamics``, ``maglev_gym.common``, gymnasium, numpy
-and (``parallel`` only) pettingzoo; never a higher layer (``agents``, ``evaluation``,
-``leaderboard``, ``stress``, ``training``, ``speed``, ``cli``).
+May import: ``maglev_gym.envs``, ``maglev_gym.dynamics``, ``maglev_gym.common``, gymnasium,
+numpy, scipy, matplotlib (lazily, the figure) and (``parallel`` only) pettingzoo; never a
+higher layer (``agents``, ``evaluation``, ``leaderboard``, ``stress``, ``training``, ``speed``,
+``cli``).
 """
 
 from typing import Any
