@@ -8,7 +8,8 @@ one step over N vehicles as arrays), ``env`` (``MaglevVehicleEnv``), ``vector``
 PettingZoo, imported only by ``parallel_env``), and ``selfexcitation`` (the standstill
 vehicle-girder self-excitation: an inertial-feedback law through a slow current loop, its
 sampled closed-loop eigenvalues and nonlinear check, ``python -m
-maglev_gym.vehicle.selfexcitation``).
+maglev_gym.vehicle.selfexcitation``); ``scenarios`` (``configs/scenarios/vehicle-*.yaml``, read
+and validated).
 
 May import: ``maglev_gym.envs``, ``maglev_gym.dynamics``, ``maglev_gym.common``, gymnasium,
 numpy, scipy, matplotlib (lazily, the figure) and (``parallel`` only) pettingzoo; never a
