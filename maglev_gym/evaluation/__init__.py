@@ -11,5 +11,5 @@ agent process gets) and ``sandbox_exec`` (the exec wrapper that applies them), `
 episodes an interrupted run keeps for the next) and ``timing`` (the timing pass: an agent's act
 latency measured apart from the scored, batched episodes).
 
-May import: ``common``, ``dynamics``, ``envs``, ``jax``, ``agents``.
+May import: ``common``, ``dynamics``, ``envs``, ``vehicle``, ``jax``, ``agents``.
 """

@@ -111,8 +111,11 @@ _OPTIONAL_MAPPINGS = ("sensor", "mismatch", "track")
 
 
 def available_scenarios() -> list[str]:
-    """The names of the shipped (or ``MAGLEV_GYM_CONFIGS``) scenario files."""
-    return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
+    """The names of the shipped (or ``MAGLEV_GYM_CONFIGS``) scenario files of ``MaglevEMS-v0``
+    (not the vehicle's ``vehicle-*`` files: ``maglev_gym.vehicle.scenarios``)."""
+    from maglev_gym.vehicle.scenarios import PREFIX
+
+    return sorted(p.stem for p in scenario_dir().glob("*.yaml") if not p.stem.startswith(PREFIX))
 
 
 def scenario_from_mapping(data: dict[str, Any], name: str, source: str) -> Scenario:
@@ -154,8 +157,10 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     path = Path(text)
     if not (text.endswith((".yaml", ".yml")) or path.is_file()):
         path = scenario_dir() / f"{text}.yaml"
-        if not path.is_file():
-            raise ConfigError(f"unknown scenario {text!r}; available: {available_scenarios()}")
+        if text not in available_scenarios():
+            hint = (" (a MaglevVehicle-v0 scenario: maglev_gym.vehicle.scenarios."
+                    "load_vehicle_scenario)" if path.is_file() else "")
+            raise ConfigError(f"unknown scenario {text!r}{hint}; available: {available_scenarios()}")
     data = load_yaml(path)
     if not data:
         raise ConfigError(f"{path}: an empty scenario file (no fields); a scenario names at least "
