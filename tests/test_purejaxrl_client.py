@@ -6,10 +6,7 @@ without gymnax, flax or optax; distrax (it needs TensorFlow Probability) is stoo
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
@@ -20,6 +17,8 @@ pytest.importorskip("flax")
 pytest.importorskip("optax")
 
 import jax  # noqa: E402
+
+from maglev_gym.speed.purejaxrl import load_ppo  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("error")  # nothing computes in float32 silently
 HERE = Path(__file__).resolve().parent / "purejaxrl"
@@ -36,31 +35,6 @@ WINDOW = 8  # updates in the early and the late window
 GAIN = 40.0
 
 
-def _load(name: str, path: Path) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(name, path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def _ppo() -> ModuleType:
-    """The vendored script as a module; its ``wrappers`` (and, without distrax, the shim) are in
-    ``sys.modules`` only while it imports."""
-    saved = {name: sys.modules.get(name) for name in ("wrappers", "distrax")}
-    try:
-        if importlib.util.find_spec("distrax") is None:
-            sys.modules["distrax"] = _load("distrax", HERE / "distrax_shim.py")
-        sys.modules["wrappers"] = _load("wrappers", HERE / "wrappers.py")
-        return _load("purejaxrl_ppo_continuous_action", HERE / "ppo_continuous_action.py")
-    finally:
-        for name, module in saved.items():
-            if module is None:
-                sys.modules.pop(name, None)
-            else:
-                sys.modules[name] = module
-
-
 def _episode_returns(metrics: dict) -> np.ndarray:
     """The mean return of the episodes that ended in each update (NaN where none did)."""
     done = np.asarray(metrics["returned_episode"])  # (updates, steps, envs)
@@ -72,9 +46,25 @@ def _episode_returns(metrics: dict) -> np.ndarray:
 
 @pytest.mark.slow
 def test_ppo_continuous_action_learns_on_the_env() -> None:
-    train = jax.jit(_ppo().make_train(dict(CONFIG)))
+    train = jax.jit(load_ppo(HERE).make_train(dict(CONFIG)))
     out = jax.block_until_ready(train(jax.random.PRNGKey(0)))
     per_update = _episode_returns(out["metrics"])
     assert per_update.shape == (48,) and np.isfinite(per_update).all()  # episodes end in each
     early, late = np.mean(per_update[:WINDOW]), np.mean(per_update[-WINDOW:])
     assert late > early + GAIN, (early, late)
+
+
+@pytest.mark.slow
+def test_the_ppo_speed_script_writes_its_tables(tmp_path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "maglev_gym.speed.purejaxrl", "--updates", "1",
+                        "--repeats", "1", "--out", str(tmp_path)], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    record = json.loads((tmp_path / "purejaxrl.json").read_text())
+    assert set(record["steps_per_s"]) == {"MaglevEMS-v0", "Pendulum-v1"}
+    assert all(v > 0 for v in record["steps_per_s"].values())
+    assert "Ratio MaglevEMS-v0 / Pendulum-v1" in (tmp_path / "purejaxrl.md").read_text()

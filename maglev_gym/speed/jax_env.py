@@ -43,6 +43,13 @@ def realism(plant: str) -> dict[str, Any]:
 TARGETS = {"scan_vs_cartpole_vector_env": 10.0, "scan_vs_gymnax_cartpole": 1.0,
            "bridge_vs_cartpole_vector_env": 3.0}
 """The JAX backend's speed targets at N = 4096."""
+DROP_IN_TARGETS = {("nonlinear_default_float32", "cartpole"): 1.5,
+                   ("nonlinear_default_float32", "pendulum"): 1.2,
+                   ("nonlinear_default", "cartpole"): 1.2}
+"""The gymnax drop-in's targets (scan against gymnax's scan, the same keys): float32 at least
+1.5x CartPole-v1 and 1.2x Pendulum-v1; float64 at least 1.2x CartPole-v1."""
+GYMNAX_ENVS = {"cartpole": "CartPole-v1", "pendulum": "Pendulum-v1"}
+"""gymnax's classic-control anchors, by the plant name of their rows."""
 
 
 @dataclass(frozen=True)
@@ -149,22 +156,26 @@ def maglev_scan(settings: JaxBenchSettings, plant: str, options: dict[str, Any],
                                "dtype": dtype, "prng": prng, "num_envs": settings.num_envs}, once)
 
 
-def gymnax_scan(settings: JaxBenchSettings, prng: str = "threefry2x32") -> Measurement | None:
-    """The same harness over gymnax's CartPole-v1 (float32, its own), or None without gymnax."""
+def gymnax_scan(settings: JaxBenchSettings, prng: str = "threefry2x32",
+                plant: str = "cartpole") -> Measurement | None:
+    """The same harness over gymnax's CartPole-v1 or Pendulum-v1 (``plant``; float32, its own),
+    or None without gymnax."""
     try:
         import gymnax
     except ImportError:
         return None
-    env, params = gymnax.make("CartPole-v1")
+    env, params = gymnax.make(GYMNAX_ENVS[plant])
 
     def sample(key: Any, n: int) -> Any:
-        return jax.random.randint(key, (n,), 0, 2)
+        if plant == "cartpole":
+            return jax.random.randint(key, (n,), 0, 2)
+        return jax.random.uniform(key, (n, 1), minval=-2.0, maxval=2.0)
 
     once = scan_rollout(env.reset, env.step, params, sample, settings.num_envs,
                         settings.scan_steps, _nothing, prng)
-    label = "gymnax CartPole-v1 scan" + ("" if prng == "threefry2x32" else f" {prng}")
+    label = f"gymnax {GYMNAX_ENVS[plant]} scan" + ("" if prng == "threefry2x32" else f" {prng}")
     return Measurement(label, {
-        "kind": "gymnax scan", "plant": "cartpole", "options": "default", "dtype": "float32",
+        "kind": "gymnax scan", "plant": plant, "options": "default", "dtype": "float32",
         "prng": prng, "num_envs": settings.num_envs,
         "gymnax": getattr(gymnax, "__version__", "?")}, once)
 
@@ -239,9 +250,11 @@ def collect(settings: JaxBenchSettings, progress: Callable[[str], None] | None =
                               prng=cheap) for plant in settings.plants if cheap]
         anchor = gymnax_scan(settings)
         cheap_anchor = gymnax_scan(settings, cheap) if cheap and anchor else None
+        pendulum = gymnax_scan(settings, plant="pendulum") if anchor else None
         bridges = [bridge(settings, plant) for plant in settings.plants]
         numpy_anchor = cartpole_vector_env(settings)
-        every = [*scans, *(a for a in (anchor, cheap_anchor) if a), *bridges, numpy_anchor]
+        every = [*scans, *(a for a in (anchor, cheap_anchor, pendulum) if a), *bridges,
+                 numpy_anchor]
         for r in range(settings.repeats):
             if progress is not None:
                 progress(f"round {r + 1}/{settings.repeats}")
@@ -249,7 +262,8 @@ def collect(settings: JaxBenchSettings, progress: Callable[[str], None] | None =
                 m.run()
     cartpole = numpy_anchor.best
     ratios: dict[str, Any] = {"scan_vs_cartpole_vector_env": {}, "scan_vs_gymnax_cartpole": {},
-                              "bridge_vs_cartpole_vector_env": {}, "targets_met": {}}
+                              "scan_vs_gymnax_pendulum": {}, "bridge_vs_cartpole_vector_env": {},
+                              "targets_met": {}, "drop_in_targets_met": {}}
     for m in scans:  # (the targets: the envs' own PRNG, threefry)
         key = m.label.removeprefix("maglev ").replace(" ", "_")
         default_prng = m.meta["prng"] == "threefry2x32"
@@ -263,6 +277,13 @@ def collect(settings: JaxBenchSettings, progress: Callable[[str], None] | None =
             if default_prng:
                 ratios["targets_met"][f"scan_{key}_vs_gymnax"] = (
                     y >= TARGETS["scan_vs_gymnax_cartpole"])
+        if default_prng and pendulum is not None:
+            ratios["scan_vs_gymnax_pendulum"][key] = m.best / pendulum.best
+        for (target_key, gymnax_env), target in DROP_IN_TARGETS.items():
+            got = ratios[f"scan_vs_gymnax_{gymnax_env}"].get(key) if key == target_key else None
+            if got is not None:
+                ratios["drop_in_targets_met"][f"scan_{key}_vs_gymnax_{gymnax_env} >= "
+                                              f"{target:g}x"] = got >= target
     for m in bridges:
         key = m.meta["plant"]
         ratios["bridge_vs_cartpole_vector_env"][key] = x = m.best / cartpole
@@ -302,12 +323,17 @@ def format_markdown(record: dict[str, Any]) -> str:
     ratio = r["ratios"]
     lines += ["", "| ratio | value |", "|---|---:|"]
     for name in ("scan_vs_cartpole_vector_env", "scan_vs_gymnax_cartpole",
-                 "bridge_vs_cartpole_vector_env"):
-        for key, x in ratio[name].items():
+                 "scan_vs_gymnax_pendulum", "bridge_vs_cartpole_vector_env"):
+        for key, x in ratio.get(name, {}).items():
             lines.append(f"| {name} ({key}) | {x:.2f} |")
     lines += ["", f"Targets (N = 4096): scan >= {TARGETS['scan_vs_cartpole_vector_env']:.0f}x "
               f"CartPoleVectorEnv and >= {TARGETS['scan_vs_gymnax_cartpole']:.0f}x gymnax "
               f"CartPole-v1; bridge >= {TARGETS['bridge_vs_cartpole_vector_env']:.0f}x "
               "CartPoleVectorEnv.", "", "| target | met |", "|---|---|"]
     lines += [f"| {k} | {'yes' if v else 'NO'} |" for k, v in ratio["targets_met"].items()]
+    if ratio.get("drop_in_targets_met"):
+        lines += ["", "The gymnax drop-in's targets (scan against gymnax's scan, threefry keys):", "",
+                  "| target | met |", "|---|---|"]
+        lines += [f"| {k} | {'yes' if v else 'NO'} |"
+                  for k, v in ratio["drop_in_targets_met"].items()]
     return "\n".join(lines) + "\n"
