@@ -6,7 +6,9 @@ bench --env-backend jax``: the JAX env against gymnax and Gymnasium), ``isolatio
 (``python -m maglev_gym.speed.isolation``: the cost of the agent's own process), ``ray_scale``
 (``python -m maglev_gym.speed.ray_scale``: the Ray backend's overhead), ``sb3_training`` and
 ``jax_training`` (the trainers' env steps/s), ``vehicle`` (``python -m
-maglev_gym.speed.vehicle``: the batched ``MaglevVehicle-v0`` against ``MaglevEMS-v0``'s).
+maglev_gym.speed.vehicle``: the batched ``MaglevVehicle-v0`` against ``MaglevEMS-v0``'s),
+``purejaxrl`` (``python -m maglev_gym.speed.purejaxrl``: PureJaxRL's PPO on the env against
+gymnax's Pendulum-v1).
 
 May import every layer below ``cli``.
 """
