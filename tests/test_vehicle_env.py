@@ -71,11 +71,14 @@ def test_same_seed_same_episode(name):
     assert not np.array_equal(other, runs[0][:len(other)])
 
 
-@pytest.mark.parametrize("name", ["default", "everything"])
-def test_batched_env_equals_single_envs_bit_for_bit(name):
+@pytest.mark.parametrize("name, limit", [("default", 50), ("everything", 50), ("default", 3),
+                                         ("K=1", 4)])
+def test_batched_env_equals_single_envs_bit_for_bit(name, limit):
+    # (limit 3: 30 resets per sub-env, past the batched env's read-ahead block of start draws)
     n, seed, steps = 3, 11, 120
-    envs = MaglevVehicleVectorEnv(n, max_episode_steps=50, **CONFIGS[name])
-    singles = [gym.make("MaglevVehicle-v0", max_episode_steps=50, **CONFIGS[name]) for _ in range(n)]
+    envs = MaglevVehicleVectorEnv(n, max_episode_steps=limit, **CONFIGS[name])
+    singles = [gym.make("MaglevVehicle-v0", max_episode_steps=limit, **CONFIGS[name])
+               for _ in range(n)]
     obs, _ = envs.reset(seed=seed)
     single_obs = [e.reset(seed=seed + j)[0] for j, e in enumerate(singles)]
     np.testing.assert_array_equal(obs, np.stack(single_obs))

@@ -252,60 +252,208 @@ class Vehicle:
     def _x(self) -> np.ndarray:
         return self.params.offsets_m[:, 0]
 
+    @cached_property
+    def _columns(self) -> tuple[np.ndarray, ...]:
+        """P's pitch (and roll) columns, each (K, 1) (the heave column is all ones)."""
+        layout = self.params.layout
+        return tuple(layout[:, d, None].copy() for d in range(1, layout.shape[1]))
+
     def zero_state(self) -> State:
         """All deviations 0 (rigid guideway: the balanced state; see ``balanced_state``)."""
         return np.zeros(self.n_dof), np.zeros(self.n_dof)
 
-    def _split(self, q: np.ndarray) -> tuple[np.ndarray, Any, np.ndarray]:
-        nf = self.params.n_frame_dofs
-        return q[..., :nf], q[..., nf], q[..., nf + 1:]
+    # -- the rows layout: the one core ----------------------------------------------------
+    # Every computation below runs on "rows": a state entry of shape (n_dof, M), one row per
+    # coordinate and one column per vehicle (M vehicles; per-magnet values (K, M), loads
+    # (K + 1, M)), so that each coordinate is a contiguous array and each term one ufunc call
+    # over all vehicles. The public methods take a leading batch axis (..., n_dof) and go
+    # through ``_rows``; the envs step rows directly (``step_rows``). Sums run term by term in
+    # a fixed order, so a vehicle's column gets the same numbers whatever M.
 
-    def _frame_gaps(self, frame: np.ndarray) -> np.ndarray:
-        """(P p)_j for the frame poses ``frame`` (..., nf) -> (..., K), term by term."""
-        layout = self.params.layout
-        out = layout[:, 0] * frame[..., 0, None]
-        for d in range(1, layout.shape[1]):
-            out = out + layout[:, d] * frame[..., d, None]
+    def _frame_gaps_rows(self, rows: np.ndarray) -> np.ndarray:
+        """(P p)_j (K, M) for the frame poses in ``rows[:nf]``, term by term (P's heave column
+        is ones: z_f + x_j theta (+ y_j phi))."""
+        columns = self._columns
+        if not columns:
+            return rows[:1].copy()
+        out = np.multiply(columns[0], rows[1])
+        np.add(rows[0], out, out)
+        for d, column in enumerate(columns[1:], start=2):
+            np.add(out, column * rows[d], out)
         return out
 
-    def _kinematics(self, state: State, t_s: Any, irregularity: Irregularity | None
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """(gaps, gap rates, the guideway's shape matrix or None when rigid) at ``state``."""
-        frame, _, modes = self._split(state[0])
-        frame_v, _, modes_v = self._split(state[1])
+    def _kinematics_rows(self, q: np.ndarray, v: np.ndarray, t_s: Any,
+                         irregularity: Irregularity | None, rates: bool
+                         ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """(gaps, gap rates (None unless ``rates``), the guideway's shape matrix or None when
+        rigid), each (K, M), at the rows state (q, v)."""
         p, g = self.params, self.guideway
         if irregularity is None and g.irregularity is not None:
-            irregularity = g.irregularity_m(self._x, t_s), g.irregularity_rate_m_s(self._x, t_s)
-        gap = p.magnet.nominal_gap_m + self._frame_gaps(frame)
-        rate = self._frame_gaps(frame_v)
+            k = p.n_magnets
+            irregularity = (np.reshape(g.irregularity_m(self._x, t_s), (k, -1)),
+                            np.reshape(g.irregularity_rate_m_s(self._x, t_s), (k, -1)))
+        gap = self._frame_gaps_rows(q)
+        np.add(p.magnet.nominal_gap_m, gap, gap)
+        rate = self._frame_gaps_rows(v) if rates else None
         if irregularity is not None:
-            gap, rate = gap - irregularity[0], rate - irregularity[1]
+            np.subtract(gap, irregularity[0], gap)
+            if rate is not None:
+                np.subtract(rate, irregularity[1], rate)
         phi = None
         if g.n_states:
+            b = self.body_index + 1
             phi = g.shape_matrix(self._x, t_s)
-            gap = gap - deflection_m(phi, modes)
-            rate = rate - deflection_m(phi, modes_v)
-            if g.speed_m_s:
-                rate = rate - deflection_m(g.shape_rate_matrix(self._x, t_s), modes)
+            np.subtract(gap, deflection_m(phi, q[b:].T).T, gap)
+            if rate is not None:
+                np.subtract(rate, deflection_m(phi, v[b:].T).T, rate)
+                if g.speed_m_s:
+                    np.subtract(rate, deflection_m(g.shape_rate_matrix(self._x, t_s), q[b:].T).T,
+                                rate)
         return gap, rate, phi
+
+    def _rates_rows(self, q: np.ndarray, v: np.ndarray, forces: Any, loads: np.ndarray,
+                    t_s: Any, irregularity: Irregularity | None, rates: bool = False
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(the accelerations (n_dof, M), the gaps, the gap rates (None unless ``rates``)) at
+        the rows state (q, v) under the loads (K + 1, M), or (M,): the body's alone (no force
+        at the magnets: the same numbers as zeros there, to the sign of a zero). ``forces``
+        gives the magnets' Eq. 4 forces from the gaps: a (K, M) array F(i, 1 m) (the current
+        held: F(i, delta) = F(i, 1 m) / delta^2 to the last bit, ``magnet.magnet_force_n``'s
+        operations) or ("current", i) for ``magnet_force_n`` itself."""
+        p, g = self.params, self.guideway
+        k, b = p.n_magnets, self.body_index
+        gap, rate, phi = self._kinematics_rows(q, v, t_s, irregularity, rates)
+        if type(forces) is tuple:
+            force = np.asarray(magnet_force_n(forces[1], gap, p.magnet))
+        else:
+            force = np.multiply(gap, gap)
+            np.divide(forces, force, force)
+        net = np.subtract(force, p.static_share_n)  # dF, or with loads at the magnets f - dF
+        body_load, sign = loads, -1.0
+        if loads.ndim > 1:
+            np.subtract(loads[:k], net, net)
+            body_load, sign = loads[k], 1.0
+        spring = np.subtract(q[b], q[0])
+        np.multiply(p.air_spring_stiffness_n_m, spring, spring)
+        damper = np.subtract(v[b], v[0])
+        np.multiply(p.air_spring_damping_n_s_m, damper, damper)
+        np.add(spring, damper, spring)
+        acc = np.empty(q.shape)
+        inertia = p.frame_inertia
+        heave = acc[0]  # P^T (f - dF), term by term (the heave column is ones)
+        if k > 1:
+            np.add(net[0], net[1], heave)
+        else:
+            np.copyto(heave, net[0])
+        for j in range(2, k):
+            np.add(heave, net[j], heave)
+        if sign > 0:
+            np.add(heave, spring, heave)
+        else:  # -(dF_0 + dF_1 + ...) + spring, as spring - (...): the same rounding
+            np.subtract(spring, heave, heave)
+        np.divide(heave, inertia[0], heave)
+        for d, column in enumerate(self._columns, start=1):
+            moment = np.multiply(column, net)
+            row = acc[d]
+            np.add(moment[0], moment[1], row)
+            for j in range(2, k):
+                np.add(row, moment[j], row)
+            np.divide(row, sign * inertia[d], row)
+        np.subtract(body_load, spring, acc[b])
+        np.divide(acc[b], p.body_mass_kg, acc[b])
+        if g.n_states:
+            acc[b + 1:] = g.modal_acceleration(q[b + 1:].T, v[b + 1:].T, force.T, self._x, t_s,
+                                               phi).T
+        return acc, gap, rate
+
+    def _coil_rates_rows(self, state: CoilState, voltages: np.ndarray, loads: np.ndarray,
+                         t_s: Any, irregularity: Irregularity | None) -> CoilState:
+        """(positions', velocities', currents') in rows under the voltage drive."""
+        q, v, currents = state
+        current = np.maximum(currents, 0.0)
+        acc, gap, rate = self._rates_rows(q, v, ("current", current), loads, t_s, irregularity,
+                                          True)
+        m = self.params.magnet
+        assert rate is not None
+        di = current_rate_a_s(gap, rate, current, voltages, m.coil_resistance_ohm, m)
+        return v, acc, np.asarray(di)
+
+    def gaps_and_rates_rows(self, q: np.ndarray, v: np.ndarray, t_s: Any,
+                            irregularity: Irregularity | None = None
+                            ) -> tuple[np.ndarray, np.ndarray]:
+        """``gaps_and_rates`` in rows: (gaps, gap rates), each (K, M)."""
+        gap, rate, _ = self._kinematics_rows(q, v, t_s, irregularity, True)
+        assert rate is not None
+        return gap, rate
+
+    def step_rows(self, state: State, currents_a: np.ndarray, forces_n: Sequence[np.ndarray],
+                  t_s: Any, dt_s: float, irregularity: Sequence[Irregularity] | None = None
+                  ) -> State:
+        """``step`` in rows: ``state`` (n_dof, M) each, the currents (K, M), each load sample
+        (K + 1, M) or (M,) (the body's alone: ``_rates_rows``), each irregularity sample
+        (r, r') (K, M), ``t_s`` a float or (M,)."""
+        coefficient = np.asarray(magnet_force_n(currents_a, 1.0, self.params.magnet))
+        return rk4(lambda s, x: (s[1], self._rates_rows(s[0], s[1], coefficient, x[1], x[0],
+                                                        x[2])[0]),
+                   state, self._samples(forces_n, t_s, dt_s, irregularity), dt_s)
+
+    def coil_step_rows(self, state: State, currents_a: np.ndarray, voltages_v: np.ndarray,
+                       forces_n: Sequence[np.ndarray], t_s: Any, dt_s: float,
+                       irregularity: Sequence[Irregularity] | None = None
+                       ) -> tuple[State, np.ndarray]:
+        """``coil_step`` in rows (``step_rows``' layout; the currents (K, M))."""
+        q, v, i = rk4(lambda s, x: self._coil_rates_rows(s, voltages_v, x[1], x[0], x[2]),
+                      (state[0], state[1], currents_a),
+                      self._samples(forces_n, t_s, dt_s, irregularity), dt_s,
+                      lambda s: (s[0], s[1], np.maximum(s[2], 0.0)))
+        return (q, v), i
+
+    # -- the public methods: a leading batch axis ----------------------------------------
+    def _rows(self, state: Sequence[Any], t_s: Any, irregularity: Sequence[Irregularity] | None,
+              inputs: Sequence[Any] = (), samples: Sequence[Any] = ()
+              ) -> tuple[tuple[int, ...], list, Any, list | None, list, list]:
+        """(the batch shape, ``state`` as rows, ``t_s`` a float or (M,), the irregularity
+        samples, the ``inputs`` (..., K) and the load ``samples`` (..., K + 1) as rows), all
+        broadcast to one batch shape."""
+        arrays = [np.asarray(x, dtype=float) for x in (*state, *inputs, *samples)]
+        irr = [[np.asarray(x, dtype=float) for x in pair] for pair in irregularity or ()]
+        batch = np.broadcast_shapes(np.shape(t_s), *(a.shape[:-1] for a in arrays),
+                                    *(a.shape[:-1] for pair in irr for a in pair))
+
+        def rows(a: np.ndarray) -> np.ndarray:
+            return np.broadcast_to(a, batch + a.shape[-1:]).reshape(-1, a.shape[-1]).T
+
+        t = t_s if np.ndim(t_s) == 0 else np.broadcast_to(t_s, batch).reshape(-1)
+        out = [rows(a) for a in arrays]
+        n_state, n_inputs = len(state), len(inputs)
+        return (batch, out[:n_state], t,
+                None if irregularity is None else [(rows(r), rows(dr)) for r, dr in irr],
+                out[n_state:n_state + n_inputs], out[n_state + n_inputs:])
+
+    @staticmethod
+    def _unrows(rows: np.ndarray, batch: tuple[int, ...]) -> np.ndarray:
+        """Rows (w, M) back to ``batch + (w,)``."""
+        return rows.T.reshape(batch + rows.shape[:1])
 
     def gaps_and_rates(self, state: State, t_s: Any, irregularity: Irregularity | None = None
                        ) -> tuple[np.ndarray, np.ndarray]:
         """(``gaps_m``, ``gap_rates_m_s``) at once."""
-        gap, rate, _ = self._kinematics(state, t_s, irregularity)
-        return gap, rate
+        batch, (q, v), t, irr, _, _ = self._rows(state, t_s, None if irregularity is None
+                                                 else [irregularity])
+        gap, rate = self.gaps_and_rates_rows(q, v, t, None if irr is None else irr[0])
+        return self._unrows(gap, batch), self._unrows(rate, batch)
 
     def gaps_m(self, state: State, t_s: Any, irregularity: Irregularity | None = None
                ) -> np.ndarray:
         """delta_j = delta_0 + (P p)_j - w(xi_j, t) - r(xi_j) of each magnet [m]: (..., K)
         for states (..., n_dof); ``irregularity`` (r, r') of each magnet (None: the
         guideway's own)."""
-        return self._kinematics(state, t_s, irregularity)[0]
+        return self.gaps_and_rates(state, t_s, irregularity)[0]
 
     def gap_rates_m_s(self, state: State, t_s: Any, irregularity: Irregularity | None = None
                       ) -> np.ndarray:
         """d delta_j / dt [m/s] (with the moving load's term v phi' q of a flexible span)."""
-        return self._kinematics(state, t_s, irregularity)[1]
+        return self.gaps_and_rates(state, t_s, irregularity)[1]
 
     def magnet_forces_n(self, state: State, currents_a: Any, t_s: Any,
                         irregularity: Irregularity | None = None) -> np.ndarray:
@@ -317,68 +465,41 @@ class Vehicle:
                     irregularity: Irregularity | None = None) -> State:
         """(positions', velocities') at ``state`` under the coil currents (..., K) and the
         loads ``forces_n`` (..., K + 1: the K magnets' then the body's) at time ``t_s``."""
-        return self._derivatives(state, currents_a, forces_n, t_s, irregularity)[0]
-
-    def _derivatives(self, state: State, currents_a: Any, forces_n: Loads, t_s: Any,
-                     irregularity: Irregularity | None) -> tuple[State, np.ndarray, np.ndarray]:
-        """(``derivatives``, the gaps, the gap rates)."""
-        p, g = self.params, self.guideway
-        positions, velocities = state
-        frame, body, modes = self._split(positions)
-        frame_v, body_v, modes_v = self._split(velocities)
-        loads = np.asarray(forces_n, dtype=float)
-        gap, rate, phi = self._kinematics(state, t_s, irregularity)
-        force = np.asarray(magnet_force_n(np.asarray(currents_a, dtype=float), gap, p.magnet))
-        spring = p.air_spring_stiffness_n_m * (body - frame[..., 0]) \
-            + p.air_spring_damping_n_s_m * (body_v - frame_v[..., 0])
-        net = loads[..., :-1] - (force - p.static_share_n)
-        acc = np.empty(np.shape(positions))
-        layout, inertia = p.layout, p.frame_inertia
-        for d in range(p.n_frame_dofs):  # P^T (f - dF), term by term
-            generalized = layout[0, d] * net[..., 0]
-            for j in range(1, p.n_magnets):
-                generalized = generalized + layout[j, d] * net[..., j]
-            if d == 0:
-                generalized = generalized + spring
-            acc[..., d] = generalized / inertia[d]
-        acc[..., self.body_index] = (loads[..., -1] - spring) / p.body_mass_kg
-        if g.n_states:
-            acc[..., self.body_index + 1:] = g.modal_acceleration(modes, modes_v, force, self._x,
-                                                                  t_s, phi)
-        return (velocities, acc), gap, rate
+        batch, (q, v), t, irr, (i,), (loads,) = self._rows(
+            state, t_s, None if irregularity is None else [irregularity], [currents_a], [forces_n])
+        acc = self._rates_rows(q, v, ("current", i), loads, t, None if irr is None else irr[0])[0]
+        return self._unrows(v, batch), self._unrows(acc, batch)
 
     def coil_derivatives(self, state: CoilState, voltages_v: Any, forces_n: Loads, t_s: Any,
                          irregularity: Irregularity | None = None) -> CoilState:
         """(positions', velocities', currents') with each magnet's coil driven by its voltage
         (..., K) through L(z) (``coil.current_rate_a_s``, Eq. 2; currents held >= 0)."""
-        positions, velocities, currents = state
-        current = np.maximum(currents, 0.0)
-        (dq, dv), gap, rate = self._derivatives((positions, velocities), current, forces_n, t_s,
-                                                irregularity)
-        m = self.params.magnet
-        di = current_rate_a_s(gap, rate, current, voltages_v, m.coil_resistance_ohm, m)
-        return dq, dv, np.asarray(di)
+        batch, rows, t, irr, (u,), (loads,) = self._rows(
+            state, t_s, None if irregularity is None else [irregularity], [voltages_v],
+            [forces_n])
+        out = self._coil_rates_rows((rows[0], rows[1], rows[2]), u, loads, t,
+                                    None if irr is None else irr[0])
+        return tuple(self._unrows(x, batch) for x in out)  # type: ignore[return-value]
 
     def step(self, state: State, currents_a: Any, forces_n: Sequence[Loads], t_s: Any,
              dt_s: float, irregularity: Sequence[Irregularity] | None = None) -> State:
         """``state`` after ``dt_s`` with the currents held, by (len(forces_n) - 1) / 2 RK4
         substeps (``integrate.rk4``), the loads (and ``irregularity``, one (r, r') a sample;
         None: the guideway's own) sampled at t + j dt / (2 n), j = 0..2n."""
-        currents = np.asarray(currents_a, dtype=float)
-        return rk4(lambda s, x: self.derivatives(s, currents, x[1], x[0], x[2]), state,
-                   self._samples(forces_n, t_s, dt_s, irregularity), dt_s)
+        batch, (q, v), t, irr, (i,), loads = self._rows(state, t_s, irregularity, [currents_a],
+                                                        list(forces_n))
+        q, v = self.step_rows((q, v), i, loads, t, dt_s, irr)
+        return self._unrows(q, batch), self._unrows(v, batch)
 
     def coil_step(self, state: State, currents_a: Any, voltages_v: Any,
                   forces_n: Sequence[Loads], t_s: Any, dt_s: float,
                   irregularity: Sequence[Irregularity] | None = None) -> tuple[State, np.ndarray]:
         """(``state``, the currents) after ``dt_s`` with the coil voltages held (the voltage
         drive: ``coil_derivatives``; samples as ``step``)."""
-        voltages = np.asarray(voltages_v, dtype=float)
-        q, v, i = rk4(lambda s, x: self.coil_derivatives(s, voltages, x[1], x[0], x[2]),
-                      (state[0], state[1], np.asarray(currents_a, dtype=float)),
-                      self._samples(forces_n, t_s, dt_s, irregularity), dt_s,
-                      lambda s: (s[0], s[1], np.maximum(s[2], 0.0)))
-        return (q, v), i
+        batch, (q, v, i), t, irr, (u,), loads = self._rows(
+            (*state, currents_a), t_s, irregularity, [voltages_v], list(forces_n))
+        (q, v), i = self.coil_step_rows((q, v), i, u, loads, t, dt_s, irr)
+        return (self._unrows(q, batch), self._unrows(v, batch)), self._unrows(i, batch)
 
     @staticmethod
     def _samples(forces_n: Sequence[Loads], t_s: Any, dt_s: float,
@@ -457,7 +578,8 @@ class Vehicle:
     def magnet_velocities_m_s(self, state: State) -> np.ndarray:
         """Each magnet's inertial (absolute) vertical velocity (P p')_j [m/s], downward
         positive: what an accelerometer on the magnet gives once integrated, (..., K)."""
-        return self._frame_gaps(self._split(state[1])[0])
+        batch, (v,), _, _, _, _ = self._rows([state[1]], 0.0, None)
+        return self._unrows(self._frame_gaps_rows(v), batch)
 
     def linearize_coil(self, t_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """(A, B) of x' = A x + B du under the voltage drive (``coil_derivatives``) about

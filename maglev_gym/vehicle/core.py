@@ -13,7 +13,13 @@ Per magnet, the single magnet's objects: the action maps to the command as ``Mag
 (``envs.core.gap_effort_reward``) averaged over the magnets.
 
 ``Episodes`` holds what N episodes drew (``draw_episode``: the start offset, the body load's
-parameters, the track profile, in that order) and gives each period's samples.
+parameters, the track profile, in that order) and gives each period's samples, at the times of
+``envs.samples.load_sample_times_s`` (``MaglevEMS-v0``'s; a load that draws nothing is read from
+one ``envs.samples.FixedLoadTable`` shared by the N episodes).
+
+The dynamics run in ``dynamics.vehicle``'s rows layout (one row per coordinate, one column per
+vehicle: ``Vehicle.step_rows``); ``VehicleState`` keeps (N, ...) arrays that are transposed views
+of those rows (column-major), so the two layouts convert without copies.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from maglev_gym.dynamics.sensors import difference_rate_m_s, noisy_quantized
 from maglev_gym.dynamics.track import TrackProfile
 from maglev_gym.envs.backend import ARRAYS
 from maglev_gym.envs.core import gap_effort_reward
+from maglev_gym.envs.samples import FixedLoadTable, draws_nothing, load_sample_times_s
 from maglev_gym.envs.spec import OBSERVATION_FIELDS
 from maglev_gym.vehicle.options import VehicleOptions
 
@@ -106,6 +113,8 @@ class VehicleCore:
         self._alpha = 0.0 if v.sensor is None else v.sensor.smoothing(self.dt_s)
         self._scales = np.tile([f[1] for f in MAGNET_FIELDS], k)
         self._bounds = np.tile([f[2] for f in MAGNET_FIELDS], k).astype(np.float32)
+        self._obs_columns = (self._scales[:, None], -self._bounds.astype(float)[:, None],
+                             self._bounds.astype(float)[:, None])
         self._balanced = vehicle.balanced_state()
         self.half_period_s = self.dt_s / (2 * self.substeps)
 
@@ -129,12 +138,12 @@ class VehicleCore:
 
     def rest_state(self, n: int) -> VehicleState:
         """N vehicles balanced at rest (before the first reset)."""
-        k = self.n_magnets
+        k, n_dof = self.n_magnets, self.vehicle.n_dof
         z0 = np.full((n, k), self.magnet.nominal_gap_m)
         line = ARRAYS.delay_line(z0, self.delay_steps) if self.delay_steps else ()
-        return VehicleState(positions=np.tile(self._balanced[0], (n, 1)),
-                            velocities=np.zeros((n, self.vehicle.n_dof)),
-                            current_a=np.full((n, k), self.operating_current_a),
+        return VehicleState(positions=np.repeat(self._balanced[0][:, None], n, axis=1).T,
+                            velocities=np.zeros((n_dof, n)).T,
+                            current_a=np.full((k, n), self.operating_current_a).T,
                             reading_m=z0.copy(), observed_rate_m_s=np.zeros((n, k)),
                             gap_m=z0.copy(), gap_rate_m_s=np.zeros((n, k)),
                             steps=np.zeros(n, dtype=np.int64), body_load_n=np.zeros(n),
@@ -147,21 +156,36 @@ class VehicleCore:
         the fixed offset), at rest, under the balance current."""
         lo, hi = self.initial_gap_range_m
         offset = np.where(np.isnan(uniforms), lo, lo + (hi - lo) * np.nan_to_num(uniforms))
-        positions = np.tile(self._balanced[0], (len(idx), 1))
-        positions[:, 0] = positions[:, 0] + offset
-        s.positions[idx] = positions
+        balanced = self._balanced[0]
+        q = np.repeat(balanced[:, None], len(idx), axis=1)  # rows (n_dof, len(idx))
+        q[0] = balanced[0] + offset
+        s.positions[idx] = q.T
         s.velocities[idx] = 0.0
         s.current_a[idx] = self.operating_current_a
         s.steps[idx] = 0
-        forces, irregularity = episodes.samples(np.zeros(len(idx), dtype=np.int64), idx)
-        s.body_load_n[idx] = forces[0][:, -1]
-        gap, rate = self.vehicle.gaps_and_rates(
-            (positions, np.zeros_like(positions)), 0.0,
-            None if irregularity is None else irregularity[0])
+        body, irregularity = episodes.first(idx)
+        s.body_load_n[idx] = body
+        gap_rows, rate_rows = self.vehicle.gaps_and_rates_rows(q, np.zeros_like(q), 0.0,
+                                                               irregularity)
+        gap, rate = gap_rows.T, rate_rows.T
         s.gap_m[idx], s.gap_rate_m_s[idx] = gap, rate
         s.reading_m[idx], s.observed_rate_m_s[idx] = gap, rate
         if self.delay_steps:
             s.sensor_line = ARRAYS.restart_line(s.sensor_line, idx, gap)
+
+    def rest(self, s: VehicleState, idx: np.ndarray) -> None:
+        """Vehicles ``idx`` balanced at rest at step 0 (in new arrays: the last ``info`` keeps
+        its values): the batched env steps restarting vehicles with the others from here,
+        then ``start``s them."""
+        s.positions = s.positions.copy(order="F")
+        s.positions[idx] = self._balanced[0]
+        s.velocities = s.velocities.copy(order="F")
+        s.velocities[idx] = 0.0
+        if self.coil is not None:
+            s.current_a = s.current_a.copy(order="F")
+            s.current_a[idx] = self.operating_current_a
+        s.steps = s.steps.copy()
+        s.steps[idx] = 0
 
     # -- the step --------------------------------------------------------------------------
     def step(self, s: VehicleState, actions: np.ndarray, samples: tuple, noise: Any
@@ -171,23 +195,29 @@ class VehicleCore:
         without noise); written into ``s``. Returns (reward (N,), each magnet's reward (N, K),
         touchdown, levitation_lost, current_saturated (N,))."""
         vehicle, dt = self.vehicle, self.dt_s
+        # column-major (N, K): the transposed view of rows (K, N), the layout of every (N, K)
+        # array of the state (mixed layouts make numpy loop over K in its inner loop)
+        actions = np.asfortranarray(actions)
         command, applied = ARRAYS.command(*self._command, actions)
         forces, irregularity = samples
         t = s.steps * dt if self._timed else 0.0
-        state = (s.positions, s.velocities)
+        state = (np.ascontiguousarray(s.positions.T), np.ascontiguousarray(s.velocities.T))
+        drive = np.ascontiguousarray(applied.T)  # rows (K, N)
         if self.coil is None:
-            state = vehicle.step(state, applied, forces, t, dt, irregularity)
+            q, v = vehicle.step_rows(state, drive, forces, t, dt, irregularity)
             current = applied
         else:
-            state, current = vehicle.coil_step(state, s.current_a, applied, forces, t, dt,
-                                               irregularity)
-        positions, velocities = state
-        if not math.isfinite(positions.sum() + velocities.sum()):  # (else all are finite)
-            bad = ~(np.isfinite(positions).all(axis=1) & np.isfinite(velocities).all(axis=1))
-            positions[bad], velocities[bad] = self._balanced[0], 0.0
-            positions[bad, 0] = self.magnet.gap_max_m  # (rests past the catcher: ended)
-        gap, rate = vehicle.gaps_and_rates(state, t + dt if self._timed else 0.0,
-                                           None if irregularity is None else irregularity[-1])
+            (q, v), current_rows = vehicle.coil_step_rows(
+                state, np.ascontiguousarray(s.current_a.T), drive, forces, t, dt, irregularity)
+            current = current_rows.T
+        if not math.isfinite(q.sum() + v.sum()):  # (else all are finite)
+            bad = ~(np.isfinite(q).all(axis=0) & np.isfinite(v).all(axis=0))
+            q[:, bad], v[:, bad] = self._balanced[0][:, None], 0.0
+            q[0, bad] = self.magnet.gap_max_m  # (rests past the catcher: ended)
+        gap_rows, rate_rows = vehicle.gaps_and_rates_rows(
+            q, v, t + dt if self._timed else 0.0, None if irregularity is None else irregularity[-1])
+        gap, rate = gap_rows.T, rate_rows.T
+        positions, velocities = q.T, v.T
         m = self.magnet
         touchdown, lost = (gap <= m.gap_min_m).any(axis=1), (gap >= m.gap_max_m).any(axis=1)
         if self.sensor is None:
@@ -203,7 +233,7 @@ class VehicleCore:
         s.positions, s.velocities, s.current_a = positions, velocities, current
         s.gap_m, s.gap_rate_m_s, s.reading_m, s.observed_rate_m_s = gap, rate, reading, observed
         s.steps = s.steps + 1
-        s.body_load_n = forces[-1][:, -1]
+        s.body_load_n = forces[-1]
         each = gap_effort_reward(gap - m.nominal_gap_m, current, self.operating_current_a,
                                  m.action_scale_a, self.reward_gap_scale_m,
                                  self.reward_effort_weight, ARRAYS.cap1)
@@ -218,12 +248,19 @@ class VehicleCore:
         """(N, 3 K) float32: each magnet's (reading - z0, observed rate, current - i_op), SI /
         scale, clipped to the bounds (``MAGNET_FIELDS``)."""
         n, k = s.reading_m.shape
-        raw = np.empty((n, k, 3))
-        raw[:, :, 0] = s.reading_m - self.magnet.nominal_gap_m
-        raw[:, :, 1] = s.observed_rate_m_s
-        raw[:, :, 2] = s.current_a - self.operating_current_a
-        x = raw.reshape(n, 3 * k) / self._scales
-        return np.clip(x, -self._bounds, self._bounds).astype(np.float32)
+        rows = np.empty((k, 3, n))  # (3 K, N) rows, built from the state's (K, N) rows
+        np.subtract(s.reading_m.T, self.magnet.nominal_gap_m, rows[:, 0])
+        rows[:, 1] = s.observed_rate_m_s.T
+        np.subtract(s.current_a.T, self.operating_current_a, rows[:, 2])
+        x = rows.reshape(3 * k, n)
+        scales, low, high = self._obs_columns
+        np.divide(x, scales, x)
+        np.maximum(x, low, out=x)  # (np.clip's result, in fewer calls)
+        np.minimum(x, high, out=x)
+        out = np.empty((n, 3 * k), dtype=np.float32)
+        for j, row in enumerate(x):  # (a column at a time: faster than a transposing cast)
+            out[:, j] = row
+        return out
 
     def info(self, s: VehicleState, touchdown: np.ndarray, lost: np.ndarray,
              saturated: np.ndarray) -> dict[str, np.ndarray]:
@@ -244,13 +281,16 @@ class VehicleCore:
 
 class Episodes:
     """What N episodes drew: the body load's parameters and the track profiles, as per-env
-    arrays; ``samples`` gives a period's load and irregularity samples."""
+    arrays; ``samples`` gives a period's load and irregularity samples (rows), ``first`` those
+    at an episode's start."""
 
     def __init__(self, core: VehicleCore, n: int) -> None:
         """N episodes of ``core`` (filled by ``set``)."""
         self.core = core
         self.n = n
         first = core.draw_episode(np.random.default_rng(0))
+        self._table = FixedLoadTable(core.load, first.load_params, core.n_samples, core.dt_s,
+                                     1024) if draws_nothing(core.load) else None
         self.load_params = {key: np.full(n, value) for key, value in first.load_params.items()}
         self.profiles: list[TrackProfile] = []
         if first.profile is not None:  # one batched profile per magnet, its start moved by x_j
@@ -268,22 +308,34 @@ class Episodes:
             self.profiles[0].omega_rad_m[j] = draw.profile.omega_rad_m
             self.profiles[0].phase_rad[j] = draw.profile.phase_rad
 
-    def samples(self, steps: np.ndarray, idx: np.ndarray | None = None) -> tuple[list, Any]:
-        """(the 2 n + 1 load samples, each (N, K + 1): no force at the magnets, the body load
-        last; the irregularity samples, each (r, r') (N, K), or None) of the periods
-        ``steps`` (N,) of the episodes ``idx`` (None: all)."""
+    def samples(self, steps: np.ndarray) -> tuple[list, Any]:
+        """(the 2 n + 1 load samples, each the body's load (N,) (no force at the magnets:
+        ``Vehicle.step_rows``); the irregularity samples, each (r, r') (K, N), or None) of the
+        periods ``steps`` (N,)."""
         core = self.core
-        n_env = len(steps)
-        times = steps * core.dt_s + (np.arange(core.n_samples) * core.half_period_s)[:, None]
-        params = self.load_params if idx is None else {k: v[idx] for k, v in
-                                                      self.load_params.items()}
-        body = np.broadcast_to(core.load.force_n(times, params), times.shape)
-        loads = np.zeros((core.n_samples, n_env, core.n_magnets + 1))
-        loads[:, :, -1] = body
-        forces = list(loads)
-        if not self.profiles:
-            return forces, None
-        per_env = times.T  # (N, S)
+        if self._table is not None:
+            body = self._table.step(steps, None)
+            return list(body), None if not self.profiles else self._irregularity(
+                load_sample_times_s(steps, 1, core.n_samples, core.dt_s), None)
+        times = load_sample_times_s(steps, 1, core.n_samples, core.dt_s)  # (S, N)
+        body = np.array(np.broadcast_to(core.load.force_n(times, self.load_params), times.shape))
+        return list(body), None if not self.profiles else self._irregularity(times, None)
+
+    def first(self, idx: np.ndarray) -> tuple[Any, Any]:
+        """(the body load, the irregularity (r, r') (K, len(idx)) or None) at the start of the
+        episodes ``idx``."""
+        times = np.zeros((1, len(idx)))
+        if self._table is not None:
+            body: Any = self._table.initial_n(idx)
+        else:
+            params = {k: v[idx] for k, v in self.load_params.items()}
+            body = np.broadcast_to(self.core.load.force_n(times, params), times.shape)[0]
+        return body, None if not self.profiles else self._irregularity(times, idx)[0]
+
+    def _irregularity(self, times: np.ndarray, idx: np.ndarray | None) -> list:
+        """Each magnet's (r, r') at ``times`` (S, len(idx)) of the episodes ``idx`` (None:
+        all): S pairs of (K, len(idx)) rows."""
+        per_env = times.T
         r, rate = [], []
         for profile in self.profiles:
             if idx is not None:
@@ -292,5 +344,5 @@ class Episodes:
                                               start_position_m=profile.start_position_m[idx])
             r.append(profile.offset_m(per_env))
             rate.append(profile.rate_m_s(per_env))
-        r_all, rate_all = np.stack(r, axis=-1), np.stack(rate, axis=-1)  # (N, S, K)
-        return forces, [(r_all[:, j], rate_all[:, j]) for j in range(core.n_samples)]
+        r_all, rate_all = np.stack(r), np.stack(rate)  # (K, N, S)
+        return [(r_all[:, :, j], rate_all[:, :, j]) for j in range(times.shape[0])]

@@ -17,8 +17,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from maglev_gym.envs.backend import all_finite
-from maglev_gym.envs.core import checked_actions, indices
+from maglev_gym.envs.core import checked_actions, indices, read_only
 from maglev_gym.envs.reset_args import sub_env_seeds
+from maglev_gym.envs.samples import UNIFORM_BLOCK, draws_nothing
 from maglev_gym.envs.vector import vector_arguments
 from maglev_gym.vehicle.core import Episodes, VehicleCore, VehicleState
 from maglev_gym.vehicle.env import uniform_or_nan
@@ -64,14 +65,35 @@ class MaglevVehicleVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator] | None = None
         self._autoreset = np.zeros(n, dtype=bool)
         self._uniforms = np.zeros(n)
+        # a reset's only draw is the start offset's uniform (no load parameter, track or
+        # sensor noise draws from the generator): read UNIFORM_BLOCK of them ahead at once
+        self._offset_only = draws_nothing(core.load) and core.track is None and not core.noisy
+        self._ahead = np.zeros((n, UNIFORM_BLOCK))
+        self._ahead_used = np.full(n, UNIFORM_BLOCK)
+        self._masks: dict[str, np.ndarray] | None = None
 
     def _draw(self, idx: np.ndarray) -> None:
         """New episodes' draws for sub-envs ``idx``, each from its own generator."""
         assert self._rngs is not None
+        if self._offset_only:
+            lo, hi = self.core.initial_gap_range_m
+            self._uniforms[idx] = self._offset_uniforms(idx) if hi > lo else np.nan
+            return
         for j in idx.tolist():
             draw = self.core.draw_episode(self._rngs[j])
             self.episodes.set(j, draw)
             self._uniforms[j] = uniform_or_nan(draw.gap_uniform)
+
+    def _offset_uniforms(self, idx: np.ndarray) -> np.ndarray:
+        """Each sub-env's next ``rng.random()`` for ``idx``: ``rng.random(UNIFORM_BLOCK)`` gives
+        the numbers that many single-env resets draw one by one, so they are read ahead."""
+        assert self._rngs is not None
+        taken = self._ahead_used[idx]
+        for m in np.flatnonzero(taken == UNIFORM_BLOCK).tolist():
+            j = int(idx[m])
+            self._ahead[j], taken[m] = self._rngs[j].random(UNIFORM_BLOCK), 0
+        self._ahead_used[idx] = taken + 1
+        return self._ahead[idx, taken]
 
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None):
@@ -85,6 +107,7 @@ class MaglevVehicleVectorEnv(VectorEnv):
         for j in range(n):
             if seeds[j] is not None or self._rngs[j] is None:
                 self._rngs[j], _ = seeding.np_random(seeds[j])
+                self._ahead_used[j] = UNIFORM_BLOCK
         idx = np.arange(n)
         self._draw(idx)
         self.core.start(self.state, idx, self._uniforms[idx], self.episodes)
@@ -102,9 +125,9 @@ class MaglevVehicleVectorEnv(VectorEnv):
             raise RuntimeError("call reset() before step()")
         restart = self._autoreset
         idx = indices(restart) if restart.any() else None
-        if idx is not None:  # new episodes: stepped with the others from their start, then reset
+        if idx is not None:  # new episodes: stepped with the others from rest, then started
             self._draw(idx)
-            core.start(s, idx, self._uniforms[idx], self.episodes)
+            core.rest(s, idx)
         noise = None
         if core.noisy:
             noise = np.zeros((self.num_envs, core.n_magnets))
@@ -126,6 +149,8 @@ class MaglevVehicleVectorEnv(VectorEnv):
     def _info(self, touchdown: np.ndarray, lost: np.ndarray, saturated: np.ndarray
               ) -> dict[str, Any]:
         info: dict[str, Any] = self.core.info(self.state, touchdown, lost, saturated)
-        mask = np.ones(self.num_envs, dtype=bool)
-        info.update({"_" + k: mask for k in list(info)})
+        if self._masks is None:
+            mask = read_only(np.ones(self.num_envs, dtype=bool))
+            self._masks = {"_" + k: mask for k in info}
+        info.update(self._masks)
         return info
