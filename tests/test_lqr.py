@@ -61,3 +61,22 @@ def test_integral_action_removes_steady_offset():
     for _ in range(2500):
         obs, *_, info = env.step(agent.act(obs, info))
     assert abs(info["gap_m"] - 0.01) < 1e-5
+
+
+def test_anti_windup_holds_only_the_steps_that_drive_a_saturated_command_further_out(spec):
+    """The integral moves the command by -k2 T e (k2 < 0 here, so like a PID's positive KI): a
+    saturated command is held against e that pushes it further out, and integrates e that
+    brings it back."""
+    lqr = LQR(spec)
+    assert lqr._k[2] < 0
+    spans = spec.observation
+    obs = np.zeros(len(spans.names), dtype=np.float32)
+    i_gap, i_rate = spans.index("gap_error"), spans.index("gap_rate")
+    obs[i_gap] = 5.0  # +5 mm: the command saturates high, and integrating pushes it higher
+    lqr.act(obs, {})
+    assert lqr.integral_m_s == 0.0 and lqr.diagnostics()["integrator_held_steps"] == 1
+    lqr.reset()
+    obs[i_gap], obs[i_rate] = -0.1, 100.0  # -0.1 mm at +1 m/s: saturated high, e brings it back
+    lqr.act(obs, {})
+    assert lqr.integral_m_s == pytest.approx(-1e-4 * spec.dt_s)
+    assert lqr.diagnostics()["integrator_held_steps"] == 0

@@ -108,8 +108,9 @@ class LQR:
         base = -k0 * e - k1 * rate + feedforward_a
         du = base - k2 * self.integral_m_s
         limited = self._command.clip(du)
-        # Integrate for the next step (q(k+1) = q(k) + T e(k)) unless that winds up (k2 < 0).
-        if self.settings.integral_action and integrator_held(du, limited, -e):
+        # Integrate for the next step (q(k+1) = q(k) + T e(k)) unless that winds up: the step
+        # moves du by -k2 T e, so it is held if -k2 e drives a saturated du further out.
+        if self.settings.integral_action and integrator_held(du, limited, -k2 * e):
             self._held += 1
         else:
             self.integral_m_s += e * self.dt_s
@@ -141,7 +142,7 @@ class LQR:
         integral = b.values["integral_m_s"][slots]
         du = (-k0 * e - k1 * rate + feedforward_a) - k2 * integral
         limited = self._command.clip_batch(du)
-        held = (integrator_held(du, limited, -e) & good if self.settings.integral_action
+        held = (integrator_held(du, limited, -k2 * e) & good if self.settings.integral_action
                 else np.zeros(len(slots), dtype=bool))
         b.count("integrator_held_steps", slots, held)
         b.values["integral_m_s"][slots] = np.where(bad, 0.0, np.where(held, integral,
