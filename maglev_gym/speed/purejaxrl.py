@@ -99,7 +99,7 @@ def format_markdown(record: dict[str, Any]) -> str:
              f"whole jitted `train` timed after compiling; best of {record['repeats']} "
              "interleaved rounds.", "", "| env | PPO env steps/s |", "|---|---:|"]
     lines += [f"| {name} | {v:,.0f} |" for name, v in record["steps_per_s"].items()]
-    lines += ["", f"Ratio MaglevEMS-v0 / Pendulum-v1: **{record['ratio_maglev_vs_pendulum']:.2f}** "
+    lines += ["", f"Ratio MaglevEMS-v0 / Pendulum-v1: **{record['ratio_maglev_vs_pendulum']:.3f}** "
               f"(target {record['target']:.1f}: {'met' if record['target_met'] else 'NOT met'})."]
     return "\n".join(lines) + "\n"
 
