@@ -18,6 +18,7 @@ import maglev_gym  # noqa: F401  (registers the envs)
 from maglev_gym.agents.base import control_spec_of
 from maglev_gym.agents.lqr import LQR, LQRSettings
 from maglev_gym.agents.pid import PID, PIDSettings
+from maglev_gym.cli.main import main
 from maglev_gym.dynamics.magnet import linear_coefficients
 from maglev_gym.dynamics.params import MagnetParams
 from maglev_gym.dynamics.vehicle import Vehicle, VehicleParams
@@ -177,7 +178,8 @@ def test_single_env_and_batch_agree():
 @pytest.fixture(scope="module")
 def written(tmp_path_factory):
     out = tmp_path_factory.mktemp("baselines")
-    rc = baselines.main(["--seeds", "2", "--scenario", "vehicle-load-step", "--out", str(out)])
+    rc = main(["vehicle", "baselines", "--seeds", "2", "--scenario", "vehicle-load-step", "--out",
+               str(out)])
     return rc, out
 
 
@@ -222,13 +224,18 @@ def test_lqrs_return_the_gaps_to_nominal():
 
 
 def test_bad_input_is_one_clear_line(capsys):
-    """A bad seed count, scenario or controller: one ``baselines: error:`` line, exit 2; the
-    voltage actuator and a wrong observation shape: one ValueError."""
+    """A bad seed count, scenario or controller: one ``maglev-bench vehicle`` error line, exit 2;
+    the voltage actuator and a wrong observation shape: one ValueError."""
     for argv in (["--seeds", "1"], ["--scenario", "vehicle-nope"], ["--seeds", "2", "--scenario",
                                                                    "paper-steady"]):
-        assert baselines.main([*argv, "--out", "/nonexistent/never"]) == 2
+        try:
+            rc = main(["vehicle", "baselines", *argv, "--out", "/nonexistent/never"])
+        except SystemExit as exc:  # an argument the parser refuses
+            rc = exc.code
+        assert rc == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and err[0].startswith("baselines: error: "), err
+        assert len(err) == 1 and err[0].startswith("maglev-bench vehicle"), err
+        assert "error: " in err[0], err
     with pytest.raises(ValueError, match="unknown controller"):
         baselines.compare(2, controllers=["mpc"])
     with pytest.raises(ValueError, match="actuator='current'"):

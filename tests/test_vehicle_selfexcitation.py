@@ -76,3 +76,23 @@ def test_bad_gains_and_short_runs_are_refused():
         InertialFeedback(current_loop_hz=0.0)
     with pytest.raises(ValueError, match="needs 4 peaks"):
         envelope(np.linspace(0.0, 1.0, 11), np.zeros(11), 0.0, 1.0)
+
+
+def test_the_command_writes_the_figure_and_the_numbers(tmp_path):
+    """``maglev-bench vehicle self-excitation`` in a subprocess: the PNG and the JSON; a duration
+    out of range is one line and exit 2, with nothing written."""
+    import json
+    import subprocess
+    import sys
+
+    bench = [sys.executable, "-c", "from maglev_gym.cli.main import main; raise SystemExit(main())",
+             "vehicle", "self-excitation"]
+    r = subprocess.run([*bench, "--duration", "0.5", "--out", str(tmp_path / "ok")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    numbers = json.loads((tmp_path / "ok" / "self_excitation.json").read_text())
+    assert numbers and (tmp_path / "ok" / "self_excitation.png").stat().st_size > 1000
+    r = subprocess.run([*bench, "--duration", "0", "--out", str(tmp_path / "bad")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "--duration" in r.stderr and not (tmp_path / "bad").exists()

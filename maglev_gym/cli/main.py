@@ -35,6 +35,7 @@ SUBCOMMANDS = {
     "seed-spread": "maglev_gym.cli.seed_spread",
     "tune-pid": "maglev_gym.cli.tune_pid",
     "demo": "maglev_gym.cli.demo",
+    "vehicle": "maglev_gym.cli.vehicle",
 }
 
 

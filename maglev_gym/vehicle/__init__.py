@@ -7,12 +7,12 @@ one step over N vehicles as arrays), ``env`` (``MaglevVehicleEnv``), ``vector``
 (``MaglevVehicleVectorEnv``) and ``parallel`` (``MaglevVehicleParallelEnv``: the ``marl`` extra's
 PettingZoo, imported only by ``parallel_env``), and ``selfexcitation`` (the standstill
 vehicle-girder self-excitation: an inertial-feedback law through a slow current loop, its
-sampled closed-loop eigenvalues and nonlinear check, ``python -m
-maglev_gym.vehicle.selfexcitation``); ``scenarios`` (``configs/scenarios/vehicle-*.yaml``, read
+sampled closed-loop eigenvalues and nonlinear check, ``maglev-bench vehicle
+self-excitation``); ``scenarios`` (``configs/scenarios/vehicle-*.yaml``, read
 and validated); ``controllers`` (the baselines on the env's observation: decentralised PID with
 the paper's gains and LQR per magnet, centralised modal LQR on heave and pitch) and
 ``baselines`` (their comparison on the load-step and irregularity scenarios with paired 95 %
-intervals, ``python -m maglev_gym.vehicle.baselines``). This layer may not import ``agents``,
+intervals, ``maglev-bench vehicle baselines``). This layer may not import ``agents``,
 so ``controllers`` restates the single magnet's PID law and gains and LQR recipe, and a test
 checks them against ``maglev_gym.agents``.
 

@@ -2,7 +2,7 @@
 ``vehicle-load-step``, ``vehicle-irregularity-300`` and ``vehicle-irregularity-430`` over seeds
 0..N-1, per-seed metrics, and the paired difference modal LQR minus PID per scenario.
 
-``python -m maglev_gym.vehicle.baselines [--seeds N] [--out results/vehicle]`` writes
+``maglev-bench vehicle baselines [--seeds N] [--out results/vehicle]`` (``write``) writes
 ``baselines.json`` (every seed's metrics, the summaries, the paired differences and the run
 record: command, settings, versions, hardware) and ``baselines.md`` (the tables), each
 atomically (``common.files``).
@@ -28,16 +28,14 @@ and 95 % Student-t interval, mean +- t_{0.975, n-1} s / sqrt(n), as
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from maglev_gym.common.config import ConfigError
+from maglev_gym.common.errors import UserInputError
 from maglev_gym.common.files import (
     atomic_write_json,
     atomic_write_text,
@@ -236,36 +234,19 @@ def markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run ``compare`` and write ``baselines.json`` and ``baselines.md`` to ``--out``; a bad
-    argument is one ``baselines: error: ...`` line and exit status 2."""
-    parser = argparse.ArgumentParser(prog="python -m maglev_gym.vehicle.baselines",
-                                     description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=DEFAULT_SEEDS,
-                        help=f"episodes per scenario and controller, seeds 0..N-1 (default "
-                        f"{DEFAULT_SEEDS})")
-    parser.add_argument("--scenario", action="append", dest="scenarios", metavar="NAME",
-                        help=f"a vehicle scenario (repeatable; default {list(SCENARIOS)})")
-    parser.add_argument("--out", default="results/vehicle", help="output folder")
-    args = parser.parse_args(argv)
-    command = ["python -m maglev_gym.vehicle.baselines",
-               *(sys.argv[1:] if argv is None else argv)]
+def write(seeds: int, scenarios: Sequence[str], out: str | Path, command: list[str]) -> str:
+    """Run ``compare`` and write ``baselines.json`` and ``baselines.md`` to ``out`` (each
+    atomically); the markdown. Bad input (a seed count, a scenario) is a ``UserInputError``."""
     try:
-        result = compare(args.seeds, tuple(args.scenarios or SCENARIOS))
-    except (ValueError, ConfigError) as exc:
-        print(f"baselines: error: {exc}", file=sys.stderr)
-        return 2
-    out = Path(args.out)
-    record = {"command": command, "settings": {"seeds": args.seeds,
+        result = compare(seeds, tuple(scenarios))
+    except ValueError as exc:
+        raise UserInputError(str(exc)) from None
+    out = Path(out)
+    record = {"command": command, "settings": {"seeds": seeds,
                                                "scenarios": list(result["scenarios"]),
                                                "controllers": list(CONTROLLER_NAMES)},
               "versions": versions(), "hardware": hardware()}
     atomic_write_json(out / "baselines.json", json_safe({"run": record, **result}))
     text = markdown(result)
     atomic_write_text(out / "baselines.md", "# Vehicle baselines\n\n" + text)
-    print(text, end="")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    return text

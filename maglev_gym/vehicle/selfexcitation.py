@@ -32,14 +32,12 @@ ASSUMPTIONS (no gains or girder of those papers are reproduced; maglev-gym's cho
 ``sampled_closed_loop`` is the exact one-period map of the linearised sampled loop (the
 mechanics and coil of ``Vehicle.linearize_coil``, the hold by ``expm``), ``growth_rates`` its
 eigenvalues as s = ln(z) / dt; ``simulate`` runs the nonlinear loop and ``envelope_growth_rate``
-measures its growth. ``python -m maglev_gym.vehicle.selfexcitation`` writes the figure and the
+measures its growth. ``maglev-bench vehicle self-excitation`` (``write``) writes the figure and the
 numbers to ``results/vehicle/``.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -277,19 +275,14 @@ def figure(rows: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Write ``self_excitation.png`` and ``self_excitation.json`` (``check``) to ``--out``."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="results/vehicle", help="output folder")
-    parser.add_argument("--duration", type=float, default=5.0, help="simulated seconds")
-    args = parser.parse_args(argv)
-    rows = check(args.duration)
-    out = Path(args.out)
+def write(out: str | Path, duration_s: float = 5.0) -> dict[str, Any]:
+    """Write ``self_excitation.png`` and ``self_excitation.json`` (``check`` over
+    ``duration_s``) to ``out``; the numbers."""
+    from maglev_gym.common.files import atomic_write_json
+
+    rows = check(duration_s)
+    out = Path(out)
     figure(rows, out / "self_excitation.png")
     numbers = {k: v for k, v in rows.items() if k != "runs"}
-    (out / "self_excitation.json").write_text(json.dumps(numbers, indent=2) + "\n")
-    print(json.dumps(numbers, indent=2))
-
-
-if __name__ == "__main__":
-    main()
+    atomic_write_json(out / "self_excitation.json", numbers)
+    return numbers
