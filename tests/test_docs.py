@@ -147,8 +147,9 @@ PY_BLOCKS = [(p, i, b) for p in PAGES for i, b in enumerate(_blocks(p, ("python"
                          ids=[f"{p.name}:{i}" for p, i, _ in PY_BLOCKS])
 def test_python_examples_run(page, index, source, tmp_path):
     """Each example runs alone, as a reader copies it: complete, with its imports."""
-    for module in ("jax", "torchrl", "gymnax"):
-        if re.search(rf"^\s*(import|from) {module}\b", source, re.M):
+    for module in ("jax", "torchrl", "gymnax", "pettingzoo"):
+        if re.search(rf"^\s*(import|from) {module}\b", source, re.M) or (
+                module == "pettingzoo" and "parallel_env" in source):
             pytest.importorskip(module)
     # as `python -c`, as typed into an interpreter: the harness's spawned workers (workers=2)
     # then do not re-run the examples as a script's __main__ would
