@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 from maglev_gym.cli._common import output_dir
 from maglev_gym.common.arguments import bounded_int
 
+DEFAULT_OUT = Path("results/vehicle")
+"""Where the studies write by default."""
 HELP = "the vehicle's studies: its baselines compared, or the standstill self-excitation"
 
 
@@ -33,7 +34,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     s.add_argument("--duration", type=float, default=5.0, metavar="S",
                    help="simulated seconds (default 5)")
     for p in (b, s):
-        p.add_argument("--out", type=output_dir, default=Path("results/vehicle"), metavar="DIR",
+        p.add_argument("--out", type=output_dir, default=DEFAULT_OUT, metavar="DIR",
                        help="output folder (default: ./results/vehicle)")
 
 
@@ -42,7 +43,9 @@ def run(args: argparse.Namespace) -> int:
     if args.study == "baselines":
         from maglev_gym.vehicle.baselines import SCENARIOS, write
 
-        command = ["maglev-bench vehicle baselines", *sys.argv[2:]]
+        command = ["maglev-bench", "vehicle", "baselines", "--seeds", str(args.seeds),
+                   *(w for name in args.scenarios or () for w in ("--scenario", name)),
+                   *(["--out", str(args.out)] if args.out != DEFAULT_OUT else [])]
         print(write(args.seeds, args.scenarios or SCENARIOS, args.out, command), end="")
         return 0
     from maglev_gym.common.errors import UserInputError
